@@ -1,0 +1,51 @@
+"""ament_python package more_ros (also a plain pip package: `pip install -e .[dev]`)."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "more_ros"
+
+NODES = {
+    "sim_node": "sim_bridge.sim_node:main",
+    "gait_controller_node": "more_ros.nodes.gait_controller_node:main",
+    "vla_node": "more_ros.nodes.vla_node:main",
+    "expert_node": "more_ros.nodes.expert_node:main",
+    "recorder_node": "more_ros.nodes.recorder_node:main",
+}
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(include=["more_ros", "more_ros.*", "sim_bridge", "sim_bridge.*"]),
+    package_data={"more_ros": ["assets/*", "assets/**/*"], "sim_bridge": ["assets/*"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+    ],
+    python_requires=">=3.10",
+    # torch is installed first, pinned to the CPU build (see Makefile); this range admits it.
+    install_requires=[
+        "numpy>=1.26",
+        "mujoco==4.0.0",
+        "ros-jazzy-rclpy[fastrtps]",
+        "ros-jazzy-common-interfaces",
+        "rosbags==0.11.9",
+        "torch>=2.13,<2.14",
+        "transformers==5.23.0",
+        "safetensors>=0.4",
+        "pyarrow>=15",
+        "pyyaml>=6",
+        "tqdm>=4.60",
+        "tensorboard>=2.15",
+        "matplotlib>=3.8",
+        "imageio>=2.30",
+        "av>=12",
+        "pillow>=10",
+    ],
+    extras_require={"dev": ["pytest>=8", "pytest-timeout>=2.3"]},
+    zip_safe=True,
+    entry_points={
+        "console_scripts": ["more-ros=more_ros.cli:main"] + [f"{n}={t}" for n, t in NODES.items()],
+    },
+)

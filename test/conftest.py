@@ -1,0 +1,22 @@
+"""Shared test set-up: headless MuJoCo, an isolated DDS domain, and rclpy contexts."""
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+# Each pytest process gets its own DDS domain, so parallel runs on one machine never
+# hear each other's /joint_torques.
+os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture
+def ros_context():
+    """A fresh rclpy context, shut down after the test."""
+    import rclpy
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    yield context
+    context.try_shutdown()
