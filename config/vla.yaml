@@ -1,0 +1,9 @@
+vla_node:
+  ros__parameters:
+    checkpoint: ""          # empty: the shipped default (more_ros/assets/more_default.safetensors)
+    rate_hz: 5.0            # actions per second on the latest image
+    image_topic: /camera/image_raw
+    instruction_topic: /instruction
+    command_topic: /more/command
+    cmd_vel_topic: /cmd_vel
+    num_threads: 2

@@ -1,0 +1,71 @@
+"""Gait phase clock and per-foot contact schedule (walk-these-ways semantics, FACTS §1).
+
+A clock ``g`` in [0, 1) advances by ``dt * f`` each tick. The four foot phases
+(in :data:`more_ros.go2.LEGS` order FL, FR, RL, RR) are
+
+    FL = g + theta1 + theta2 + theta3,  FR = g + theta2,  RL = g + theta3,  RR = g + theta1
+
+all modulo 1 (theta1 = "phase", theta2 = "offset", theta3 = "bound"). Within a
+foot's cycle the first ``duty`` fraction is stance and the rest swing, so with
+the presets of :data:`more_ros.command.GAIT_PRESETS` trot pairs FL+RR, pace the
+two sides, bound front and rear, and pronk moves all four feet together.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+DEFAULT_DUTY = 0.5
+
+
+def foot_phase_offsets(theta1: float, theta2: float, theta3: float) -> np.ndarray:
+    """Per-foot phase offsets (4,) in FL, FR, RL, RR order, each in [0, 1)."""
+    return np.mod(np.array([theta1 + theta2 + theta3, theta2, theta3, theta1], dtype=np.float64), 1.0)
+
+
+class GaitScheduler:
+    """The phase clock plus the stance / swing schedule of each foot.
+
+    ``advance`` is allocation-free after construction: it writes into the
+    arrays ``phase``, ``in_stance``, ``progress`` (stance progress for stance
+    feet, swing progress for swing feet, both in [0, 1)).
+    """
+
+    def __init__(self, duty: float = DEFAULT_DUTY):
+        if not 0.0 < duty < 1.0:
+            raise ValueError(f"duty must be in (0, 1), got {duty}")
+        self.duty = float(duty)
+        self.clock = 0.0
+        self.offsets = foot_phase_offsets(0.5, 0.0, 0.0)
+        self.phase = np.zeros(4)
+        self.in_stance = np.ones(4, dtype=bool)
+        self.progress = np.zeros(4)
+        self._tmp = np.zeros(4)
+        self._update()
+
+    def reset(self, clock: float = 0.0) -> None:
+        self.clock = float(clock) % 1.0
+        self._update()
+
+    def set_offsets(self, theta1: float, theta2: float, theta3: float) -> None:
+        self.offsets[:] = foot_phase_offsets(theta1, theta2, theta3)
+
+    def advance(self, dt_s: float, frequency_hz: float) -> None:
+        """Move the clock by ``dt_s * frequency_hz`` cycles and refresh the schedule."""
+        self.clock = (self.clock + dt_s * frequency_hz) % 1.0
+        self._update()
+
+    def _update(self) -> None:
+        np.add(self.offsets, self.clock, out=self.phase)
+        np.mod(self.phase, 1.0, out=self.phase)
+        np.less(self.phase, self.duty, out=self.in_stance)
+        # stance progress phase/duty, swing progress (phase - duty) / (1 - duty)
+        np.divide(self.phase, self.duty, out=self._tmp)
+        np.subtract(self.phase, self.duty, out=self.progress)
+        self.progress /= 1.0 - self.duty
+        np.copyto(self.progress, self._tmp, where=self.in_stance)
+
+    def stance_duration_s(self, frequency_hz: float) -> float:
+        return self.duty / frequency_hz
+
+    def swing_duration_s(self, frequency_hz: float) -> float:
+        return (1.0 - self.duty) / frequency_hz

@@ -1,0 +1,105 @@
+"""Analytic 3-DOF leg kinematics of the Go2, vectorised over the four legs.
+
+Geometry from :mod:`more_ros.go2` (FACTS §6). Per leg, in the base frame
+(+x forward, +y left, +z up), relative to the hip (abduction) joint:
+
+* the hip joint rotates about x by q1;
+* the thigh joint sits ``THIGH_OFFSET_Y_M`` sideways (outwards), rotates about y by q2;
+* the thigh (L1) and calf (L2) hang along -z at zero angles; q3 is the knee.
+
+In the hip-rotated frame the foot is at (x', l_y, z') with
+
+    x' = -L1 sin q2 - L2 sin(q2 + q3),   z' = -L1 cos q2 - L2 cos(q2 + q3)
+
+and the base-frame offset is R_x(q1) (x', l_y, z'). The inverse solves the
+abduction from the yz-plane distance, then the planar two-link problem with
+the knee bent backwards (q3 < 0). Arrays are (4, 3): one row per leg in
+:data:`more_ros.go2.LEGS` order, columns (hip, thigh, calf) or (x, y, z).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from more_ros import go2
+
+L1 = go2.THIGH_LENGTH_M
+L2 = go2.CALF_LENGTH_M
+HIP_POSITIONS = np.array([go2.hip_position(leg) for leg in go2.LEGS])  # (4, 3), base frame
+THIGH_OFFSETS_Y = np.array([go2.LEG_SIGN_Y[leg] * go2.THIGH_OFFSET_Y_M for leg in go2.LEGS])  # (4,)
+_REACH_MIN = 0.05  # m: keep the knee out of the fully folded singularity
+_REACH_MAX = L1 + L2 - 1e-3
+
+
+def forward(q: np.ndarray) -> np.ndarray:
+    """Joint angles (4, 3) -> foot centres (4, 3) relative to each hip joint, base frame."""
+    q1, q2, q3 = q[:, 0], q[:, 1], q[:, 2]
+    q23 = q2 + q3
+    xp = -L1 * np.sin(q2) - L2 * np.sin(q23)
+    zp = -L1 * np.cos(q2) - L2 * np.cos(q23)
+    c1, s1 = np.cos(q1), np.sin(q1)
+    out = np.empty_like(q)
+    out[:, 0] = xp
+    out[:, 1] = THIGH_OFFSETS_Y * c1 - zp * s1
+    out[:, 2] = THIGH_OFFSETS_Y * s1 + zp * c1
+    return out
+
+
+def forward_base(q: np.ndarray) -> np.ndarray:
+    """Foot centres (4, 3) in the base frame."""
+    return forward(q) + HIP_POSITIONS
+
+
+def inverse(p: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """Foot centres (4, 3) relative to the hips -> joint angles (4, 3).
+
+    Targets out of reach are pulled onto the reachable shell along the
+    thigh-to-foot line (the leg stretches or folds as far as it can).
+    """
+    px, py, pz = p[:, 0], p[:, 1], p[:, 2]
+    ly = THIGH_OFFSETS_Y
+    r2 = py * py + pz * pz
+    zp = -np.sqrt(np.maximum(r2 - ly * ly, 1e-8))
+    q1 = np.arctan2(pz, py) - np.arctan2(zp, ly)
+    # planar two-link: (-x', -z') = L1 e(q2) + L2 e(q2 + q3) with e(a) = (sin a, cos a)
+    d2 = px * px + zp * zp
+    d = np.sqrt(d2)
+    scale = np.clip(d, _REACH_MIN, _REACH_MAX) / np.maximum(d, 1e-9)
+    w, u = -px * scale, -zp * scale
+    d2 = w * w + u * u
+    cos3 = np.clip((d2 - L1 * L1 - L2 * L2) / (2.0 * L1 * L2), -1.0, 1.0)
+    q3 = -np.arccos(cos3)
+    q2 = np.arctan2(w, u) - np.arctan2(L2 * np.sin(q3), L1 + L2 * cos3)
+    if out is None:
+        out = np.empty_like(p)
+    out[:, 0] = np.arctan2(np.sin(q1), np.cos(q1))
+    out[:, 1] = q2
+    out[:, 2] = q3
+    return out
+
+
+def jacobian(q: np.ndarray) -> np.ndarray:
+    """d(foot position)/d(q) per leg, (4, 3, 3): row = x, y, z; column = hip, thigh, calf."""
+    q1, q2, q3 = q[:, 0], q[:, 1], q[:, 2]
+    q23 = q2 + q3
+    s2, c2, s23, c23 = np.sin(q2), np.cos(q2), np.sin(q23), np.cos(q23)
+    c1, s1 = np.cos(q1), np.sin(q1)
+    zp = -L1 * c2 - L2 * c23
+    ly = THIGH_OFFSETS_Y
+    dx2, dx3 = -L1 * c2 - L2 * c23, -L2 * c23
+    dz2, dz3 = L1 * s2 + L2 * s23, L2 * s23
+    jac = np.empty((q.shape[0], 3, 3))
+    jac[:, 0, 0] = 0.0
+    jac[:, 1, 0] = -ly * s1 - zp * c1
+    jac[:, 2, 0] = ly * c1 - zp * s1
+    jac[:, 0, 1] = dx2
+    jac[:, 1, 1] = -s1 * dz2
+    jac[:, 2, 1] = c1 * dz2
+    jac[:, 0, 2] = dx3
+    jac[:, 1, 2] = -s1 * dz3
+    jac[:, 2, 2] = c1 * dz3
+    return jac
+
+
+def force_to_torque(q: np.ndarray, force_base: np.ndarray) -> np.ndarray:
+    """Joint torques (4, 3) that make each foot push with ``force_base`` (4, 3): tau = J^T F."""
+    return np.einsum("lij,li->lj", jacobian(q), force_base)

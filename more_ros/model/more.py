@@ -1,0 +1,332 @@
+"""The MoRE model: a Fuyu decoder (transformers' FuyuForCausalLM) with MixLoRA adapters.
+
+    image (120x120) -> 64 patches of 15x15 -> linear projection --+
+    instruction -> byte tokens -> embeddings ----------------------+-> decoder x L -> action logits
+    a^1 .. a^11 (teacher forcing / decoding) -> embeddings --------+
+
+The weights live in a stock ``FuyuForCausalLM`` (so fuyu-8b loads with
+``from_pretrained``); adapters replace its modules in place (``lora.py``).
+The forward below walks the same modules (layer norms, fused QKV, q/k layer
+norm, partial rotary, causal attention, FFN) as transformers' Persimmon code,
+but with a preallocated KV cache and nothing else per token: transformers'
+per-token overhead dominates at the small size (FACTS §7). A test checks
+that it matches ``FuyuForCausalLM.forward``.
+
+Variants (``ModelConfig.variant``):
+  "more"  frozen backbone, MixLoRA FFN + one LoRA per attention linear (paper);
+  "dense" frozen backbone, one LoRA per linear, no MoE ("w/o MoE");
+  "full"  no adapters, every weight trains (QUART-like).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from more_ros import command
+from more_ros.model.lora import DenseLoRAFFN, LoRALinear, MixLoRAFFN
+from more_ros.model.tokens import NUM_ACTION_TOKENS, ByteTokenizer, PromptLayout, patchify
+
+VARIANTS = ("more", "dense", "full")
+
+
+@dataclass
+class ModelConfig:
+    """Everything that fixes the architecture; stored in every checkpoint.
+
+    The defaults are the embedded small model (trains on 2 CPU cores, decodes
+    a 12-D command in well under 20 ms). ``backbone_dir`` set: a local
+    fuyu-8b-shaped checkpoint directory, whose own config overrides the sizes.
+    """
+
+    variant: str = "more"
+    hidden_size: int = 256
+    num_layers: int = 4
+    num_heads: int = 4
+    intermediate_size: int = 1024
+    image_size: int = 120
+    patch_size: int = 15
+    max_text_tokens: int = 48
+    rope_theta: float = 25000.0
+    init_std: float = 0.02
+    backbone_seed: int = 0          # the small backbone's weights are regenerated from it
+    backbone_dir: str = ""          # local fuyu-8b directory ("" = small random backbone)
+    num_experts: int = 8
+    top_k: int = 2
+    lora_rank: int = 8
+    lora_alpha: float = 16.0
+    router_init_std: float = 0.02
+    extra_trainable: list = field(default_factory=list)  # backbone parameter name prefixes to train too
+
+    def __post_init__(self):
+        if self.variant not in VARIANTS:
+            raise ValueError(f"variant {self.variant!r} unknown; known: {', '.join(VARIANTS)}")
+        if self.image_size % self.patch_size:
+            raise ValueError(f"image_size {self.image_size} is not a multiple of patch_size {self.patch_size}")
+        self.extra_trainable = list(self.extra_trainable)
+
+    @classmethod
+    def from_dict(cls, values: dict) -> "ModelConfig":
+        known = {f.name for f in fields(cls)}
+        unknown = set(values) - known
+        if unknown:
+            raise ValueError(f"unknown model config keys {sorted(unknown)}")
+        return cls(**values)
+
+    @classmethod
+    def from_yaml(cls, path: str | Path, **overrides) -> "ModelConfig":
+        from more_ros.config import load_params
+
+        return cls.from_dict({**load_params(path, "more_model"), **overrides})
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self), sort_keys=True)
+
+    @property
+    def num_patches(self) -> int:
+        return (self.image_size // self.patch_size) ** 2
+
+
+def _small_fuyu_config(cfg: ModelConfig):
+    from transformers import FuyuConfig
+
+    vocab = ByteTokenizer.VOCAB_SIZE + NUM_ACTION_TOKENS
+    return FuyuConfig(
+        image_size=cfg.image_size, patch_size=cfg.patch_size, image_token_id=ByteTokenizer.IMAGE,
+        text_config=dict(
+            model_type="persimmon", vocab_size=vocab, hidden_size=cfg.hidden_size,
+            intermediate_size=cfg.intermediate_size, num_hidden_layers=cfg.num_layers,
+            num_attention_heads=cfg.num_heads, hidden_act="relu2", qk_layernorm=True,
+            max_position_embeddings=512, layer_norm_eps=1e-5, initializer_range=cfg.init_std,
+            rope_parameters={"rope_type": "default", "rope_theta": cfg.rope_theta, "partial_rotary_factor": 0.5},
+            pad_token_id=ByteTokenizer.PAD, bos_token_id=ByteTokenizer.BOS, eos_token_id=ByteTokenizer.EOS,
+        ),
+    )
+
+
+def _seeded_init(model: nn.Module, seed: int, std: float) -> None:
+    """Deterministic init independent of transformers' init code: N(0, std) matrices, LN 1, bias 0."""
+    gen = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for name, p in sorted(model.named_parameters()):
+            if p.ndim >= 2:
+                p.copy_(torch.randn(p.shape, generator=gen) * std)
+            else:
+                p.fill_(0.0 if name.endswith("bias") else 1.0)
+
+
+def weights_fingerprint(tensors: dict[str, torch.Tensor]) -> str:
+    h = hashlib.sha256()
+    for name in sorted(tensors):
+        h.update(name.encode())
+        h.update(tensors[name].detach().float().contiguous().numpy().tobytes())
+    return h.hexdigest()[:16]
+
+
+def file_hash(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+
+
+def build_backbone(cfg: ModelConfig):
+    """-> (FuyuForCausalLM, PromptLayout, identity dict). Never downloads."""
+    from transformers import FuyuForCausalLM
+
+    if not cfg.backbone_dir:
+        fuyu_cfg = _small_fuyu_config(cfg)
+        model = FuyuForCausalLM(fuyu_cfg)
+        _seeded_init(model, cfg.backbone_seed, cfg.init_std)
+        tok = ByteTokenizer()
+        layout = PromptLayout(tok, num_patches=cfg.num_patches, max_text_tokens=cfg.max_text_tokens,
+                              vocab_size=fuyu_cfg.text_config.vocab_size, pad_id=tok.PAD, bos_id=tok.BOS,
+                              image_id=tok.IMAGE, boa_id=tok.BOA, action_offset=tok.VOCAB_SIZE)
+        identity = {"kind": "random", "seed": cfg.backbone_seed,
+                    "config_hash": hashlib.sha256(fuyu_cfg.to_json_string().encode()).hexdigest()[:16],
+                    "fingerprint": weights_fingerprint(dict(model.state_dict()))}
+        return model, layout, identity
+    from transformers import AutoTokenizer
+
+    local = Path(cfg.backbone_dir)
+    if not (local / "config.json").is_file():
+        raise FileNotFoundError(f"backbone_dir {local} has no config.json (a local fuyu-8b directory is needed; "
+                                "nothing is downloaded)")
+    model = FuyuForCausalLM.from_pretrained(local, local_files_only=True)
+    tok = AutoTokenizer.from_pretrained(local, local_files_only=True)
+    vocab = model.config.text_config.vocab_size
+    layout = PromptLayout(tok, num_patches=cfg.num_patches, max_text_tokens=cfg.max_text_tokens,
+                          vocab_size=vocab, pad_id=tok.pad_token_id or 0, bos_id=tok.bos_token_id,
+                          image_id=model.config.image_token_id, boa_id=tok.convert_tokens_to_ids("<0x04>"),
+                          action_offset=vocab - NUM_ACTION_TOKENS)
+    identity = {"kind": "local", "config_hash": file_hash(local / "config.json")}
+    return model, layout, identity
+
+
+def add_adapters(backbone, cfg: ModelConfig) -> None:
+    """Insert the variant's adapters into every decoder layer and set requires_grad."""
+    if cfg.variant == "full":
+        backbone.requires_grad_(True)
+        return
+    backbone.requires_grad_(False)
+    hidden = backbone.config.text_config.hidden_size
+    for layer in backbone.model.language_model.layers:
+        attn = layer.self_attn
+        attn.query_key_value = LoRALinear(attn.query_key_value, cfg.lora_rank, cfg.lora_alpha)
+        attn.dense = LoRALinear(attn.dense, cfg.lora_rank, cfg.lora_alpha)
+        if cfg.variant == "more":
+            layer.mlp = MixLoRAFFN(layer.mlp, hidden, cfg.num_experts, cfg.top_k, cfg.lora_rank,
+                                   cfg.lora_alpha, cfg.router_init_std)
+        else:
+            layer.mlp = DenseLoRAFFN(layer.mlp, cfg.lora_rank, cfg.lora_alpha)
+    for name, p in backbone.named_parameters():
+        if any(name.startswith(prefix) for prefix in cfg.extra_trainable):
+            p.requires_grad_(True)
+
+
+class KVCache:
+    """Preallocated keys and values per layer: (B, heads, max_len, head_dim)."""
+
+    def __init__(self, num_layers, batch, heads, max_len, head_dim, dtype, device):
+        self.k = [torch.empty(batch, heads, max_len, head_dim, dtype=dtype, device=device) for _ in range(num_layers)]
+        self.v = [torch.empty_like(k) for k in self.k]
+        self.length = 0
+
+
+class MoreModel(nn.Module):
+    """Fuyu backbone + adapters + the action-token layout; forward returns action logits."""
+
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        self.cfg = cfg
+        backbone, self.layout, self.backbone_identity = build_backbone(cfg)
+        add_adapters(backbone, cfg)
+        self.backbone = backbone
+        text = backbone.config.text_config
+        self.num_heads = text.num_attention_heads
+        self.head_dim = text.hidden_size // self.num_heads
+        self.max_len = self.layout.prefix_len + command.NUM_DIMS
+        lm = backbone.model.language_model
+        positions = torch.arange(self.max_len).unsqueeze(0)
+        with torch.no_grad():
+            cos, sin = lm.rotary_emb(torch.zeros(1, dtype=torch.float32), positions)
+        self.register_buffer("rope_cos", cos[0], persistent=False)  # (max_len, rotary dims)
+        self.register_buffer("rope_sin", sin[0], persistent=False)
+        self.rotary_dims = cos.shape[-1]
+
+    # -- pieces -------------------------------------------------------------------
+    @property
+    def layers(self):
+        return self.backbone.model.language_model.layers
+
+    def moe_layers(self) -> list[MixLoRAFFN]:
+        return [layer.mlp for layer in self.layers if isinstance(layer.mlp, MixLoRAFFN)]
+
+    def router_probs(self) -> list[torch.Tensor]:
+        """Each MoE layer's router softmax (T, N) from the last forward."""
+        return [m.last_router_probs for m in self.moe_layers()]
+
+    def embed(self, patches: torch.Tensor | None, ids: torch.Tensor) -> torch.Tensor:
+        """Image patches go where the placeholders are: the first num_patches positions."""
+        text = self.backbone.model.language_model.embed_tokens(ids if patches is None else ids[:, patches.shape[1]:])
+        if patches is None:
+            return text
+        vision = self.backbone.model.vision_embed_tokens(patches.to(text.dtype))
+        return torch.cat([vision, text], dim=1)
+
+    def _rotate(self, x: torch.Tensor, cos: torch.Tensor, sin: torch.Tensor) -> torch.Tensor:
+        rot, rest = x[..., :self.rotary_dims], x[..., self.rotary_dims:]
+        half = self.rotary_dims // 2
+        rotated = torch.cat([-rot[..., half:], rot[..., :half]], dim=-1)
+        return torch.cat([rot * cos + rotated * sin, rest], dim=-1)
+
+    def decoder(self, h: torch.Tensor, start: int = 0, cache: KVCache | None = None) -> torch.Tensor:
+        """Hidden states (B, T, d) at positions [start, start+T) -> final-normed states.
+
+        With ``cache``: keys/values are written at those positions and the
+        queries attend to everything cached before them (causal). Without:
+        plain causal self-attention over the T positions (start must be 0).
+        """
+        b, t, d = h.shape
+        cos, sin = self.rope_cos[start:start + t], self.rope_sin[start:start + t]
+        for i, layer in enumerate(self.layers):
+            attn = layer.self_attn
+            qkv = attn.query_key_value(layer.input_layernorm(h)).view(b, t, self.num_heads, 3, self.head_dim)
+            q = attn.q_layernorm(qkv[..., 0, :]).transpose(1, 2)
+            k = attn.k_layernorm(qkv[..., 1, :]).transpose(1, 2)
+            v = qkv[..., 2, :].transpose(1, 2)
+            q, k = self._rotate(q, cos, sin), self._rotate(k, cos, sin)
+            if cache is not None:
+                cache.k[i][:, :, start:start + t] = k
+                cache.v[i][:, :, start:start + t] = v
+                k, v = cache.k[i][:, :, :start + t], cache.v[i][:, :, :start + t]
+            out = F.scaled_dot_product_attention(q, k, v, is_causal=t > 1)
+            if t > 1 and start > 0:
+                raise ValueError("multi-token steps after a cached prefix are not supported")
+            h = h + attn.dense(out.transpose(1, 2).reshape(b, t, d))
+            h = h + layer.mlp(layer.post_attention_layernorm(h))
+        return self.backbone.model.language_model.final_layernorm(h)
+
+    def lm_head(self, h: torch.Tensor, vocab: slice | None = None) -> torch.Tensor:
+        w = self.backbone.lm_head.weight
+        return F.linear(h, w if vocab is None else w[vocab])
+
+    # -- training forward -----------------------------------------------------------
+    def forward(self, patches: torch.Tensor, prefix_ids: torch.Tensor,
+                action_ids: torch.Tensor | None = None) -> torch.Tensor:
+        """Teacher-forced logits over the vocabulary at the action positions.
+
+        With ``action_ids`` (B, 12): (B, 12, V), row i predicting dimension i from
+        a^1..a^(i-1) (paper eq. 4). Without: (B, 1, V), the first dimension's logits.
+        """
+        ids = prefix_ids if action_ids is None else torch.cat([prefix_ids, action_ids[:, :-1]], dim=1)
+        h = self.decoder(self.embed(patches, ids))
+        n = 1 if action_ids is None else command.NUM_DIMS
+        return self.lm_head(h[:, -n:])
+
+    # -- decoding -------------------------------------------------------------------
+    @torch.no_grad()
+    def decode(self, patches: torch.Tensor, prefix_ids: torch.Tensor, use_cache: bool = True) -> torch.Tensor:
+        """Greedy autoregressive decode of the 12 bins (B, 12), argmax over each dimension's valid bins.
+
+        use_cache=True: the prefix runs once, then one token per step against the
+        KV cache. use_cache=False: the whole sequence is recomputed for every
+        token (the baseline of the kv_cache_speedup benchmark).
+        """
+        b = prefix_ids.shape[0]
+        bins = torch.empty(b, command.NUM_DIMS, dtype=torch.long)
+        embeds = self.embed(patches, prefix_ids)
+        cache = None
+        if use_cache:
+            p = next(self.parameters())
+            cache = KVCache(len(self.layers), b, self.num_heads, self.max_len, self.head_dim, p.dtype, p.device)
+        h = self.decoder(embeds, 0, cache)[:, -1]
+        pos = embeds.shape[1]
+        embed_tokens = self.backbone.model.language_model.embed_tokens
+        for dim in range(command.NUM_DIMS):
+            bins[:, dim] = self.lm_head(h, self.layout.dim_slice(dim)).argmax(-1)
+            if dim == command.NUM_DIMS - 1:
+                break
+            token = embed_tokens(self.layout.action_offset + dim * command.NUM_BINS + bins[:, dim:dim + 1])
+            if use_cache:
+                h = self.decoder(token, pos, cache)[:, -1]
+                pos += 1
+            else:
+                embeds = torch.cat([embeds, token], dim=1)
+                h = self.decoder(embeds)[:, -1]
+        return bins
+
+    # -- bookkeeping ---------------------------------------------------------------
+    def trainable_state(self) -> dict[str, torch.Tensor]:
+        return {n: p for n, p in self.named_parameters() if p.requires_grad}
+
+    def param_counts(self) -> dict[str, int]:
+        total = sum(p.numel() for p in self.parameters())
+        trainable = sum(p.numel() for p in self.parameters() if p.requires_grad)
+        inactive = 0  # LoRA weights of the N - K experts a token does not visit
+        for m in self.moe_layers():
+            per_expert = (m.up_a.numel() + m.up_b.numel() + m.down_a.numel() + m.down_b.numel()) // m.num_experts
+            inactive += per_expert * (m.num_experts - m.router.top_k)
+        return {"total": total, "trainable": trainable, "active_per_token": total - inactive}

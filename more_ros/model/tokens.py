@@ -1,0 +1,129 @@
+"""Token layout of a MoRE step: image patches, instruction bytes, 12 action tokens.
+
+One step's sequence (paper eq. 4, one factor per action dimension):
+
+    [64 image placeholders] [text, left-padded to max_text_tokens] [BOA] a^1 ... a^12
+
+The logits at BOA predict a^1; the logits at a^i predict a^(i+1). Every action
+dimension i owns ``NUM_BINS`` reserved token ids ``action_offset + i * NUM_BINS + bin``,
+so "the valid bins of dimension i" is one contiguous id range and every other id
+is invalid at that position. Bins come from more_ros.command (encode / decode).
+
+The small model's vocabulary is byte level (no files, no downloads):
+0 pad, 1 bos, 2 eos, 3 image placeholder, 4 BOA (begin of action), 5..260 bytes,
+then 12 x 256 action ids. The fuyu-8b vocabulary is its own tokenizer's; its
+action ids are the last 12 x 256 ids of the vocabulary.
+"""
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import torch
+
+from more_ros import command
+
+NUM_ACTION_TOKENS = command.NUM_DIMS * command.NUM_BINS
+
+
+class ByteTokenizer:
+    """Offline byte-level tokenizer of the small model: one id per UTF-8 byte."""
+
+    PAD, BOS, EOS, IMAGE, BOA = 0, 1, 2, 3, 4
+    BYTE_OFFSET = 5
+    VOCAB_SIZE = BYTE_OFFSET + 256  # action ids follow
+
+    def encode(self, text: str) -> list[int]:
+        return [self.BYTE_OFFSET + b for b in text.encode("utf-8")]
+
+    def decode(self, ids: list[int]) -> str:
+        data = bytes(i - self.BYTE_OFFSET for i in ids if self.BYTE_OFFSET <= i < self.VOCAB_SIZE)
+        return data.decode("utf-8", errors="replace")
+
+
+class PromptLayout:
+    """Builds the fixed-length token sequence of one step and maps bins <-> ids.
+
+    Fixed length (no attention mask): the text is truncated to ``max_text_tokens``
+    (with a warning) or left-padded with ``pad_id``, so every step of every batch
+    has the same positions and the action tokens always sit at the end.
+    """
+
+    def __init__(self, tokenizer, *, num_patches: int, max_text_tokens: int, vocab_size: int,
+                 pad_id: int, bos_id: int, image_id: int, boa_id: int, action_offset: int):
+        if action_offset + NUM_ACTION_TOKENS > vocab_size:
+            raise ValueError(f"action ids [{action_offset}, {action_offset + NUM_ACTION_TOKENS}) "
+                             f"exceed the vocabulary of {vocab_size}")
+        self.tokenizer = tokenizer
+        self.num_patches = num_patches
+        self.max_text_tokens = max_text_tokens
+        self.vocab_size = vocab_size
+        self.pad_id, self.bos_id, self.image_id, self.boa_id = pad_id, bos_id, image_id, boa_id
+        self.action_offset = action_offset
+        self.prefix_len = num_patches + 1 + max_text_tokens + 1  # patches, bos, text, BOA
+
+    # -- action ids -------------------------------------------------------------
+    def action_ids(self, bins: torch.Tensor) -> torch.Tensor:
+        """Bins (..., 12) -> token ids (..., 12)."""
+        dims = torch.arange(command.NUM_DIMS, device=bins.device)
+        return self.action_offset + dims * command.NUM_BINS + bins
+
+    def dim_slice(self, dim: int) -> slice:
+        """The vocabulary slice of dimension ``dim``'s valid bins."""
+        start = self.action_offset + dim * command.NUM_BINS
+        return slice(start, start + command.NUM_BINS)
+
+    def action_logits(self, logits: torch.Tensor) -> torch.Tensor:
+        """Logits (B, 12, V) at the 12 action positions -> valid-bin logits (B, 12, NUM_BINS)."""
+        block = logits[..., self.action_offset:self.action_offset + NUM_ACTION_TOKENS]
+        block = block.reshape(*logits.shape[:-1], command.NUM_DIMS, command.NUM_BINS)
+        return torch.diagonal(block, dim1=-3, dim2=-2).movedim(-1, -2)
+
+    # -- text -------------------------------------------------------------------
+    def text_ids(self, instruction: str) -> list[int]:
+        ids = self.tokenizer.encode(instruction)
+        if len(ids) > self.max_text_tokens:
+            warnings.warn(f"instruction of {len(ids)} tokens truncated to {self.max_text_tokens}: "
+                          f"{instruction!r}", stacklevel=3)
+            ids = ids[:self.max_text_tokens]
+        return [self.pad_id] * (self.max_text_tokens - len(ids)) + ids
+
+    def prefix_ids(self, instructions: list[str]) -> torch.Tensor:
+        """(B, prefix_len) ids: image placeholders, bos, padded text, BOA."""
+        rows = [[self.image_id] * self.num_patches + [self.bos_id] + self.text_ids(t) + [self.boa_id]
+                for t in instructions]
+        return torch.tensor(rows, dtype=torch.long)
+
+
+def patchify(images: torch.Tensor, patch_size: int) -> torch.Tensor:
+    """uint8 images (B, H, W, 3) -> Fuyu patches (B, H/p * W/p, p * p * 3) in [-1, 1].
+
+    Same order as Fuyu's image processor: patches row-major, each flattened
+    (row, column, channel), pixels normalised as (x / 255 - 0.5) / 0.5.
+    """
+    b, h, w, c = images.shape
+    x = images.float().div(127.5).sub(1.0)
+    x = x.reshape(b, h // patch_size, patch_size, w // patch_size, patch_size, c)
+    return x.permute(0, 1, 3, 2, 4, 5).reshape(b, (h // patch_size) * (w // patch_size), -1)
+
+
+def prepare_images(images, image_size: int) -> torch.Tensor:
+    """uint8 RGB (H, W, 3) or (B, H, W, 3), numpy or torch -> (B, S, S, 3) uint8, resized if needed.
+
+    Refuses anything that is not uint8 RGB with a clear error (ValueError).
+    """
+    arr = images.numpy() if isinstance(images, torch.Tensor) else np.asarray(images)
+    if arr.dtype != np.uint8:
+        raise ValueError(f"image must be uint8 RGB, got dtype {arr.dtype}")
+    if arr.ndim == 3:
+        arr = arr[None]
+    if arr.ndim != 4 or arr.shape[-1] != 3:
+        raise ValueError(f"image must be (H, W, 3) or (B, H, W, 3) RGB, got shape {tuple(arr.shape)}")
+    if arr.shape[1] < 1 or arr.shape[2] < 1:
+        raise ValueError(f"image has an empty side: {tuple(arr.shape)}")
+    if arr.shape[1:3] != (image_size, image_size):
+        from PIL import Image
+
+        arr = np.stack([np.asarray(Image.fromarray(a).resize((image_size, image_size), Image.BILINEAR))
+                        for a in arr])
+    return torch.from_numpy(np.ascontiguousarray(arr))

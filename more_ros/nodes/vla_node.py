@@ -1,0 +1,91 @@
+"""vla_node: camera image + instruction -> MoRE 12-D command on /more/command (and /cmd_vel).
+
+    ros2 run more_ros vla_node --ros-args -p checkpoint:=/path/to/ckpt.safetensors
+    ros2 topic pub --once /instruction std_msgs/String "data: 'go to the red ball'"
+"""
+from __future__ import annotations
+
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from geometry_msgs.msg import Twist
+from sensor_msgs.msg import Image
+from std_msgs.msg import Float32MultiArray, String
+
+from more_ros import msgs, topics
+from more_ros.vla_session import VlaSession
+
+PARAMETERS = {
+    "checkpoint": "",  # empty: the shipped default checkpoint
+    "rate_hz": 5.0,
+    "image_topic": topics.CAMERA_IMAGE,
+    "instruction_topic": topics.INSTRUCTION,
+    "command_topic": topics.COMMAND,
+    "cmd_vel_topic": topics.CMD_VEL,
+    "num_threads": 2,
+}
+
+
+def load_policy(checkpoint: str, num_threads: int):
+    import torch
+
+    from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
+
+    torch.set_num_threads(max(1, num_threads))
+    return MorePolicy.from_checkpoint(checkpoint or DEFAULT_CHECKPOINT)
+
+
+class VlaNode(Node):
+    def __init__(self, policy=None, **kwargs):
+        super().__init__("vla_node", **kwargs)
+        p = {name: self.declare_parameter(name, default).value for name, default in PARAMETERS.items()}
+        policy = policy or load_policy(p["checkpoint"], int(p["num_threads"]))
+        self.session = VlaSession(policy)
+        self.latest_image = None
+        self.image_is_new = False
+        self.command_pub = self.create_publisher(Float32MultiArray, p["command_topic"], 10)
+        self.cmd_vel_pub = self.create_publisher(Twist, p["cmd_vel_topic"], 10)
+        self.create_subscription(Image, p["image_topic"], self.on_image, qos_profile_sensor_data)
+        self.create_subscription(String, p["instruction_topic"], self.on_instruction, 10)
+        self.create_timer(1.0 / float(p["rate_hz"]), self.on_timer)
+        self.get_logger().info(f"vla_node ready: acting at {p['rate_hz']} Hz once an instruction arrives")
+
+    def on_instruction(self, msg: String) -> None:
+        text = msg.data.strip()
+        self.get_logger().info(f"instruction: {text!r}")
+        self.session.set_instruction(text)
+
+    def on_image(self, msg: Image) -> None:
+        try:
+            self.latest_image = msgs.image_to_array(msg)
+            self.image_is_new = True
+        except msgs.MessageError as exc:
+            self.get_logger().warning(f"dropped camera image: {exc}", throttle_duration_sec=5.0)
+
+    def on_timer(self) -> None:
+        if self.latest_image is None or not self.session.active or not self.image_is_new:
+            return
+        self.image_is_new = False
+        try:
+            command = self.session.step(self.latest_image)
+        except Exception as exc:  # an inference failure must never take the node down
+            self.get_logger().error(f"inference failed, no command this step: {exc!r}", throttle_duration_sec=5.0)
+            return
+        if command is None:
+            return
+        self.command_pub.publish(msgs.command_to_multiarray(command))
+        self.cmd_vel_pub.publish(msgs.command_to_twist(command))
+        if self.session.ended:
+            self.get_logger().info(f"episode ended by the policy (T = 1) after {self.session.steps} steps")
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = VlaNode()
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()

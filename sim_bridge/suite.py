@@ -1,0 +1,243 @@
+"""Task suites: which tasks, objects, colours, phrasings, seeds and limits an evaluation uses.
+
+A suite is a ROS 2 parameter file with one ``suite:`` section (so it can also
+be handed to a node with ``--params-file``), e.g. ``config/suite_train.yaml``:
+
+    suite:
+      ros__parameters:
+        name: train
+        seeds: {base: 0, count: 50}
+        speeds: {slowly: 0.33, normally: 0.67, quickly: 1.0}   # word -> fraction of top speed
+        gaits: {trotting: trot}                                  # word -> more_ros.command gait preset
+        start: {x_m: [-0.3, 0.3], y_m: [-0.3, 0.3], yaw_rad: [-0.3, 0.3]}
+        tasks:
+          go_to:
+            time_limit_s: 20.0
+            objects: [ball, cube]
+            colours: [red, green, blue, yellow]
+            templates: ["go to the {colour} {object} {speed} with a {gait} gait"]
+            distractors: [1, 2]          # min, max (inclusive)
+            params: {target_distance_m: [2.0, 3.0]}   # task-specific, see each task's PARAMS
+
+Every error names the offending field (``tasks.go_to.colours[2]: unknown colour 'teal'``).
+"""
+from __future__ import annotations
+
+import string
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+from more_ros.command import GAIT_PRESETS
+from more_ros.config import ConfigError, config_path, load_params
+
+TASK_NAMES: tuple[str, ...] = ("go_to", "go_avoid", "go_through", "crawl", "distinguish", "unload")
+
+# RGBA of every colour word a suite may use (the held-out ones are unseen in training).
+COLOURS: dict[str, tuple[float, float, float, float]] = {
+    "red": (0.85, 0.1, 0.1, 1), "green": (0.1, 0.7, 0.15, 1), "blue": (0.1, 0.25, 0.9, 1),
+    "yellow": (0.95, 0.85, 0.1, 1), "white": (0.95, 0.95, 0.95, 1), "black": (0.08, 0.08, 0.08, 1),
+    "cyan": (0.1, 0.8, 0.85, 1), "brown": (0.5, 0.3, 0.12, 1),
+    "gold": (0.83, 0.69, 0.22, 1), "orange": (1.0, 0.5, 0.05, 1), "pink": (1.0, 0.5, 0.7, 1),
+    "purple": (0.5, 0.15, 0.7, 1),
+}
+
+# What "objects" names for each task family.
+OBJECT_CHOICES: dict[str, tuple[str, ...]] = {
+    "go_to": ("ball", "cube", "cylinder"),
+    "go_avoid": ("ball", "cube", "cylinder"),
+    "go_through": ("rectangle", "triangle"),
+    "crawl": ("bar",),
+    "distinguish": tuple(string.ascii_lowercase),
+    "unload": ("traybox",),
+}
+
+# Template fields every task fills in ({object} is the shape, tunnel shape, letter, ...).
+TEMPLATE_FIELDS = frozenset({"colour", "object", "speed", "gait"})
+
+DEFAULT_SUITE = "suite_train.yaml"
+
+
+class SuiteError(ConfigError):
+    """A malformed suite; the message starts with the field at fault."""
+
+
+@dataclass(frozen=True)
+class StartRanges:
+    """Robot start pose ranges (uniform), world frame."""
+    x_m: tuple[float, float] = (0.0, 0.0)
+    y_m: tuple[float, float] = (0.0, 0.0)
+    yaw_rad: tuple[float, float] = (0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    name: str
+    time_limit_s: float
+    templates: tuple[str, ...]
+    colours: tuple[str, ...]
+    objects: tuple[str, ...]
+    distractors: tuple[int, int] = (0, 0)
+    params: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Suite:
+    name: str
+    base_seed: int
+    num_seeds: int
+    speeds: Mapping[str, float]
+    gaits: Mapping[str, str]
+    start: StartRanges
+    tasks: Mapping[str, TaskConfig]
+    source: str = ""
+
+    @classmethod
+    def load(cls, path: str | Path) -> "Suite":
+        """Read and validate a suite file (raises SuiteError naming the field)."""
+        try:
+            params = load_params(path, "suite")
+        except ConfigError as exc:
+            raise SuiteError(str(exc)) from exc
+        return cls.from_dict(params, source=str(path))
+
+    @classmethod
+    def default(cls) -> "Suite":
+        return cls.load(config_path(DEFAULT_SUITE))
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], source: str = "<dict>") -> "Suite":
+        v = _Validator(source)
+        d = v.mapping(d, "suite")
+        v.known_keys(d, "", {"name", "seeds", "speeds", "gaits", "start", "tasks"})
+        seeds = v.mapping(v.required(d, "seeds", ""), "seeds")
+        v.known_keys(seeds, "seeds.", {"base", "count"})
+        base = v.integer(v.required(seeds, "base", "seeds."), "seeds.base", minimum=0)
+        count = v.integer(v.required(seeds, "count", "seeds."), "seeds.count", minimum=1)
+        speeds = {str(k): v.number(x, f"speeds.{k}", 0.05, 1.0)
+                  for k, x in v.mapping(v.required(d, "speeds", ""), "speeds").items()}
+        if not speeds:
+            raise SuiteError(f"{source}: speeds: needs at least one speed word")
+        gaits = {}
+        for k, x in v.mapping(v.required(d, "gaits", ""), "gaits").items():
+            if x not in GAIT_PRESETS:
+                raise SuiteError(f"{source}: gaits.{k}: unknown gait preset {x!r}; known: {', '.join(GAIT_PRESETS)}")
+            gaits[str(k)] = str(x)
+        if not gaits:
+            raise SuiteError(f"{source}: gaits: needs at least one gait word")
+        start_d = v.mapping(d.get("start", {}), "start")
+        v.known_keys(start_d, "start.", {"x_m", "y_m", "yaw_rad"})
+        start = StartRanges(**{k: v.pair(start_d[k], f"start.{k}") for k in start_d})
+        tasks_d = v.mapping(v.required(d, "tasks", ""), "tasks")
+        if not tasks_d:
+            raise SuiteError(f"{source}: tasks: needs at least one task")
+        tasks = {}
+        for tname, td in tasks_d.items():
+            if tname not in TASK_NAMES:
+                raise SuiteError(f"{source}: tasks.{tname}: unknown task; known: {', '.join(TASK_NAMES)}")
+            tasks[tname] = v.task(tname, v.mapping(td, f"tasks.{tname}"))
+        return cls(str(d.get("name", Path(source).stem)), base, count, speeds, gaits, start, tasks, source)
+
+    def seeds(self) -> range:
+        return range(self.base_seed, self.base_seed + self.num_seeds)
+
+    def episodes(self) -> list[tuple[str, int]]:
+        """Every (task, seed) pair of the suite, task-major."""
+        return [(t, s) for t in self.tasks for s in self.seeds()]
+
+    def task(self, name: str) -> TaskConfig:
+        if name not in TASK_NAMES:
+            raise SuiteError(f"task: unknown task {name!r}; known: {', '.join(TASK_NAMES)}")
+        if name not in self.tasks:
+            raise SuiteError(f"task: {name!r} is not in suite {self.name!r} ({', '.join(self.tasks)})")
+        return self.tasks[name]
+
+
+class _Validator:
+    def __init__(self, source: str):
+        self.source = source
+
+    def fail(self, where: str, what: str):
+        raise SuiteError(f"{self.source}: {where}: {what}")
+
+    def mapping(self, x, where) -> dict:
+        if not isinstance(x, Mapping):
+            self.fail(where, f"expected a mapping, got {type(x).__name__}")
+        return dict(x)
+
+    def required(self, d, key, prefix):
+        if key not in d:
+            self.fail(f"{prefix}{key}", "missing")
+        return d[key]
+
+    def known_keys(self, d, prefix, allowed):
+        for k in d:
+            if k not in allowed:
+                self.fail(f"{prefix}{k}", f"unknown field; allowed: {', '.join(sorted(allowed))}")
+
+    def number(self, x, where, lo=None, hi=None) -> float:
+        if isinstance(x, bool) or not isinstance(x, (int, float)):
+            self.fail(where, f"expected a number, got {x!r}")
+        if (lo is not None and x < lo) or (hi is not None and x > hi):
+            self.fail(where, f"{x} outside [{lo}, {hi}]")
+        return float(x)
+
+    def integer(self, x, where, minimum=None) -> int:
+        if isinstance(x, bool) or not isinstance(x, int):
+            self.fail(where, f"expected an integer, got {x!r}")
+        if minimum is not None and x < minimum:
+            self.fail(where, f"{x} is below {minimum}")
+        return int(x)
+
+    def pair(self, x, where) -> tuple[float, float]:
+        if not isinstance(x, (list, tuple)) or len(x) != 2:
+            self.fail(where, f"expected [low, high], got {x!r}")
+        lo, hi = (self.number(e, f"{where}[{i}]") for i, e in enumerate(x))
+        if lo > hi:
+            self.fail(where, f"low {lo} > high {hi}")
+        return lo, hi
+
+    def strings(self, x, where, choices=None) -> tuple[str, ...]:
+        if not isinstance(x, (list, tuple)) or not x:
+            self.fail(where, f"expected a non-empty list, got {x!r}")
+        for i, e in enumerate(x):
+            if not isinstance(e, str):
+                self.fail(f"{where}[{i}]", f"expected a string, got {e!r}")
+            if choices is not None and e not in choices:
+                self.fail(f"{where}[{i}]", f"unknown value {e!r}; known: {', '.join(choices)}")
+        return tuple(x)
+
+    def task(self, name: str, d: dict) -> TaskConfig:
+        p = f"tasks.{name}."
+        self.known_keys(d, p, {"time_limit_s", "templates", "colours", "objects", "distractors", "params"})
+        limit = self.number(self.required(d, "time_limit_s", p), p + "time_limit_s", 1.0, 600.0)
+        templates = self.strings(self.required(d, "templates", p), p + "templates")
+        for i, t in enumerate(templates):
+            try:
+                fields = {f for _, f, _, _ in string.Formatter().parse(t) if f is not None}
+            except ValueError as exc:
+                self.fail(f"{p}templates[{i}]", f"malformed template: {exc}")
+            unknown = fields - TEMPLATE_FIELDS
+            if unknown:
+                self.fail(f"{p}templates[{i}]", f"unknown fields {sorted(unknown)}; "
+                                                f"allowed: {sorted(TEMPLATE_FIELDS)}")
+        colours = self.strings(self.required(d, "colours", p), p + "colours", tuple(COLOURS))
+        objects = self.strings(self.required(d, "objects", p), p + "objects", OBJECT_CHOICES[name])
+        distractors = (0, 0)
+        if "distractors" in d:
+            lo, hi = self.pair(d["distractors"], p + "distractors")
+            if lo != int(lo) or hi != int(hi) or lo < 0 or hi > 8:
+                self.fail(p + "distractors", f"expected integers in [0, 8], got {d['distractors']!r}")
+            distractors = (int(lo), int(hi))
+        params = self._params(name, self.mapping(d.get("params", {}), p + "params"), p + "params.")
+        return TaskConfig(name, limit, templates, colours, objects, distractors, params)
+
+    def _params(self, name: str, d: dict, prefix: str) -> dict:
+        from sim_bridge.tasks import TASK_CLASSES
+
+        defaults = TASK_CLASSES[name].PARAMS
+        self.known_keys(d, prefix, set(defaults))
+        out = dict(defaults)
+        for k, x in d.items():
+            out[k] = self.pair(x, prefix + k) if isinstance(defaults[k], tuple) else self.number(x, prefix + k)
+        return out
