@@ -122,36 +122,41 @@ def _leg_xml(leg: str) -> str:
     </body>"""
 
 
-def _tray_xml() -> str:
-    """A shallow open tray fixed on the back (unload): floor plate plus four low walls."""
+def _tray_xml(tilt_rad: float) -> str:
+    """A shallow tray on the back (unload): a floor plate with back and side walls, open at the front.
+
+    The plate is tilted nose-up by ``tilt_rad`` about its back edge, so a ball rests against the
+    back wall while the robot walks (it stays unless the body decelerates harder than
+    g * tan(tilt)), and rolls off the front, over the head, once the body pitches nose-down by
+    more than ``tilt_rad`` (command phi > tilt).
+    """
     hx, hy = TRAY_HALF_SIZE_M
     t, w, h = TRAY_FLOOR_THICKNESS_M, TRAY_WALL_THICKNESS_M, TRAY_WALL_HEIGHT_M
-    z0 = BODY_HALF_HEIGHT_M + t / 2
-    zw = BODY_HALF_HEIGHT_M + t + h / 2
     rgba = 'rgba="0.35 0.35 0.4 1"'
     walls = [
-        ("front", (hx + w / 2, 0, zw), (w / 2, hy + w, h / 2)),
-        ("back", (-hx - w / 2, 0, zw), (w / 2, hy + w, h / 2)),
-        ("left", (0, hy + w / 2, zw), (hx, w / 2, h / 2)),
-        ("right", (0, -hy - w / 2, zw), (hx, w / 2, h / 2)),
+        ("back", (-w / 2, 0, t + h / 2), (w / 2, hy + w, h / 2)),
+        ("left", (hx, hy + w / 2, t + h / 2), (hx, w / 2, h / 2)),
+        ("right", (hx, -hy - w / 2, t + h / 2), (hx, w / 2, h / 2)),
     ]
-    parts = [f'<geom name="tray_floor" type="box" size="{hx + w:.4g} {hy + w:.4g} {t / 2:.4g}" pos="0 0 {z0:.4g}" '
-             f'mass="0.05" {rgba} {ROBOT_COLLISION}/>']
-    parts += [f'<geom name="tray_{n}" type="box" size="{_fmt(s)}" pos="{_fmt(p)}" mass="0.02" {rgba} {ROBOT_COLLISION}/>'
+    parts = [f'<geom name="tray_floor" type="box" size="{hx:.4g} {hy + w:.4g} {t / 2:.4g}" pos="{hx:.4g} 0 {t / 2:.4g}" '
+             f'{rgba} {ROBOT_COLLISION}/>']
+    parts += [f'<geom name="tray_{n}" type="box" size="{_fmt(s)}" pos="{_fmt(p)}" {rgba} {ROBOT_COLLISION}/>'
               for n, p, s in walls]
-    parts.append(f'<site name="tray_centre" pos="0 0 {BODY_HALF_HEIGHT_M + t:.4g}" size="0.005"/>')
-    return "\n      ".join(parts)
+    parts.append(f'<site name="{TRAY_SITE}" pos="{hx:.4g} 0 {t:.4g}" size="0.005"/>')
+    inner = "\n        ".join(parts)
+    return (f'<frame pos="{-hx:.4g} 0 {BODY_HALF_HEIGHT_M:.4g}" euler="0 {-tilt_rad:.5f} 0">\n        '
+            f'{inner}\n      </frame>')
 
 
-def tray_floor_height_above_base_m() -> float:
-    return BODY_HALF_HEIGHT_M + TRAY_FLOOR_THICKNESS_M
+TRAY_SITE = "tray_centre"
+TRAY_TILT_RAD = 0.15
 
 
-def robot_xml(with_tray: bool = False) -> str:
+def robot_xml(with_tray: bool = False, tray_tilt_rad: float = TRAY_TILT_RAD) -> str:
     """The Go2 body tree (a free-floating base named ``base``)."""
     a = CAMERA_PITCH_DOWN_RAD
     legs = "".join(_leg_xml(leg) for leg in go2.LEGS)
-    tray = _tray_xml() if with_tray else ""
+    tray = _tray_xml(tray_tilt_rad) if with_tray else ""
     return f"""
   <body name="{BASE_BODY}" pos="{_fmt(home_qpos()[:3])}">
     <freejoint name="root"/>
@@ -190,7 +195,7 @@ def _backdrop_xml() -> str:
 
 
 def scene_xml(assets: str = "", world: str = "", with_tray: bool = False, loose_bodies: str = "",
-              loose_qpos: tuple[float, ...] = (), floor_rgba: tuple[float, float, float] = (0.55, 0.55, 0.5), image_size_px: int = 640) -> str:
+              loose_qpos: tuple[float, ...] = (), tray_tilt_rad: float = TRAY_TILT_RAD, floor_rgba: tuple[float, float, float] = (0.55, 0.55, 0.5), image_size_px: int = 640) -> str:
     """A full model: options, the arena floor, the Go2, optional scene XML.
 
     ``assets`` goes into ``<asset>``; ``world`` (static scene geoms, bodies)
@@ -222,7 +227,7 @@ def scene_xml(assets: str = "", world: str = "", with_tray: bool = False, loose_
     <geom name="floor" type="plane" size="15 15 0.05" material="floor_mat" friction="1 0.02 0.01"
           {WORLD_COLLISION}/>
     {_backdrop_xml()}
-    {robot_xml(with_tray)}
+    {robot_xml(with_tray, tray_tilt_rad)}
     {world}
     {loose_bodies}
   </worldbody>

@@ -20,14 +20,21 @@ _OFF_FLAGS = (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION
               mujoco.mjtRndFlag.mjRND_SKYBOX)
 
 
+def _gl_context_class():
+    """EGL unless MUJOCO_GL names another backend (works even if mujoco was imported first)."""
+    if os.environ.get("MUJOCO_GL", "egl").lower() == "egl":
+        from mujoco.egl import GLContext
+    else:
+        from mujoco.gl_context import GLContext
+    return GLContext
+
+
 class SceneRenderer:
     """Renders RGB pictures of whichever model it was last bound to."""
 
     def __init__(self, max_width: int = 640, max_height: int = 640, max_geom: int = 2000):
-        from mujoco import gl_context
-
         self.max_width, self.max_height, self.max_geom = max_width, max_height, max_geom
-        self._gl = gl_context.GLContext(max_width, max_height)
+        self._gl = _gl_context_class()(max_width, max_height)
         self._gl.make_current()
         self._model = None
         self._context = None

@@ -70,6 +70,10 @@ class Go2Sim:
         else:
             from sim_bridge import tasks
 
+            if self.suite is None:
+                from sim_bridge.suite import Suite
+
+                self.suite = Suite.default()
             self.task = tasks.make(task, seed, suite=self.suite)
             model = self.task.build_model(image_size_px=self._buffer_px)
             start = self.task.start_pose

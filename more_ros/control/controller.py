@@ -31,13 +31,15 @@ import numpy as np
 from more_ros import command as cmd
 from more_ros import go2
 from more_ros.control import foot_placement, kinematics, swing
-from more_ros.control.gait_scheduler import GaitScheduler
+from more_ros.control.gait_scheduler import GaitScheduler, foot_phase_offsets
 
 GRAVITY_MPS2 = 9.81
 NODE_NAME = "gait_controller_node"
 CONFIG_FILE = "gait.yaml"
 
 _I = cmd.INDEX
+_VX, _VY, _WZ, _TH1, _TH2, _TH3 = (_I[n] for n in ("vx", "vy", "wz", "theta1", "theta2", "theta3"))
+_F, _HZ, _PHI, _SY, _HZF, _T = (_I[n] for n in ("f", "hz", "phi", "sy", "hzf", "T"))
 
 
 @dataclass
@@ -66,6 +68,8 @@ class GaitParams:
     foot_x_offset_m: float = 0.0  # nominal foot x relative to the hip x
     stand_ramp_s: float = 0.6  # stand-up interpolation after reset
     stop_speed_mps: float = 0.05  # below this a stopping gait plants its feet
+    max_foot_offset_m: tuple[float, float] = (0.18, 0.10)  # |x|, |y| of a foot target from its nominal point
+    swing_measured_attitude: bool = True  # swing feet placed with the measured (not commanded) tilt
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any] | None) -> "GaitParams":
@@ -78,7 +82,12 @@ class GaitParams:
         for name, f in known.items():
             if name in values:
                 v = values[name]
-                out[name] = tuple(float(x) for x in v) if isinstance(f.default, tuple) else float(v)
+                if isinstance(f.default, tuple):
+                    out[name] = tuple(float(x) for x in v)
+                elif isinstance(f.default, bool):
+                    out[name] = bool(v)
+                else:
+                    out[name] = float(v)
         return cls(**out)
 
     @classmethod
@@ -92,17 +101,36 @@ def _rate_limit(current: float, target: float, max_step: float) -> float:
     return current + min(max(target - current, -max_step), max_step)
 
 
-def _rotation_wxyz(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q / math.sqrt(float(q @ q))
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+def _clip(x: np.ndarray, low, high, out: np.ndarray | None = None) -> np.ndarray:
+    """np.clip without its Python-level overhead (this runs several times per tick)."""
+    return np.minimum(np.maximum(x, low, out=out), high, out=out)
+
+
+def heading_rotation(quat_wxyz) -> tuple[np.ndarray, float]:
+    """(R_HB, yaw): body -> heading-frame rotation (roll and pitch only) and the yaw angle."""
+    w, x, y, z = (float(v) for v in quat_wxyz)
+    n = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w * n, x * n, y * n, z * n
+    r00, r01, r02 = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+    r10, r11, r12 = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+    r20, r21, r22 = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    yaw = math.atan2(r10, r00)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    rot_hb = np.array([[cy * r00 + sy * r10, cy * r01 + sy * r11, cy * r02 + sy * r12],
+                       [-sy * r00 + cy * r10, -sy * r01 + cy * r11, -sy * r02 + cy * r12],
+                       [r20, r21, r22]])
+    return rot_hb, yaw
 
 
 class GaitController:
-    """One 500 Hz tick: ``torques = ctl.step(command12, q, dq, quat_wxyz, gyro_body, lin_vel_body)``."""
+    """One 500 Hz tick: ``torques = ctl.step(command12, q, dq, quat_wxyz, gyro_body, lin_vel_body)``.
+
+    Modes: ``standup`` (after reset: the feet move from where they are to the
+    stand pose over ``stand_ramp_s``), ``stand`` (all feet planted; T = 1),
+    ``walk`` (the gait runs; T = 0, also at zero velocity: stepping in place),
+    ``stop`` (T = 1 while walking: the velocity ramps to zero, then each foot
+    stays planted once it lands, then ``stand``).
+    """
 
     def __init__(self, params: GaitParams | Mapping[str, Any] | None = None):
         if params is None:
@@ -111,12 +139,15 @@ class GaitController:
             params = GaitParams.from_mapping(params)
         self.params = params
         p = params
-        self.kp_stance = np.tile(p.kp_stance, (4, 1))
-        self.kd_stance = np.tile(p.kd_stance, (4, 1))
-        self.kp_swing = np.tile(p.kp_swing, (4, 1))
-        self.kd_swing = np.tile(p.kd_swing, (4, 1))
-        self.torque_limits = go2.TORQUE_LIMITS_NM.reshape(4, 3)
-        self.hip_xy_sign = np.array([[go2.LEG_SIGN_X[leg], go2.LEG_SIGN_Y[leg]] for leg in go2.LEGS])
+        self.kp = {True: np.array(p.kp_stance), False: np.array(p.kp_swing)}
+        self.kd = {True: np.array(p.kd_stance), False: np.array(p.kd_swing)}
+        self._kp12 = np.zeros(12)
+        self._kd12 = np.zeros(12)
+        self.torque_limits = go2.TORQUE_LIMITS_NM.copy()
+        self.sign_x = [go2.LEG_SIGN_X[leg] for leg in go2.LEGS]
+        self.sign_y = [go2.LEG_SIGN_Y[leg] for leg in go2.LEGS]
+        self.hips = [tuple(h) for h in kinematics.HIP_POSITIONS.tolist()]
+        self.thigh_offsets = kinematics.THIGH_OFFSETS_Y.tolist()
         self.scheduler = GaitScheduler(p.duty)
         self.reset()
 
@@ -126,22 +157,24 @@ class GaitController:
         self.mode_time_s = 0.0
         self.time_s = 0.0
         self.command = cmd.STAND_COMMAND.copy()
-        self.v_xy = np.zeros(2)  # rate-limited commanded planar velocity (H frame)
+        self.v_xy = [0.0, 0.0]  # rate-limited commanded planar velocity (heading frame)
         self.wz = 0.0
         self.height_m = cmd.NOMINAL_BODY_HEIGHT_M
         self.pitch_rad = 0.0
         self.width_m = cmd.NOMINAL_STANCE_WIDTH_M
-        self.offsets = self.scheduler.offsets.copy()
-        self.v_meas_xy = np.zeros(2)
+        self.offsets = foot_phase_offsets(*cmd.GAIT_PRESETS["trot"])
+        self.have_velocity = False
+        self.v_meas_xy = [0.0, 0.0]
         self.wz_meas = 0.0
-        self.v_integral = np.zeros(2)
+        self.v_integral = [0.0, 0.0]
         self.wz_integral = 0.0
-        self.feet_h = None  # (4, 3) foot targets in the heading frame
-        self.start_feet_h = None
-        self.liftoff_h = np.zeros((4, 3))
-        self.stance = np.ones(4, dtype=bool)
-        self.frozen = np.zeros(4, dtype=bool)
-        self.q_des_prev = None
+        self.feet_h: list[list[float]] | None = None  # foot targets in the heading frame, per leg
+        self.start_feet_h: list[list[float]] = []
+        self.liftoff_h = [[0.0, 0.0, 0.0] for _ in range(4)]
+        self.stance = [True] * 4
+        self.frozen = [False] * 4
+        self.q_des = np.zeros(12)
+        self.q_des_prev: np.ndarray | None = None
         self.scheduler.reset(0.0)
 
     def set_command(self, command12) -> np.ndarray:
@@ -149,30 +182,22 @@ class GaitController:
         self.command = cmd.clamp(cmd.validate(command12))
         return self.command
 
-    # ------------------------------------------------------------ geometry
-    def nominal_feet_h(self) -> np.ndarray:
-        """Stand / nominal foot centres (4, 3) in the heading frame for the current h, phi, sy."""
-        feet = np.empty((4, 3))
-        feet[:, 0] = self.hip_xy_sign[:, 0] * (go2.HIP_OFFSET_X_M * math.cos(self.pitch_rad)) \
-            + self.params.foot_x_offset_m
-        feet[:, 1] = self.hip_xy_sign[:, 1] * (0.5 * self.width_m)
-        feet[:, 2] = -(self.height_m - go2.FOOT_RADIUS_M)
-        return feet
+    def feet_heading(self) -> np.ndarray:
+        """Current foot targets (4, 3) in the heading frame (for logs and tests)."""
+        return np.array(self.feet_h if self.feet_h is not None else np.zeros((4, 3)))
 
-    def _heading_to_base(self, feet_h: np.ndarray) -> np.ndarray:
-        """Rotate H-frame points into the desired base frame (pitch phi, roll 0): p_B = R_y(phi)^T p_H."""
-        c, s = math.cos(self.pitch_rad), math.sin(self.pitch_rad)
-        out = np.empty_like(feet_h)
-        out[:, 0] = c * feet_h[:, 0] - s * feet_h[:, 2]
-        out[:, 1] = feet_h[:, 1]
-        out[:, 2] = s * feet_h[:, 0] + c * feet_h[:, 2]
-        return out
+    # ------------------------------------------------------------ geometry
+    def nominal_foot(self, leg: int) -> tuple[float, float, float]:
+        """Stand / nominal foot centre of ``leg`` in the heading frame for the current h, phi, sy."""
+        return (self.sign_x[leg] * go2.HIP_OFFSET_X_M * math.cos(self.pitch_rad) + self.params.foot_x_offset_m,
+                self.sign_y[leg] * 0.5 * self.width_m,
+                -(self.height_m - go2.FOOT_RADIUS_M))
 
     # ---------------------------------------------------------------- tick
     def damping_torques(self, joint_vel) -> np.ndarray:
         """Legs in damping: tau = -kd dq (zero where the velocity is not finite)."""
         dq = np.nan_to_num(np.asarray(joint_vel, dtype=np.float64).reshape(-1), nan=0.0, posinf=0.0, neginf=0.0)
-        return np.clip(-self.params.damping_kd * dq, -go2.TORQUE_LIMITS_NM, go2.TORQUE_LIMITS_NM)
+        return _clip(-self.params.damping_kd * dq, -go2.TORQUE_LIMITS_NM, go2.TORQUE_LIMITS_NM)
 
     def step(self, command12, joint_pos, joint_vel, quat_wxyz, gyro_body, lin_vel_body=None,
              dt: float = go2.CONTROL_DT_S) -> np.ndarray:
@@ -180,147 +205,202 @@ class GaitController:
 
         ``command12`` None keeps the last command; a malformed one raises
         :class:`more_ros.command.CommandError` before any state changes.
+        ``lin_vel_body`` None: no velocity feedback this tick.
         """
         if command12 is not None:
             self.set_command(command12)
         p = self.params
-        c = self.command
-        q = np.asarray(joint_pos, dtype=np.float64).reshape(4, 3)
-        dq = np.asarray(joint_vel, dtype=np.float64).reshape(4, 3)
-        rot = _rotation_wxyz(np.asarray(quat_wxyz, dtype=np.float64))
-        # heading frame: remove yaw
-        yaw = math.atan2(rot[1, 0], rot[0, 0])
-        cy, sy_ = math.cos(yaw), math.sin(yaw)
-        rz_t = np.array([[cy, sy_, 0.0], [-sy_, cy, 0.0], [0.0, 0.0, 1.0]])
-        rot_hb = rz_t @ rot  # body -> heading
-
-        # measured twist in H (low-pass filtered)
-        alpha = min(1.0, dt / max(p.velocity_filter_tau_s, dt))
-        wz_now = float(rot_hb[2] @ np.asarray(gyro_body, dtype=np.float64))
-        self.wz_meas += alpha * (wz_now - self.wz_meas)
-        if lin_vel_body is not None:
-            v_now = rot_hb[:2] @ np.asarray(lin_vel_body, dtype=np.float64)
-            self.v_meas_xy += alpha * (v_now - self.v_meas_xy)
-            have_velocity = True
-        else:
-            have_velocity = False
-
-        # rate-limited references
-        standing_wanted = cmd.is_terminal(c)
-        v_target = np.zeros(2) if standing_wanted else c[[_I["vx"], _I["vy"]]]
-        wz_target = 0.0 if standing_wanted else float(c[_I["wz"]])
-        dv = p.accel_limit_mps2 * dt
-        self.v_xy[0] = _rate_limit(self.v_xy[0], v_target[0], dv)
-        self.v_xy[1] = _rate_limit(self.v_xy[1], v_target[1], dv)
-        self.wz = _rate_limit(self.wz, wz_target, p.yaw_accel_limit_radps2 * dt)
-        self.height_m = _rate_limit(self.height_m, cmd.NOMINAL_BODY_HEIGHT_M + c[_I["hz"]], p.height_rate_mps * dt)
-        self.pitch_rad = _rate_limit(self.pitch_rad, c[_I["phi"]], p.pitch_rate_radps * dt)
-        self.width_m = _rate_limit(self.width_m, c[_I["sy"]], p.width_rate_mps * dt)
-        target_offsets = np.array([c[_I["theta1"]] + c[_I["theta2"]] + c[_I["theta3"]], c[_I["theta2"]],
-                                   c[_I["theta3"]], c[_I["theta1"]]]) % 1.0
-        delta = (target_offsets - self.offsets + 0.5) % 1.0 - 0.5
-        self.offsets = (self.offsets + np.clip(delta, -p.phase_rate_cps * dt, p.phase_rate_cps * dt)) % 1.0
-        frequency = float(c[_I["f"]])
-        apex = float(c[_I["hzf"]])
-
+        q = np.asarray(joint_pos, dtype=np.float64).reshape(-1)
+        dq = np.asarray(joint_vel, dtype=np.float64).reshape(-1)
+        if q.shape[0] != go2.NUM_JOINTS or dq.shape[0] != go2.NUM_JOINTS:
+            raise ValueError(f"joint state must have {go2.NUM_JOINTS} positions and velocities")
+        rot_hb, _ = heading_rotation(quat_wxyz)
+        q_list = q.tolist()
+        self._measure(rot_hb, gyro_body, lin_vel_body, dt)
+        standing_wanted = self._track_references(dt)
         if self.feet_h is None:  # first tick after reset: start from where the feet are
-            feet_b = kinematics.forward_base(q)
-            self.feet_h = feet_b @ rot_hb.T
-            self.start_feet_h = self.feet_h.copy()
-
-        nominal = self.nominal_feet_h()
+            feet_b = kinematics.forward_base(q.reshape(4, 3))
+            self.feet_h = (feet_b @ rot_hb.T).tolist()
+            self.start_feet_h = [list(f) for f in self.feet_h]
+        nominal = [self.nominal_foot(leg) for leg in range(4)]
         self.time_s += dt
         self.mode_time_s += dt
 
-        # ----- mode logic
         if self.mode == "standup":
             s = min(1.0, self.mode_time_s / p.stand_ramp_s)
             b = s * s * (3.0 - 2.0 * s)
-            self.feet_h = self.start_feet_h + b * (nominal - self.start_feet_h)
-            self.stance[:] = True
+            for leg in range(4):
+                start, nom = self.start_feet_h[leg], nominal[leg]
+                self.feet_h[leg] = [start[k] + b * (nom[k] - start[k]) for k in range(3)]
+            self.stance = [True] * 4
             if s >= 1.0:
                 self._enter("stand")
         elif self.mode == "stand":
-            # feet slide slowly to the nominal stance (hz, sy, phi changes while standing)
+            # planted feet slide slowly to the nominal stance (hz, sy, phi changes while standing)
             step = 0.2 * dt
-            self.feet_h += np.clip(nominal - self.feet_h, -step, step)
-            self.stance[:] = True
+            for leg in range(4):
+                foot, nom = self.feet_h[leg], nominal[leg]
+                self.feet_h[leg] = [foot[k] + min(max(nom[k] - foot[k], -step), step) for k in range(3)]
+            self.stance = [True] * 4
             if not standing_wanted:
                 self._enter("walk")
                 self.scheduler.reset(0.0)
-                self.frozen[:] = False
-                self.v_integral[:] = 0.0
+                self.frozen = [False] * 4
+                self.v_integral = [0.0, 0.0]
                 self.wz_integral = 0.0
         if self.mode in ("walk", "stop"):
-            self._walk_tick(nominal, frequency, apex, have_velocity, standing_wanted, dt)
+            self._walk_tick(nominal, standing_wanted, dt)
+        return self._joint_torques(q, q_list, dq, rot_hb, dt)
 
-        # ----- joint targets and torques
-        feet_b = self._heading_to_base(self.feet_h)
-        q_des = kinematics.inverse(feet_b - kinematics.HIP_POSITIONS)
-        if self.q_des_prev is None:
-            dq_des = np.zeros((4, 3))
-        else:
-            dq_des = (q_des - self.q_des_prev) / dt
-        self.q_des_prev = q_des
-        st = self.stance[:, None]
-        kp = np.where(st, self.kp_stance, self.kp_swing)
-        kd = np.where(st, self.kd_stance, self.kd_swing)
-        tau = kp * (q_des - q) + kd * (dq_des - dq)
-        # gravity feed-forward on stance legs: each pushes m g / (4 duty) down (stand: m g / n)
-        n_support = 4.0 * p.duty if self.mode == "walk" else max(1.0, float(self.stance.sum()))
-        fz = p.gravity_feedforward * go2.TOTAL_MASS_KG * GRAVITY_MPS2 / n_support
-        down_b = -rot[2]  # world -z in base coordinates
-        force = np.where(st, fz * down_b[None, :], 0.0)
-        tau += kinematics.force_to_torque(q, force)
-        return np.clip(tau, -self.torque_limits, self.torque_limits).reshape(-1)
+    # ------------------------------------------------------------ tick parts
+    def _measure(self, rot_hb: np.ndarray, gyro_body, lin_vel_body, dt: float) -> None:
+        """Low-pass filtered heading-frame twist from the IMU gyro and the body velocity."""
+        alpha = min(1.0, dt / max(self.params.velocity_filter_tau_s, dt))
+        r = rot_hb.tolist()
+        g = [float(v) for v in gyro_body]
+        wz_now = r[2][0] * g[0] + r[2][1] * g[1] + r[2][2] * g[2]
+        self.wz_meas += alpha * (wz_now - self.wz_meas)
+        self.have_velocity = lin_vel_body is not None
+        if self.have_velocity:
+            v = [float(x) for x in lin_vel_body]
+            for i in (0, 1):
+                now = r[i][0] * v[0] + r[i][1] * v[1] + r[i][2] * v[2]
+                self.v_meas_xy[i] += alpha * (now - self.v_meas_xy[i])
+
+    def _track_references(self, dt: float) -> bool:
+        """Rate-limit the commanded references; True when the command asks to stand (T = 1)."""
+        p = self.params
+        c = self.command.tolist()
+        standing_wanted = c[_T] >= 0.5
+        moving = self.mode == "walk" and not standing_wanted  # velocity ramps only once stepping
+        dv = p.accel_limit_mps2 * dt
+        self.v_xy[0] = _rate_limit(self.v_xy[0], c[_VX] if moving else 0.0, dv)
+        self.v_xy[1] = _rate_limit(self.v_xy[1], c[_VY] if moving else 0.0, dv)
+        self.wz = _rate_limit(self.wz, c[_WZ] if moving else 0.0, p.yaw_accel_limit_radps2 * dt)
+        self.height_m = _rate_limit(self.height_m, cmd.NOMINAL_BODY_HEIGHT_M + c[_HZ], p.height_rate_mps * dt)
+        self.pitch_rad = _rate_limit(self.pitch_rad, c[_PHI], p.pitch_rate_radps * dt)
+        self.width_m = _rate_limit(self.width_m, c[_SY], p.width_rate_mps * dt)
+        targets = foot_phase_offsets(c[_TH1], c[_TH2], c[_TH3])
+        max_step = p.phase_rate_cps * dt
+        off = self.offsets
+        for i in range(4):  # move each foot's phase offset the short way round the circle
+            delta = (targets[i] - off[i] + 0.5) % 1.0 - 0.5
+            if delta != 0.0:
+                off[i] = (off[i] + min(max(delta, -max_step), max_step)) % 1.0
+        return standing_wanted
 
     def _enter(self, mode: str) -> None:
         self.mode = mode
         self.mode_time_s = 0.0
 
-    def _walk_tick(self, nominal, frequency, apex, have_velocity, standing_wanted, dt) -> None:
+    def _walk_tick(self, nominal, standing_wanted: bool, dt: float) -> None:
+        """Advance the gait clock and move every foot target one tick (stance drift or swing)."""
         p = self.params
+        c = self.command
         if standing_wanted and self.mode == "walk":
             self._enter("stop")
         elif not standing_wanted and self.mode == "stop":
             self._enter("walk")
-            self.frozen[:] = False
-        # velocity integrator (only while walking with feedback)
-        if have_velocity and self.mode == "walk":
-            self.v_integral += p.velocity_integrator_gain * (self.v_xy - self.v_meas_xy) * dt
-            np.clip(self.v_integral, -p.velocity_integrator_limit_mps, p.velocity_integrator_limit_mps,
-                    out=self.v_integral)
-            self.wz_integral += p.yaw_integrator_gain * (self.wz - self.wz_meas) * dt
-            self.wz_integral = min(max(self.wz_integral, -p.yaw_integrator_limit_radps), p.yaw_integrator_limit_radps)
-        elif self.mode == "stop":
-            self.v_integral *= 1.0 - min(1.0, 5.0 * dt)
-            self.wz_integral *= 1.0 - min(1.0, 5.0 * dt)
-        v_step = self.v_xy + self.v_integral
-        wz_step = self.wz + self.wz_integral
-
+            self.frozen = [False] * 4
+        self._integrate_velocity_error(dt)
+        vx = self.v_xy[0] + self.v_integral[0]
+        vy = self.v_xy[1] + self.v_integral[1]
+        wz = self.wz + self.wz_integral
+        frequency = float(c[_F])
+        apex = float(c[_HZF])
         sched = self.scheduler
-        sched.offsets[:] = self.offsets
+        sched.offsets = self.offsets
         sched.advance(dt, frequency)
-        if self.mode == "stop" and math.hypot(*self.v_xy) < p.stop_speed_mps and abs(self.wz) < 2 * p.stop_speed_mps:
-            self.frozen |= sched.in_stance
-        stance = sched.in_stance | self.frozen
-        lifting = self.stance & ~stance
-        if lifting.any():
-            self.liftoff_h[lifting] = self.feet_h[lifting]
-        self.stance = stance
-
-        foot_placement.advance_stance_feet(self.feet_h, v_step, wz_step, dt, mask=stance)
-        v_meas = self.v_meas_xy if have_velocity else self.v_xy
+        planting = (self.mode == "stop" and math.hypot(self.v_xy[0], self.v_xy[1]) < p.stop_speed_mps
+                    and abs(self.wz) < 2.0 * p.stop_speed_mps)
         # the feedback term compares the measured with the commanded (not integrator-shifted) velocity
-        touchdown = foot_placement.touchdown_targets(
-            nominal[:, :2], v_step, wz_step, v_meas - self.v_xy, sched.stance_duration_s(frequency),
-            p.raibert_gain_s)
-        target = np.empty((4, 3))
-        target[:, :2] = touchdown
-        target[:, 2] = nominal[:, 2]
-        swinging = swing.swing_position(self.liftoff_h, target, sched.progress, nominal[:, 2], apex)
-        self.feet_h = np.where(stance[:, None], self.feet_h, swinging)
-        # planted feet settle to the commanded height / pitch
-        self.feet_h[:, 2] = np.where(stance, nominal[:, 2], self.feet_h[:, 2])
-        if self.mode == "stop" and self.frozen.all():
+        if self.have_velocity:
+            ex, ey = self.v_meas_xy[0] - self.v_xy[0], self.v_meas_xy[1] - self.v_xy[1]
+        else:
+            ex = ey = 0.0
+        t_stance = sched.stance_duration_s(frequency)
+        reach_x, reach_y = p.max_foot_offset_m
+        for leg in range(4):
+            if planting and sched.in_stance[leg]:
+                self.frozen[leg] = True  # a stopping gait plants each foot as it lands
+            stance = sched.in_stance[leg] or self.frozen[leg]
+            foot = self.feet_h[leg]
+            nx, ny, nz = nominal[leg]
+            if stance:
+                x, y = foot_placement.planted_foot_step(foot[0], foot[1], vx, vy, wz, dt)
+                z = nz  # planted feet settle to the commanded height / pitch
+            else:
+                if self.stance[leg]:  # lift-off
+                    self.liftoff_h[leg] = list(foot)
+                tx, ty = foot_placement.touchdown_point(nx, ny, vx, vy, wz, ex, ey, t_stance, p.raibert_gain_s)
+                # keep the touchdown in the leg's workspace around its nominal point
+                tx = min(max(tx, nx - reach_x), nx + reach_x)
+                ty = min(max(ty, ny - reach_y), ny + reach_y)
+                x, y, z = swing.swing_point(self.liftoff_h[leg], (tx, ty), sched.progress[leg], nz, apex)
+            self.feet_h[leg] = [min(max(x, nx - reach_x), nx + reach_x), min(max(y, ny - reach_y), ny + reach_y), z]
+            self.stance[leg] = stance
+        if self.mode == "stop" and all(self.frozen):
             self._enter("stand")
+
+    def _integrate_velocity_error(self, dt: float) -> None:
+        """The small velocity integrator: steps at v_cmd + I, dI/dt = k (v_cmd - v_meas).
+
+        It runs only while walking with velocity feedback and once the command
+        ramp has settled (the lag while accelerating is not an error); it decays
+        while stopping.
+        """
+        p, c = self.params, self.command
+        settled = abs(self.v_xy[0] - c[_VX]) + abs(self.v_xy[1] - c[_VY]) < 1e-9
+        if self.have_velocity and self.mode == "walk" and settled:
+            lim = p.velocity_integrator_limit_mps
+            for i in (0, 1):
+                val = self.v_integral[i] + p.velocity_integrator_gain * (self.v_xy[i] - self.v_meas_xy[i]) * dt
+                self.v_integral[i] = min(max(val, -lim), lim)
+            lim = p.yaw_integrator_limit_radps
+            val = self.wz_integral + p.yaw_integrator_gain * (self.wz - self.wz_meas) * dt
+            self.wz_integral = min(max(val, -lim), lim)
+        elif self.mode == "stop":
+            decay = 1.0 - min(1.0, 5.0 * dt)
+            self.v_integral = [decay * v for v in self.v_integral]
+            self.wz_integral *= decay
+
+    def _joint_torques(self, q: np.ndarray, q_list: list, dq: np.ndarray, rot_hb: np.ndarray,
+                       dt: float) -> np.ndarray:
+        """IK of the foot targets, joint PD, stance-leg gravity feed-forward, motor limits."""
+        p = self.params
+        r = rot_hb.tolist()
+        cp, sp = math.cos(self.pitch_rad), math.sin(self.pitch_rad)
+        # gravity feed-forward: each stance foot pushes m g / (4 duty) down while stepping
+        # (on average 4 duty feet are planted), m g / n when all n are planted
+        n_planted = sum(self.stance)
+        n_support = 4.0 * p.duty if self.mode == "walk" else max(1.0, float(n_planted))
+        fz = p.gravity_feedforward * go2.TOTAL_MASS_KG * GRAVITY_MPS2 / n_support
+        down = (-fz * r[2][0], -fz * r[2][1], -fz * r[2][2])  # world -z in base coordinates
+        q_des = [0.0] * 12
+        ff = [0.0] * 12
+        kp, kd = self._kp12, self._kd12
+        for leg in range(4):
+            hx, hy, hz = self.hips[leg]
+            x, y, z = self.feet_h[leg]
+            stance = self.stance[leg]
+            if stance or not p.swing_measured_attitude:
+                # planted: the commanded attitude (their PD pulls the base towards it), p_B = R_y(phi)^T p_H
+                bx, by, bz = cp * x - sp * z, y, sp * x + cp * z
+            else:
+                # swinging: the measured attitude, so the foot lands where the heading frame says
+                bx = r[0][0] * x + r[1][0] * y + r[2][0] * z
+                by = r[0][1] * x + r[1][1] * y + r[2][1] * z
+                bz = r[0][2] * x + r[1][2] * y + r[2][2] * z
+            ly = self.thigh_offsets[leg]
+            i = 3 * leg
+            q_des[i:i + 3] = kinematics.leg_inverse(bx - hx, by - hy, bz - hz, ly)
+            if stance:
+                ff[i:i + 3] = kinematics.leg_force_torque(q_list[i], q_list[i + 1], q_list[i + 2], ly, *down)
+            kp[i:i + 3] = self.kp[stance]
+            kd[i:i + 3] = self.kd[stance]
+        q_des = np.array(q_des)
+        dq_des = (q_des - (q_des if self.q_des_prev is None else self.q_des_prev)) * (1.0 / dt)
+        self.q_des_prev = q_des
+        self.q_des = q_des
+        tau = kp * (q_des - q) + kd * (dq_des - dq) + np.array(ff)
+        return _clip(tau, -self.torque_limits, self.torque_limits, out=tau)

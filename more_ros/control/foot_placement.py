@@ -11,39 +11,25 @@ Touchdown (Raibert's heuristic with velocity feedback, FACTS §7):
     p_td = p_nominal + (v + wz x p_nominal) T_stance / 2 + k (v_measured - v_commanded)
 
 so that a stance foot sweeps symmetrically about its nominal position, and a
-body moving faster than commanded steps further out to brake.
+body moving faster than commanded steps further out to brake. Per-foot scalar
+functions (called per foot, per tick).
 """
 from __future__ import annotations
 
-import numpy as np
 
+def touchdown_point(nominal_x: float, nominal_y: float, vx: float, vy: float, wz: float,
+                    error_x: float, error_y: float, stance_duration_s: float,
+                    feedback_gain_s: float) -> tuple[float, float]:
+    """Raibert touchdown point (x, y) in H of one foot.
 
-def foot_velocity_h(p: np.ndarray, v_xy: np.ndarray, wz: float) -> np.ndarray:
-    """Velocity (4, 2) in H of ground points at ``p`` (4, >=2) for body twist (v_xy, wz)."""
-    out = np.empty((p.shape[0], 2))
-    out[:, 0] = -(v_xy[0] - wz * p[:, 1])
-    out[:, 1] = -(v_xy[1] + wz * p[:, 0])
-    return out
-
-
-def touchdown_targets(nominal_xy: np.ndarray, v_xy: np.ndarray, wz: float, velocity_error_xy: np.ndarray,
-                      stance_duration_s: float, feedback_gain_s: float) -> np.ndarray:
-    """Raibert touchdown points (4, 2) in H.
-
-    ``v_xy``, ``wz``: the twist the stance feet will sweep at; ``velocity_error_xy``:
+    ``vx, vy, wz``: the twist the stance feet will sweep at; ``error_x, error_y``:
     measured minus commanded body velocity (the feedback term).
     """
-    # ground points move at -(v + wz x p); the body's own stride is the opposite
-    stride_velocity = -foot_velocity_h(nominal_xy, v_xy, wz)
-    return nominal_xy + stride_velocity * (0.5 * stance_duration_s) \
-        + feedback_gain_s * np.asarray(velocity_error_xy)[None, :]
+    half = 0.5 * stance_duration_s
+    return (nominal_x + (vx - wz * nominal_y) * half + feedback_gain_s * error_x,
+            nominal_y + (vy + wz * nominal_x) * half + feedback_gain_s * error_y)
 
 
-def advance_stance_feet(p: np.ndarray, v_xy: np.ndarray, wz: float, dt_s: float,
-                        mask: np.ndarray | None = None) -> None:
-    """Move planted feet (4, 3) in H by one tick of the body twist, in place (rows in ``mask``)."""
-    vel = foot_velocity_h(p, v_xy, wz)
-    if mask is None:
-        p[:, :2] += vel * dt_s
-    else:
-        p[:, :2] += vel * (dt_s * mask)[:, None]
+def planted_foot_step(x: float, y: float, vx: float, vy: float, wz: float, dt_s: float) -> tuple[float, float]:
+    """Where a foot fixed on the ground is in H one tick later, for body twist (vx, vy, wz)."""
+    return x + (wz * y - vx) * dt_s, y - (wz * x + vy) * dt_s

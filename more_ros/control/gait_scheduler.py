@@ -12,22 +12,20 @@ two sides, bound front and rear, and pronk moves all four feet together.
 """
 from __future__ import annotations
 
-import numpy as np
-
 DEFAULT_DUTY = 0.5
 
 
-def foot_phase_offsets(theta1: float, theta2: float, theta3: float) -> np.ndarray:
-    """Per-foot phase offsets (4,) in FL, FR, RL, RR order, each in [0, 1)."""
-    return np.mod(np.array([theta1 + theta2 + theta3, theta2, theta3, theta1], dtype=np.float64), 1.0)
+def foot_phase_offsets(theta1: float, theta2: float, theta3: float) -> list[float]:
+    """Per-foot phase offsets in FL, FR, RL, RR order, each in [0, 1)."""
+    return [(theta1 + theta2 + theta3) % 1.0, theta2 % 1.0, theta3 % 1.0, theta1 % 1.0]
 
 
 class GaitScheduler:
     """The phase clock plus the stance / swing schedule of each foot.
 
-    ``advance`` is allocation-free after construction: it writes into the
-    arrays ``phase``, ``in_stance``, ``progress`` (stance progress for stance
-    feet, swing progress for swing feet, both in [0, 1)).
+    After ``advance`` (or ``reset``) the per-foot lists ``phase``, ``in_stance``
+    and ``progress`` hold the foot phase, whether the foot is scheduled in
+    stance, and its progress through the current stance or swing, in [0, 1).
     """
 
     def __init__(self, duty: float = DEFAULT_DUTY):
@@ -36,18 +34,18 @@ class GaitScheduler:
         self.duty = float(duty)
         self.clock = 0.0
         self.offsets = foot_phase_offsets(0.5, 0.0, 0.0)
-        self.phase = np.zeros(4)
-        self.in_stance = np.ones(4, dtype=bool)
-        self.progress = np.zeros(4)
-        self._tmp = np.zeros(4)
+        self.phase = [0.0] * 4
+        self.in_stance = [True] * 4
+        self.progress = [0.0] * 4
         self._update()
 
     def reset(self, clock: float = 0.0) -> None:
         self.clock = float(clock) % 1.0
         self._update()
 
-    def set_offsets(self, theta1: float, theta2: float, theta3: float) -> None:
-        self.offsets[:] = foot_phase_offsets(theta1, theta2, theta3)
+    def set_gait(self, theta1: float, theta2: float, theta3: float) -> None:
+        self.offsets = foot_phase_offsets(theta1, theta2, theta3)
+        self._update()
 
     def advance(self, dt_s: float, frequency_hz: float) -> None:
         """Move the clock by ``dt_s * frequency_hz`` cycles and refresh the schedule."""
@@ -55,14 +53,13 @@ class GaitScheduler:
         self._update()
 
     def _update(self) -> None:
-        np.add(self.offsets, self.clock, out=self.phase)
-        np.mod(self.phase, 1.0, out=self.phase)
-        np.less(self.phase, self.duty, out=self.in_stance)
-        # stance progress phase/duty, swing progress (phase - duty) / (1 - duty)
-        np.divide(self.phase, self.duty, out=self._tmp)
-        np.subtract(self.phase, self.duty, out=self.progress)
-        self.progress /= 1.0 - self.duty
-        np.copyto(self.progress, self._tmp, where=self.in_stance)
+        duty = self.duty
+        for i in range(4):
+            ph = (self.clock + self.offsets[i]) % 1.0
+            self.phase[i] = ph
+            stance = ph < duty
+            self.in_stance[i] = stance
+            self.progress[i] = ph / duty if stance else (ph - duty) / (1.0 - duty)
 
     def stance_duration_s(self, frequency_hz: float) -> float:
         return self.duty / frequency_hz

@@ -4,6 +4,11 @@ No rclpy here: the node hands over ``(topic, stamp_ns, cdr_bytes)``; this
 throttles each topic to its maximum rate (in the stamp clock, i.e. sim time
 under ``use_sim_time``) and appends to a :class:`SplitBagWriter`, which a
 periodic :meth:`flush` makes durable.
+
+Bag stamps never go back: the simulator restarts its clock at 0 on every
+reset, so when the clock jumps back the recorder adds an offset that carries
+the stamps on from the last one (plus ``RESET_GAP_NS``). Within an episode
+the stamps are the sim time plus a constant.
 """
 from __future__ import annotations
 
@@ -11,6 +16,9 @@ from pathlib import Path
 
 from more_ros.data import schema
 from more_ros.data.bagwriter import SplitBagWriter
+
+
+RESET_GAP_NS = 1_000_000
 
 
 class RecorderError(ValueError):
@@ -43,11 +51,21 @@ class Recorder:
         self.bag = SplitBagWriter(bag_path, self.topics)
         self._min_gap_ns = {t: int(1e9 / r) for t, r in (max_rates_hz or {}).items() if r and r > 0}
         self._last_ns: dict[str, int] = {}
+        self._offset_ns = 0
+        self._last_clock_ns = None
         self.received = {t: 0 for t in self.topics}
         self.written = {t: 0 for t in self.topics}
 
-    def record(self, topic: str, stamp_ns: int, data: bytes) -> bool:
+    def stamp(self, clock_ns: int) -> int:
+        """Bag stamp for a message received at ``clock_ns`` (monotonic across clock resets)."""
+        if self._last_clock_ns is not None and clock_ns < self._last_clock_ns:
+            self._offset_ns += self._last_clock_ns - clock_ns + RESET_GAP_NS
+        self._last_clock_ns = clock_ns
+        return clock_ns + self._offset_ns
+
+    def record(self, topic: str, clock_ns: int, data: bytes) -> bool:
         """Append one message unless its topic's rate limit drops it; True if written."""
+        stamp_ns = self.stamp(clock_ns)
         self.received[topic] += 1
         gap = self._min_gap_ns.get(topic)
         last = self._last_ns.get(topic)

@@ -30,7 +30,7 @@ class LoRALinear(nn.Module):
         _init_lora_a(self.lora_a)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.base(x) + self.scale * F.linear(F.linear(x, self.lora_a), self.lora_b)
+        return torch.add(self.base(x), F.linear(F.linear(x, self.lora_a), self.lora_b), alpha=self.scale)
 
 
 class TopKRouter(nn.Module):
@@ -74,16 +74,21 @@ class MixLoRAFFN(nn.Module):
     """y = sum_k G(x)_k E_k(x),  E_k(x) = (W_down + dW_down^k) f((W_up + dW_up^k) x)   (eqs. 2, 6).
 
     All experts share the frozen base FFN (W_up, W_down); expert k owns a LoRA
-    pair on each linear. Because W_down is linear and the K gates sum to one,
-    sum_k G_k W_down f(h_k) = W_down (sum_k G_k f(h_k)): the base down
-    projection runs once per token, not K times; only f and the rank-r deltas
-    run per selected expert. The deltas of all experts are one stacked matmul
-    ("dense in rank"), masked to each token's K experts, so the layer is the
-    same few kernels for one token (decoding) and for a whole batch.
+    pair (A, B) on each linear, dW^k = (alpha / r) B_k A_k. Because W_down is
+    linear and the K gates sum to one, sum_k G_k W_down f(h_k) =
+    W_down (sum_k G_k f(h_k)): the base down projection runs once per token, not
+    K times; only f and the rank-r deltas run per selected expert.
+
+    The rank-r deltas have two exact evaluations, picked by size: for a few
+    tokens (decoding) the K selected experts' LoRA matrices are gathered per
+    token; for many tokens (prefix, training) all experts' A and B are applied as
+    one stacked matmul masked to each token's K experts ("dense in rank").
 
     The router's full softmax of the last call is kept in ``last_router_probs``
     (T, N) for the load-balancing loss (eq. 9).
     """
+
+    gather_max_tokens = 8  # at most this many tokens: gather the selected experts' matrices
 
     def __init__(self, mlp: nn.Module, hidden_size: int, num_experts: int, top_k: int,
                  rank: int, alpha: float, router_init_std: float):
@@ -92,7 +97,7 @@ class MixLoRAFFN(nn.Module):
         self.router = TopKRouter(hidden_size, num_experts, top_k, router_init_std)
         self.num_experts, self.rank, self.scale = num_experts, rank, alpha / rank
         inner = self.up_base.out_features
-        # expert k's A is rows [k*r, (k+1)*r) of the stacked A; B likewise in columns.
+        # expert k's A is rows [k*r, (k+1)*r) of the stacked A; its B likewise.
         self.up_a = nn.Parameter(torch.empty(num_experts * rank, hidden_size))
         self.up_b = nn.Parameter(torch.zeros(num_experts * rank, inner))
         self.down_a = nn.Parameter(torch.empty(num_experts * rank, inner))
@@ -100,17 +105,42 @@ class MixLoRAFFN(nn.Module):
         for a in (self.up_a, self.down_a):
             for k in range(num_experts):
                 _init_lora_a(a.data[k * rank:(k + 1) * rank])
+        self.register_buffer("row_expert", torch.arange(num_experts * rank) // rank, persistent=False)
         self.last_router_probs = None
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         shape = x.shape
-        x = x.reshape(-1, shape[-1])                                     # (T, d)
-        gates, experts, self.last_router_probs = self.router(x)          # (T, K)
+        x = x.reshape(-1, shape[-1])                                  # (T, d)
+        gates, experts, self.last_router_probs = self.router(x)       # (T, K)
+        if x.shape[0] <= self.gather_max_tokens:
+            up_delta, down_delta = self._gathered(experts)
+        else:
+            up_delta, down_delta = self._dense_in_rank(experts)
+        h = torch.add(self.up_base(x).unsqueeze(1), up_delta(x), alpha=self.scale)  # (T, K, 4d)
+        a = self.act(h)                                                              # f(h_k)
+        mixed = (gates.unsqueeze(1) @ a).squeeze(1)                                  # sum_k G_k f(h_k)
+        y = torch.add(self.down_base(mixed), down_delta(a, gates), alpha=self.scale)
+        return y.reshape(shape)
+
+    def _gathered(self, experts: torch.Tensor):
         n, r = self.num_experts, self.rank
-        # one-hot of each slot's expert, expanded over its r rank rows: (T, K, N*r)
-        pick = F.one_hot(experts, n).to(x.dtype).repeat_interleave(r, dim=-1)
-        h = self.up_base(x).unsqueeze(1) + (F.linear(x, self.up_a).unsqueeze(1) * pick * self.scale) @ self.up_b
-        a = self.act(h)                                                  # (T, K, 4d): f(h_k)
-        mixed = (gates.unsqueeze(1) @ a).squeeze(1)                      # sum_k G_k f(h_k)
-        delta = ((a @ self.down_a.T) * pick * (gates.unsqueeze(-1) * self.scale)).sum(1) @ self.down_b
-        return (self.down_base(mixed) + delta).reshape(shape)
+        up_a, up_b = self.up_a.view(n, r, -1)[experts], self.up_b.view(n, r, -1)[experts]  # (T, K, r, .)
+        down_a, down_b = self.down_a.view(n, r, -1)[experts], self.down_b.view(n, r, -1)[experts]
+
+        def up(x):     # B_k A_k x for each slot: (T, K, 4d)
+            return ((up_a @ x[:, None, :, None]).transpose(-1, -2) @ up_b).squeeze(-2)
+
+        def down(a, gates):  # sum_k G_k B_k A_k f(h_k): (T, d)
+            z = (down_a @ a.unsqueeze(-1)).transpose(-1, -2) @ down_b          # (T, K, 1, d)
+            return (gates.unsqueeze(1) @ z.squeeze(-2)).squeeze(1)
+        return up, down
+
+    def _dense_in_rank(self, experts: torch.Tensor):
+        pick = (experts.unsqueeze(-1) == self.row_expert).to(self.up_a.dtype)   # (T, K, N*r)
+
+        def up(x):
+            return (F.linear(x, self.up_a).unsqueeze(1) * pick) @ self.up_b
+
+        def down(a, gates):
+            return ((a @ self.down_a.T) * pick * gates.unsqueeze(-1)).sum(1) @ self.down_b
+        return up, down

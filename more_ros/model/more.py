@@ -186,6 +186,22 @@ def add_adapters(backbone, cfg: ModelConfig) -> None:
             p.requires_grad_(True)
 
 
+def _rotary_matrices(cos: torch.Tensor, sin: torch.Tensor, head_dim: int) -> torch.Tensor:
+    """Persimmon's partial rotary embedding as one (head_dim x head_dim) matrix per position.
+
+    x @ M[p] == concat(x_rot * cos + rotate_half(x_rot) * sin, x_pass): the first
+    ``cos.shape[-1]`` dims rotate in halves, the rest pass through unchanged.
+    """
+    positions, rot = cos.shape
+    half = rot // 2
+    m = torch.eye(head_dim).repeat(positions, 1, 1)
+    idx = torch.arange(half)
+    m[:, :rot, :rot] = torch.diag_embed(cos)
+    m[:, idx + half, idx] = -sin[:, :half]   # out[j] gets -x[j + half] sin   (j < half)
+    m[:, idx, idx + half] = sin[:, half:]    # out[j + half] gets +x[j] sin
+    return m
+
+
 class KVCache:
     """Preallocated keys and values per layer: (B, heads, max_len, head_dim)."""
 
@@ -214,7 +230,7 @@ class MoreModel(nn.Module):
             cos, sin = lm.rotary_emb(torch.zeros(1, dtype=torch.float32), positions)
         self.register_buffer("rope_cos", cos[0], persistent=False)  # (max_len, rotary dims)
         self.register_buffer("rope_sin", sin[0], persistent=False)
-        self.rotary_dims = cos.shape[-1]
+        self.register_buffer("rope", _rotary_matrices(cos[0], sin[0], self.head_dim), persistent=False)
 
     # -- pieces -------------------------------------------------------------------
     @property
@@ -236,9 +252,18 @@ class MoreModel(nn.Module):
         vision = self.backbone.model.vision_embed_tokens(patches.to(text.dtype))
         return torch.cat([vision, text], dim=1)
 
-    def _rotate(self, x: torch.Tensor, cos: torch.Tensor, sin: torch.Tensor) -> torch.Tensor:
-        rot, rest = x[..., :self.rotary_dims], x[..., self.rotary_dims:]
-        half = self.rotary_dims // 2
+    def _rotate(self, x: torch.Tensor, start: int) -> torch.Tensor:
+        """Partial rotary embedding of x (B, H, T, head_dim) at positions [start, start+T).
+
+        One token: a single (head_dim x head_dim) matmul (cheapest per step);
+        many tokens: the elementwise form (cheapest per sequence). Same numbers.
+        """
+        t = x.shape[-2]
+        if t == 1:
+            return x @ self.rope[start]
+        cos, sin = self.rope_cos[start:start + t], self.rope_sin[start:start + t]
+        rot, rest = x[..., :cos.shape[-1]], x[..., cos.shape[-1]:]
+        half = cos.shape[-1] // 2
         rotated = torch.cat([-rot[..., half:], rot[..., :half]], dim=-1)
         return torch.cat([rot * cos + rotated * sin, rest], dim=-1)
 
@@ -250,21 +275,20 @@ class MoreModel(nn.Module):
         plain causal self-attention over the T positions (start must be 0).
         """
         b, t, d = h.shape
-        cos, sin = self.rope_cos[start:start + t], self.rope_sin[start:start + t]
+        if t > 1 and start > 0:
+            raise ValueError("multi-token steps after a cached prefix are not supported")
         for i, layer in enumerate(self.layers):
             attn = layer.self_attn
             qkv = attn.query_key_value(layer.input_layernorm(h)).view(b, t, self.num_heads, 3, self.head_dim)
             q = attn.q_layernorm(qkv[..., 0, :]).transpose(1, 2)
             k = attn.k_layernorm(qkv[..., 1, :]).transpose(1, 2)
             v = qkv[..., 2, :].transpose(1, 2)
-            q, k = self._rotate(q, cos, sin), self._rotate(k, cos, sin)
+            q, k = self._rotate(q, start), self._rotate(k, start)
             if cache is not None:
                 cache.k[i][:, :, start:start + t] = k
                 cache.v[i][:, :, start:start + t] = v
                 k, v = cache.k[i][:, :, :start + t], cache.v[i][:, :, :start + t]
             out = F.scaled_dot_product_attention(q, k, v, is_causal=t > 1)
-            if t > 1 and start > 0:
-                raise ValueError("multi-token steps after a cached prefix are not supported")
             h = h + attn.dense(out.transpose(1, 2).reshape(b, t, d))
             h = h + layer.mlp(layer.post_attention_layernorm(h))
         return self.backbone.model.language_model.final_layernorm(h)

@@ -1,0 +1,22 @@
+# sim_node parameters (ros2 run more_ros sim_node --ros-args --params-file config/sim.yaml)
+sim_node:
+  ros__parameters:
+    mode: lockstep            # lockstep (deterministic, waits for /joint_torques) | realtime
+    realtime_factor: 1.0      # realtime mode: sim seconds per wall second
+    image_rate_hz: 5.0
+    image_width: 224
+    image_height: 224
+    odom_rate_hz: 50.0
+    status_rate_hz: 1.0       # /task/status also goes out on every phase change
+    publish_clock: true
+    publish_instruction: true # the task's instruction on /instruction (latched) at each reset
+    damping_kd: 2.0           # N m s/rad, joint damping until the first valid torques
+    task: ""                  # "" = flat empty arena; else go_to | go_avoid | go_through | crawl | distinguish | unload
+    seed: 0
+    suite: ""                 # "" = config/suite_train.yaml
+    base_frame: base
+    odom_frame: odom
+    camera_frame: front_camera
+    # Topic names are parameters too (image_topic, camera_info_topic, joint_states_topic, imu_topic,
+    # odom_topic, clock_topic, torques_topic, status_topic, reset_topic, instruction_topic); their
+    # defaults come from more_ros.topics, so they are not repeated here.

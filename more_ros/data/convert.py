@@ -1,0 +1,97 @@
+"""``more-ros bag2dataset BAG... --out DIR``: recorded runs -> a LeRobot-v3-layout dataset.
+
+    more-ros bag2dataset bags/train_0 bags/train_1 --out datasets/train
+
+Each bag is read with rosbags' AnyReader and cut into episodes of 5 Hz frames
+(more_ros.data.episodes); the frames go to DIR in the LeRobot v3 layout
+(more_ros.data.lerobot). A bag that cannot be read (corrupt, truncated, a
+missing topic, a topic of an unexpected message type) or an empty episode is
+reported as ``error: FILE: PROBLEM`` on stderr and skipped; the others are
+converted, and the exit status is 1. The dataset is built in a temporary
+folder beside DIR and renamed to DIR only when complete, so a killed
+conversion leaves no partial dataset. Output is deterministic: the same bags
+in the same order give byte-identical files.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+from more_ros.data.episodes import QUALITIES, BagError, episodes, read_bag
+from more_ros.data.lerobot import LeRobotWriter
+
+
+class ConversionError(RuntimeError):
+    """No dataset could be produced (no bag converted, or the output exists)."""
+
+
+def convert(bags, out: str | Path, fps: float = 5.0, overwrite: bool = False, default_quality: str = "expert",
+            workers: int = 2, progress: bool = True) -> tuple[dict, list[BagError]]:
+    """Convert ``bags`` into the dataset ``out``; returns (info.json dict, errors of skipped input)."""
+    from tqdm import tqdm
+
+    out = Path(out)
+    if out.exists() and not overwrite:
+        raise ConversionError(f"{out} exists already (use --overwrite to replace it)")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    errors: list[BagError] = []
+    try:
+        writer = LeRobotWriter(tmp, fps=fps, workers=workers)
+        converted = 0
+        bar = tqdm(total=len(bags), unit="bag", desc="bag2dataset", disable=not progress, file=sys.stderr)
+        for bag in bags:
+            bar.set_postfix_str(Path(bag).name)
+            try:
+                recording = read_bag(bag)
+                for ep in episodes(recording, fps=fps, default_quality=default_quality, errors=errors):
+                    writer.add_episode(ep)
+                    converted += 1
+            except BagError as err:
+                errors.append(err)
+            bar.update(1)
+        bar.close()
+        if converted == 0:
+            raise ConversionError("no episode converted: " + "; ".join(str(e) for e in errors))
+        info = writer.finish()
+        if out.exists():
+            old = out.with_name(f".{out.name}.old-{os.getpid()}")
+            os.replace(out, old)
+            os.replace(tmp, out)
+            shutil.rmtree(old)
+        else:
+            os.replace(tmp, out)
+        return info, errors
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("bags", nargs="+", help="rosbag2 directories (or .mcap files)")
+    parser.add_argument("--out", required=True, help="dataset folder to create")
+    parser.add_argument("--fps", type=float, default=5.0, help="frame rate of the dataset (default 5)")
+    parser.add_argument("--overwrite", action="store_true", help="replace DIR if it exists")
+    parser.add_argument("--default-quality", choices=QUALITIES, default="expert",
+                        help="quality of episodes whose bag does not label them (default expert)")
+    parser.add_argument("--workers", type=int, default=2, help="threads encoding PNG (default 2)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args) -> int:
+    try:
+        info, errors = convert(args.bags, args.out, fps=args.fps, overwrite=args.overwrite,
+                               default_quality=args.default_quality, workers=args.workers,
+                               progress=not args.no_progress)
+    except ConversionError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    for err in errors:
+        print(f"error: {err}", file=sys.stderr)
+    print(f"wrote {args.out}: {info['total_episodes']} episodes, {info['total_frames']} frames, "
+          f"{info['total_tasks']} tasks ({len(errors)} problem(s) skipped)")
+    return 1 if errors else 0

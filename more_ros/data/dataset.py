@@ -1,0 +1,197 @@
+"""The converted dataset as a torch Dataset, and ``more-ros dataset info DIR``.
+
+    ds = MoreDataset("datasets/train", image_size=120)
+    item = ds[0]   # dict, see MoreDataset
+
+Reads the LeRobot v3 layout that ``more-ros bag2dataset`` writes
+(more_ros.data.lerobot). Images stay PNG-encoded in memory and are decoded
+per item, so a dataset of 100k frames costs its compressed size in RAM.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from more_ros import command as cmd
+from more_ros.data.lerobot import IMAGE_KEY, decode_png
+
+try:
+    from torch.utils.data import Dataset as _TorchDataset
+except ImportError:  # pragma: no cover - torch is a dependency; keep `dataset info` usable without it
+    _TorchDataset = object
+
+
+class DatasetError(ValueError):
+    """A folder that is not a dataset of this command spec."""
+
+
+def read_info(root: str | Path) -> dict:
+    path = Path(root) / "meta" / "info.json"
+    try:
+        info = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise DatasetError(f"{root}: not a dataset (no meta/info.json)") from None
+    except json.JSONDecodeError as exc:
+        raise DatasetError(f"{path}: not JSON: {exc}") from None
+    if info.get("codebase_version") != "v3.0":
+        raise DatasetError(f"{path}: codebase_version {info.get('codebase_version')!r}, expected 'v3.0'")
+    return info
+
+
+def read_episodes(root: str | Path) -> list[dict]:
+    import pyarrow.parquet as pq
+
+    files = sorted((Path(root) / "meta" / "episodes").glob("chunk-*/file-*.parquet"))
+    rows = [row for f in files for row in pq.read_table(f).to_pylist()]
+    return sorted(rows, key=lambda r: r["episode_index"])
+
+
+class MoreDataset(_TorchDataset):
+    """Frames of a converted dataset. Each item is a dict:
+
+    - ``image``: uint8 tensor (H, W, 3); ``next_image``: the following frame of the
+      episode (the same frame on the last one)
+    - ``instruction``: str
+    - ``action``: float32 (12,) continuous command (more_ros.command.NAMES order)
+    - ``action_tokens``: int64 (12,) bins of ``action`` (more_ros.command.encode)
+    - ``reward``: float32 scalar, 1.0 only on the success step
+    - ``done``: bool scalar, the episode's last frame; ``success``: bool scalar, the episode's
+    - ``steps_to_end``: int64 scalar, frames until the episode's last frame
+    - ``episode_index``, ``frame_index``: int64 scalars
+    - ``quality``: "expert" | "suboptimal"
+    - ``state``: float32 (37,) observation.state (more_ros.data.schema.STATE_NAMES)
+
+    ``image_size`` (int or (H, W)) resizes images on load (bilinear); None keeps them.
+    """
+
+    def __init__(self, root: str | Path, image_size=None):
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        self.root = Path(root)
+        self.info = read_info(self.root)
+        if self.info.get("command_spec_id") != cmd.spec_id():
+            raise DatasetError(f"{self.root}: command spec {self.info.get('command_spec_id')} differs from "
+                               f"this code's {cmd.spec_id()} (tokens would mean other values)")
+        files = sorted(self.root.glob("data/chunk-*/file-*.parquet"))
+        if not files:
+            raise DatasetError(f"{self.root}: no data/chunk-*/file-*.parquet")
+        table = pa.concat_tables([pq.read_table(f) for f in files]).sort_by("index")
+        self._images = table.column(IMAGE_KEY).combine_chunks().field("bytes")
+
+        def matrix(name, dtype):
+            col = table.column(name).combine_chunks()
+            return np.asarray(col.flatten(), dtype=dtype).reshape(len(table), -1)
+
+        self.actions = matrix("action", np.float32)
+        self.action_tokens = matrix("action.tokens", np.int64)
+        self.states = matrix("observation.state", np.float32)
+        self.rewards = table.column("next.reward").to_numpy().astype(np.float32)
+        self.dones = table.column("next.done").to_numpy(zero_copy_only=False).astype(bool)
+        self.successes = table.column("next.success").to_numpy(zero_copy_only=False).astype(bool)
+        self.episode_index = table.column("episode_index").to_numpy().astype(np.int64)
+        self.frame_index = table.column("frame_index").to_numpy().astype(np.int64)
+        task_index = table.column("task_index").to_numpy().astype(np.int64)
+        tasks = pq.read_table(self.root / "meta" / "tasks.parquet").to_pylist()
+        task_text = {row["task_index"]: row["task"] for row in tasks}
+        self.instructions = [task_text[int(i)] for i in task_index]
+        self.episodes = read_episodes(self.root)
+        by_episode = {e["episode_index"]: e for e in self.episodes}
+        self.qualities = [by_episode[int(e)]["quality"] for e in self.episode_index]
+        lengths = np.array([by_episode[int(e)]["length"] for e in self.episode_index], dtype=np.int64)
+        self.steps_to_end = lengths - 1 - self.frame_index
+        if isinstance(image_size, int):
+            image_size = (image_size, image_size)
+        self.image_size = tuple(image_size) if image_size is not None else None
+
+    def __len__(self) -> int:
+        return len(self.actions)
+
+    def image(self, index: int) -> np.ndarray:
+        rgb = decode_png(self._images[index].as_py())
+        if self.image_size is not None and rgb.shape[:2] != self.image_size:
+            from PIL import Image
+
+            h, w = self.image_size
+            rgb = np.asarray(Image.fromarray(rgb).resize((w, h), Image.BILINEAR))
+        return rgb
+
+    def __getitem__(self, index: int) -> dict:
+        import torch
+
+        if index < 0:
+            index += len(self)
+        if not 0 <= index < len(self):
+            raise IndexError(f"frame {index} outside [0, {len(self)})")
+        image = self.image(index)
+        nxt = image if self.dones[index] else self.image(index + 1)
+        return {
+            "image": torch.from_numpy(np.array(image, dtype=np.uint8)),
+            "next_image": torch.from_numpy(np.array(nxt, dtype=np.uint8)),
+            "instruction": self.instructions[index],
+            "action": torch.from_numpy(self.actions[index].copy()),
+            "action_tokens": torch.from_numpy(self.action_tokens[index].copy()),
+            "reward": torch.tensor(self.rewards[index], dtype=torch.float32),
+            "done": torch.tensor(bool(self.dones[index])),
+            "success": torch.tensor(bool(self.successes[index])),
+            "steps_to_end": torch.tensor(int(self.steps_to_end[index]), dtype=torch.int64),
+            "episode_index": torch.tensor(int(self.episode_index[index]), dtype=torch.int64),
+            "frame_index": torch.tensor(int(self.frame_index[index]), dtype=torch.int64),
+            "quality": self.qualities[index],
+            "state": torch.from_numpy(self.states[index].copy()),
+        }
+
+
+def summary(root: str | Path) -> dict:
+    """Episodes, frames, tasks, success fraction and quality split of a dataset."""
+    info = read_info(root)
+    eps = read_episodes(root)
+
+    def split(rows):
+        n = len(rows)
+        return {"episodes": n, "frames": sum(r["length"] for r in rows),
+                "success_fraction": round(sum(r["success"] for r in rows) / n, 4) if n else 0.0}
+
+    families = sorted({r["task_name"] for r in eps})
+    return {
+        "root": str(root), "fps": info["fps"], "command_spec_id": info.get("command_spec_id"),
+        "episodes": len(eps), "frames": info["total_frames"], "instructions": info["total_tasks"],
+        "success_fraction": split(eps)["success_fraction"],
+        "tasks": {f: split([r for r in eps if r["task_name"] == f]) for f in families},
+        "quality": {q: split([r for r in eps if r["quality"] == q]) for q in ("expert", "suboptimal")},
+        "policies": {p: split([r for r in eps if r["policy"] == p]) for p in sorted({r["policy"] for r in eps})},
+    }
+
+
+def _print_summary(s: dict) -> None:
+    print(f"dataset {s['root']}  (LeRobot v3, {s['fps']:g} Hz, command spec {s['command_spec_id']})")
+    print(f"episodes {s['episodes']}  frames {s['frames']}  instructions {s['instructions']}  "
+          f"success {100 * s['success_fraction']:.1f} %")
+    for title, rows in (("task", s["tasks"]), ("quality", s["quality"]), ("policy", s["policies"])):
+        print(f"\n{title:<14}{'episodes':>9}{'frames':>9}{'success %':>11}")
+        for name, r in rows.items():
+            print(f"{name:<14}{r['episodes']:>9}{r['frames']:>9}{100 * r['success_fraction']:>11.1f}")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest="action", required=True)
+    info = sub.add_parser("info", help="episodes, frames, tasks, success fraction, quality split")
+    info.add_argument("root", metavar="DIR")
+    info.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def run(args) -> int:
+    try:
+        s = summary(args.root)
+    except DatasetError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(s))
+    else:
+        _print_summary(s)
+    return 0

@@ -1,0 +1,88 @@
+"""One episode in-process: sim + gait controller + a 5 Hz policy, optionally recorded.
+
+The fast collection path (``more-ros collect`` without ``--through-ros``).
+Per 2 ms physics tick the GaitController turns the current command into
+torques; every ``1 / DECISION_HZ`` s the policy reads ``sim.privileged()`` and
+the camera renders; joint states and odometry are recorded at
+``STATE_HZ``; the task status is recorded when it changes. When the sim
+decides the episode, a last frame (image + the policy's final command, T = 1
+for an expert that reached its goal) is recorded at the deciding tick.
+
+Bag stamps are sim time plus ``t0_ns``, so episodes of one bag follow each other.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from more_ros import go2
+from more_ros.experts.base import DECISION_HZ
+
+STATE_HZ = 50.0
+
+
+@dataclass
+class EpisodeResult:
+    task: str
+    seed: int
+    instruction: str
+    policy: str
+    quality: str
+    success: bool
+    reason: str
+    duration_s: float
+    decisions: int
+    end_ns: int
+
+
+def run_episode(sim, controller, policy, task: str, seed: int, rng: np.random.Generator, writer=None,
+                t0_ns: int = 0) -> EpisodeResult:
+    """Run ``policy`` on ``task``/``seed`` until the sim decides; record to ``writer`` (a RunWriter)."""
+    info = sim.reset(task, seed)
+    controller.reset()
+    priv = sim.privileged()
+    policy.reset(priv, rng)
+    dt = go2.CONTROL_DT_S
+    decide_every = max(1, round(1.0 / (DECISION_HZ * dt)))
+    state_every = max(1, round(1.0 / (STATE_HZ * dt)))
+    stamp = lambda: t0_ns + int(round(sim.time_s * 1e9))  # noqa: E731
+    status = sim.task_status()
+    if writer is not None:
+        writer.status(stamp(), status)
+        writer.instruction(stamp(), info.instruction)
+    command = None
+    decisions = 0
+    tick = 0
+    while True:
+        if tick % state_every == 0 and writer is not None:
+            _record_state(sim, writer, stamp())
+        if tick % decide_every == 0:
+            command = np.asarray(policy.act(sim.privileged()), dtype=np.float64)
+            decisions += 1
+            if writer is not None:
+                writer.image(stamp(), sim.render_camera())
+                writer.command(stamp(), command)
+        imu = sim.imu()
+        torques = controller.step(command, sim.joint_positions(), sim.joint_velocities(), sim.base_quaternion(),
+                                  imu["gyro"], sim.base_linear_velocity_body())
+        sim.step(torques)
+        tick += 1
+        status = sim.task_status()
+        if status["phase"] != "running":
+            break
+    final = np.asarray(policy.act(sim.privileged()), dtype=np.float64)
+    if writer is not None:
+        t = stamp()
+        _record_state(sim, writer, t)
+        writer.image(t, sim.render_camera())
+        writer.command(t, final)
+        writer.status(t, status)
+    return EpisodeResult(task, int(seed), info.instruction, policy.name, policy.quality, bool(status["success"]),
+                         str(status["reason"]), float(sim.time_s), decisions + 1, stamp())
+
+
+def _record_state(sim, writer, t_ns: int) -> None:
+    writer.joint_state(t_ns, sim.joint_positions(), sim.joint_velocities())
+    writer.odometry(t_ns, sim.base_position(), sim.base_quaternion(), sim.base_linear_velocity_body(),
+                    sim.base_angular_velocity_body())

@@ -1,0 +1,1 @@
+"""Scripted experts (one per task family) and sub-optimal policies over privileged sim state."""

@@ -1,0 +1,113 @@
+"""What every scripted policy shares: the 5 Hz interface and a waypoint follower.
+
+A policy sees ``sim.privileged()`` (a dict: robot pose, the task's scene
+facts, the instruction's speed scale and gait preset) once per decision step
+(5 Hz, like the human demonstrators of QUARD) and returns a 12-D command
+(more_ros.command). Styles follow the instruction: the speed word's
+``speed_scale`` times :data:`TOP_SPEED_MPS`, the gait word's preset phases.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from more_ros import command as cmd
+
+DECISION_HZ = 5.0
+TOP_SPEED_MPS = 1.0  # "quickly"; the suite's speed words scale it (1/3, 2/3, 1 in QUARD)
+MIN_SPEED_MPS = 0.2  # below this the Go2 shuffles more than it walks
+TURN_GAIN = 2.0  # yaw rate per rad of heading error (1/s)
+MAX_YAW_RATE = cmd.HIGH[cmd.INDEX["wz"]]
+TURN_IN_PLACE_RAD = 0.9  # beyond this heading error, turn before walking
+
+
+def wrap_angle(angle_rad: float) -> float:
+    return (angle_rad + math.pi) % (2 * math.pi) - math.pi
+
+
+def unit(angle_rad: float) -> np.ndarray:
+    return np.array([math.cos(angle_rad), math.sin(angle_rad)])
+
+
+def to_local(xy, origin_xy, yaw_rad: float) -> np.ndarray:
+    """World xy -> (along, lateral) in a frame at ``origin_xy`` rotated by ``yaw_rad``."""
+    d = np.asarray(xy, dtype=float)[:2] - np.asarray(origin_xy, dtype=float)[:2]
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
+
+
+class Policy:
+    """A 5 Hz policy over privileged state. ``name`` labels its episodes in the bag."""
+
+    name = "policy"
+    quality = "expert"
+
+    def reset(self, privileged: dict, rng: np.random.Generator) -> None:
+        self.rng = rng
+
+    def act(self, privileged: dict) -> np.ndarray:
+        raise NotImplementedError
+
+
+class Expert(Policy):
+    """Base of the scripted experts: style from the instruction, waypoint following."""
+
+    name = "expert"
+
+    def reset(self, privileged: dict, rng: np.random.Generator) -> None:
+        super().reset(privileged, rng)
+        self.speed_mps = max(MIN_SPEED_MPS, TOP_SPEED_MPS * float(privileged.get("speed_scale", 0.67)))
+        self.gait = str(privileged.get("gait_preset", "trot"))
+        self.done = False
+
+    def style(self, **values) -> np.ndarray:
+        return cmd.make_command(self.gait, **values)
+
+    def stand(self, **values) -> np.ndarray:
+        """The final command: T = 1 (the gait controller stands)."""
+        return self.style(T=1.0, **values)
+
+    def steer(self, priv: dict, target_xy, speed_mps: float | None = None, heading_rad: float | None = None,
+              lateral_gain: float = 0.0, axis=None, slow_radius_m: float = 0.0, **values) -> np.ndarray:
+        """Walk towards ``target_xy``: yaw rate on the heading error, speed cut while misaligned.
+
+        ``heading_rad`` (optional) is the heading to hold instead of facing the target;
+        ``axis`` = (origin_xy, yaw) adds a lateral velocity pulling the robot onto that line.
+        """
+        xy, yaw = np.asarray(priv["robot_xy"]), float(priv["robot_yaw"])
+        delta = np.asarray(target_xy, dtype=float) - xy
+        distance = float(np.hypot(*delta))
+        want = math.atan2(delta[1], delta[0]) if heading_rad is None else heading_rad
+        err = wrap_angle(want - yaw)
+        wz = float(np.clip(TURN_GAIN * err, -MAX_YAW_RATE, MAX_YAW_RATE))
+        speed = self.speed_mps if speed_mps is None else speed_mps
+        if slow_radius_m > 0:
+            speed = min(speed, max(MIN_SPEED_MPS, speed * distance / slow_radius_m))
+        vx = 0.0 if abs(err) > TURN_IN_PLACE_RAD else speed * max(0.0, math.cos(err))
+        vy = 0.0
+        if axis is not None:
+            lateral = float(to_local(xy, axis[0], axis[1])[1])
+            # body-frame lateral velocity that reduces the offset from the axis
+            body_left = -lateral_gain * lateral
+            vy = float(np.clip(body_left * math.cos(wrap_angle(yaw - axis[1])), -0.3, 0.3))
+        return self.style(vx=vx, vy=vy, wz=wz, **values)
+
+
+class WaypointExpert(Expert):
+    """Follows a list of waypoints (switching within ``reach_m``), then its own finish."""
+
+    reach_m = 0.3
+
+    def reset(self, privileged: dict, rng: np.random.Generator) -> None:
+        super().reset(privileged, rng)
+        self.waypoints = [np.asarray(w, dtype=float) for w in self.plan(privileged)]
+
+    def plan(self, priv: dict) -> list:
+        raise NotImplementedError
+
+    def next_waypoint(self, priv: dict):
+        xy = np.asarray(priv["robot_xy"])
+        while len(self.waypoints) > 1 and np.hypot(*(self.waypoints[0] - xy)) < self.reach_m:
+            self.waypoints.pop(0)
+        return self.waypoints[0]

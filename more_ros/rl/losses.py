@@ -1,0 +1,104 @@
+"""MoRE's training objectives (paper eqs. 7-10; FACTS §4).
+
+Equation numbers follow the paper's order: (7) the per-dimension autoregressive
+Bellman backup, (8) the conservative RL loss L_RL, (9) the load-balancing loss
+L_MoE, (10) L = L_RL + beta * L_MoE.
+
+Shapes: B steps, 12 action dimensions, V vocabulary ids, 256 bins per dimension.
+``logits`` (B, 12, V) are the model's logits at the 12 action positions; row i
+is the position that predicts dimension i (after a^1..a^(i-1)).
+
+Q(s, a^{1:i}) = sigmoid(logit of token a^i)        (paper, after eq. 8)
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+
+from more_ros import command
+from more_ros.model.tokens import PromptLayout
+
+
+@dataclass
+class LossWeights:
+    gamma: float = 0.98           # discount per 5 Hz step
+    alpha: float = 0.5            # conservative term (eq. 8)
+    invalid_weight: float = 0.5   # suppression of non-action tokens
+    beta: float = 0.002           # load balancing (eq. 10)
+    monte_carlo_bound: bool = True
+
+
+def imitation_loss(logits: torch.Tensor, action_ids: torch.Tensor) -> torch.Tensor:
+    """Cross-entropy of the dataset's action tokens over the whole vocabulary (IL, "w/o RL")."""
+    return F.cross_entropy(logits.reshape(-1, logits.shape[-1]).float(), action_ids.reshape(-1))
+
+
+@torch.no_grad()
+def bellman_targets(target_logits: torch.Tensor, target_next_first: torch.Tensor, layout: PromptLayout,
+                    reward: torch.Tensor, done: torch.Tensor, success: torch.Tensor,
+                    steps_to_end: torch.Tensor, gamma: float, monte_carlo_bound: bool = True) -> torch.Tensor:
+    """Targets (B, 12) of eq. 7 from the EMA target network's logits.
+
+      i < 12:  max_{a^{i+1}} Q'(s_t, a^{1:i}, a^{i+1})                 (next dimension, same state)
+      i = 12:  r_t + gamma * (1 - done_t) * max_{a^1} Q'(s_{t+1}, a^1)  (first dimension, next state)
+
+    Max runs over the valid bins of that dimension only. With the Monte Carlo
+    bound (Q-Transformer), every target is at least gamma^steps_to_end * success,
+    the return of the logged episode from this step.
+    """
+    q_next_dim = torch.sigmoid(layout.action_logits(target_logits).float())[:, 1:].amax(-1)   # (B, 11)
+    q_next_state = torch.sigmoid(target_next_first[..., layout.dim_slice(0)].float()).amax(-1)  # (B,)
+    last = reward.float() + gamma * (1.0 - done.float()) * q_next_state
+    targets = torch.cat([q_next_dim, last.unsqueeze(-1)], dim=-1)
+    if monte_carlo_bound:
+        mc = success.float() * gamma ** steps_to_end.float()
+        targets = torch.maximum(targets, mc.unsqueeze(-1))
+    return targets
+
+
+def conservative_q_loss(logits: torch.Tensor, action_bins: torch.Tensor, targets: torch.Tensor,
+                        layout: PromptLayout) -> dict[str, torch.Tensor]:
+    """The three terms of L_RL (eq. 8), unweighted.
+
+    bellman:      1/2 E[(Q(s, a) - B*Q'(s, a))^2] on the dataset's tokens.
+    conservative: 1/2 E_{a ~ pi~_beta}[Q(s, a)^2] over the valid bins of each
+                  dimension. pi~_beta = (1 - pi_beta) / Z with the behaviour
+                  policy taken as the one-hot of the logged bin, so it is the
+                  uniform average over the 255 valid bins not taken.
+    invalid:      1/2 mean of Q^2 over every id that is not a valid bin of the
+                  position's dimension (text ids and other dimensions' bins).
+    The paper's pi~_beta over the whole vocabulary is alpha * conservative +
+    alpha * invalid with one joint normaliser; we keep two weights.
+    """
+    q_valid = torch.sigmoid(layout.action_logits(logits).float())                  # (B, 12, 256)
+    taken = F.one_hot(action_bins, command.NUM_BINS).bool()
+    q_taken = q_valid[taken].view(action_bins.shape)
+    bellman = 0.5 * (q_taken - targets).pow(2).mean()
+    others = q_valid.pow(2).masked_fill(taken, 0.0).sum(-1) / (command.NUM_BINS - 1)
+    conservative = 0.5 * others.mean()
+    q_all_sq = torch.sigmoid(logits.float()).pow(2)                                # (B, 12, V)
+    invalid_count = logits.shape[-1] - command.NUM_BINS
+    invalid = 0.5 * ((q_all_sq.sum(-1) - q_valid.pow(2).sum(-1)) / invalid_count).mean()
+    return {"bellman": bellman, "conservative": conservative, "invalid": invalid,
+            "q_taken": q_taken.detach().mean(), "q_target": targets.mean()}
+
+
+def switch_load_balancing_loss(router_probs: list[torch.Tensor]) -> torch.Tensor:
+    """Switch Transformer's N * sum_k f_k P_k, averaged over MoE layers (eq. 9).
+
+    f_k: fraction of tokens whose top router choice is expert k; P_k: mean router
+    probability of expert k. It is 1 at perfect balance. The paper prints
+    (1/N) sum_k f_k P_k while citing Switch; we use Switch's N-scaled form (the
+    paper's differs by the constant N^2, which beta absorbs).
+    """
+    if not router_probs:
+        return torch.zeros(())
+    losses = []
+    for probs in router_probs:
+        n = probs.shape[-1]
+        f = F.one_hot(probs.argmax(-1), n).float().mean(0)
+        p = probs.float().mean(0)
+        losses.append(n * (f * p).sum())
+    return torch.stack(losses).mean()

@@ -1,0 +1,370 @@
+"""``more-ros train``: offline RL (or IL) fine-tuning of MoRE from a dataset.
+
+    more-ros train --config config/train_more.yaml --data DIR --out runs/NAME
+    more-ros train --config config/train_more.yaml --synthetic 2000 --out runs/smoke
+    torchrun --nproc_per_node 2 -m more_ros.rl.trainer --config ... --out ...   (DDP; gloo on CPU)
+
+Writes under --out: metrics.csv, tensorboard/, checkpoints/step_NNNNNNN.safetensors
+(trainable weights + header, see model/checkpoint.py) with a matching
+.state.safetensors (Adam moments, the EMA target network, the step), and at the
+end model.safetensors (the policy file). A run whose --out already holds
+checkpoints resumes from the newest complete one. Batches are drawn with
+replacement from a generator seeded by (seed, step), so a resumed run sees
+exactly the batches the uninterrupted run would have.
+
+One step (objective "rl", paper eqs. 7-10):
+    logits   = model(s_t, a_t)               online, teacher forced
+    targets  = eq. 7 from the EMA target network on (s_t, a_t) and s_{t+1}
+    L        = bellman + alpha * conservative + invalid_weight * invalid + beta * L_MoE
+    target  <- (1 - tau) target + tau online  (Polyak, trainable weights only)
+Objective "il": L = cross-entropy(a_t) + beta * L_MoE.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import re
+import sys
+import time
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import torch
+import torch.distributed as dist
+from torch.func import functional_call
+
+from more_ros.config import config_path, load_params
+from more_ros.model import checkpoint as ckpt
+from more_ros.model.more import ModelConfig, MoreModel
+from more_ros.model.tokens import patchify, prepare_images
+from more_ros.rl.losses import (LossWeights, bellman_targets, conservative_q_loss, imitation_loss,
+                                switch_load_balancing_loss)
+
+SECTION = "more_train"
+CHECKPOINT_RE = re.compile(r"step_(\d+)\.safetensors$")
+
+
+@dataclass
+class TrainConfig:
+    model_config: str = "model_small.yaml"  # file in config/ (or a path)
+    variant: str = "more"                   # overrides the model config's variant
+    objective: str = "rl"                   # "rl" (paper eq. 8) | "il" (cross-entropy, "w/o RL")
+    data_filter: str = "all"                # "all" | "expert" ("w/o sub-optimal data")
+    steps: int = 3000
+    batch_size: int = 16                    # per process
+    lr: float = 3e-4
+    weight_decay: float = 0.0
+    grad_clip: float = 1.0
+    target_tau: float = 0.01                # Polyak rate of the EMA target network
+    gamma: float = 0.98
+    alpha: float = 0.5
+    invalid_weight: float = 0.5
+    beta: float = 0.002
+    monte_carlo_bound: bool = True
+    checkpoint_every: int = 250
+    keep_checkpoints: int = 3
+    log_every: int = 10
+    seed: int = 0
+    mixed_precision: str = "auto"           # "auto" (bf16 on CUDA, off on CPU) | "bf16" | "off"
+    threads: int = 0                        # torch CPU threads per process (0: torch's default)
+
+    def __post_init__(self):
+        if self.objective not in ("rl", "il"):
+            raise ValueError(f"objective {self.objective!r} must be 'rl' or 'il'")
+        if self.data_filter not in ("all", "expert"):
+            raise ValueError(f"data_filter {self.data_filter!r} must be 'all' or 'expert'")
+
+    @classmethod
+    def from_yaml(cls, path: str | Path, **overrides) -> "TrainConfig":
+        values = {**load_params(path, SECTION), **{k: v for k, v in overrides.items() if v is not None}}
+        known = {f.name for f in fields(cls)}
+        unknown = set(values) - known
+        if unknown:
+            raise ValueError(f"{path}: unknown {SECTION} parameters {sorted(unknown)}")
+        return cls(**values)
+
+    def model(self) -> ModelConfig:
+        path = Path(self.model_config)
+        if not path.is_file():
+            path = config_path(self.model_config)
+        return ModelConfig.from_yaml(path, variant=self.variant)
+
+    def loss_weights(self) -> LossWeights:
+        return LossWeights(gamma=self.gamma, alpha=self.alpha, invalid_weight=self.invalid_weight,
+                           beta=self.beta, monte_carlo_bound=self.monte_carlo_bound)
+
+
+def expert_indices(dataset) -> list[int]:
+    qualities = getattr(dataset, "qualities", None)
+    if qualities is None:
+        qualities = [dataset[i]["quality"] for i in range(len(dataset))]
+    return [i for i, q in enumerate(qualities) if q == "expert"]
+
+
+def collate(items: list[dict], image_size: int) -> dict:
+    stack = lambda key: torch.stack([torch.as_tensor(it[key]) for it in items])  # noqa: E731
+    return {
+        "image": prepare_images(stack("image"), image_size),
+        "next_image": prepare_images(stack("next_image"), image_size),
+        "instruction": [it["instruction"] for it in items],
+        "action_tokens": stack("action_tokens").long(),
+        "reward": stack("reward").float().reshape(-1),
+        "done": stack("done").bool().reshape(-1),
+        "success": stack("success").bool().reshape(-1),
+        "steps_to_end": stack("steps_to_end").long().reshape(-1),
+    }
+
+
+class Trainer:
+    """One training run in ``out_dir``; resumable; DDP when launched by torchrun."""
+
+    def __init__(self, cfg: TrainConfig, dataset, out_dir: str | Path, model_cfg: ModelConfig | None = None,
+                 progress: bool = True):
+        self.cfg, self.out = cfg, Path(out_dir)
+        self.world = int(os.environ.get("WORLD_SIZE", "1"))
+        self.rank = int(os.environ.get("RANK", "0"))
+        self.device = torch.device(f"cuda:{os.environ.get('LOCAL_RANK', '0')}" if torch.cuda.is_available() else "cpu")
+        if self.world > 1 and not dist.is_initialized():
+            dist.init_process_group("nccl" if self.device.type == "cuda" else "gloo")
+        if cfg.threads:
+            torch.set_num_threads(cfg.threads)
+        torch.manual_seed(cfg.seed)
+        self.dataset = dataset
+        self.indices = expert_indices(dataset) if cfg.data_filter == "expert" else list(range(len(dataset)))
+        if not self.indices:
+            raise ValueError(f"no training frames (data_filter={cfg.data_filter!r}, {len(dataset)} frames)")
+        self.model_cfg = model_cfg or cfg.model()
+        self.model = MoreModel(self.model_cfg).to(self.device)
+        self.names = sorted(self.model.trainable_state())
+        params = dict(self.model.named_parameters())
+        self.params = [params[n] for n in self.names]
+        self.optimizer = torch.optim.AdamW(self.params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+        self.target = {n: p.detach().clone() for n, p in zip(self.names, self.params)}
+        self.net = self.model
+        if self.world > 1:
+            self.net = torch.nn.parallel.DistributedDataParallel(
+                self.model, device_ids=[self.device.index] if self.device.type == "cuda" else None)
+        use_bf16 = cfg.mixed_precision == "bf16" or (cfg.mixed_precision == "auto" and self.device.type == "cuda")
+        self.autocast = torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=use_bf16)
+        self.weights = cfg.loss_weights()
+        self.step = 0
+        self.progress = progress and self.rank == 0
+        self.resumed_from = self._resume()
+
+    # -- data ---------------------------------------------------------------------
+    def batch(self, step: int) -> dict:
+        gen = torch.Generator().manual_seed(self.cfg.seed * 1_000_003 + step)
+        picks = torch.randint(len(self.indices), (self.cfg.batch_size * self.world,), generator=gen)
+        mine = picks[self.rank * self.cfg.batch_size:(self.rank + 1) * self.cfg.batch_size]
+        return collate([self.dataset[self.indices[int(i)]] for i in mine], self.model_cfg.image_size)
+
+    # -- one step ------------------------------------------------------------------
+    def losses(self, batch: dict) -> dict[str, torch.Tensor]:
+        layout, dev, p = self.model.layout, self.device, self.model_cfg.patch_size
+        patches = patchify(batch["image"], p).to(dev)
+        prefix = layout.prefix_ids(batch["instruction"]).to(dev)
+        bins = batch["action_tokens"].to(dev)
+        action_ids = layout.action_ids(bins)
+        with self.autocast:
+            logits = self.net(patches, prefix, action_ids)
+        out = {"il": imitation_loss(logits, action_ids),
+               "moe": switch_load_balancing_loss(self.model.router_probs()).to(dev),
+               "accuracy": (layout.action_logits(logits.detach()).argmax(-1) == bins).float().mean()}
+        if self.cfg.objective == "il":
+            out["loss"] = out["il"] + self.weights.beta * out["moe"]
+            return out
+        with torch.no_grad(), self.autocast:
+            target_logits = functional_call(self.model, self.target, (patches, prefix, action_ids))
+            next_patches = patchify(batch["next_image"], p).to(dev)
+            next_first = functional_call(self.model, self.target, (next_patches, prefix))[:, 0]
+        w = self.weights
+        targets = bellman_targets(target_logits, next_first, layout, batch["reward"].to(dev), batch["done"].to(dev),
+                                  batch["success"].to(dev), batch["steps_to_end"].to(dev), w.gamma,
+                                  w.monte_carlo_bound)
+        out.update(conservative_q_loss(logits, bins, targets, layout))
+        out["loss"] = (out["bellman"] + w.alpha * out["conservative"] + w.invalid_weight * out["invalid"]
+                       + w.beta * out["moe"])
+        return out
+
+    def train_step(self) -> dict[str, float]:
+        self.model.train()
+        out = self.losses(self.batch(self.step))
+        self.optimizer.zero_grad(set_to_none=True)
+        out["loss"].backward()
+        if self.cfg.grad_clip > 0:
+            torch.nn.utils.clip_grad_norm_(self.params, self.cfg.grad_clip)
+        self.optimizer.step()
+        with torch.no_grad():
+            for n, p in zip(self.names, self.params):
+                self.target[n].lerp_(p.detach(), self.cfg.target_tau)
+        self.step += 1
+        return {k: float(v.detach()) for k, v in out.items()}
+
+    # -- the loop ------------------------------------------------------------------
+    def fit(self, on_step=None) -> list[dict]:
+        """Train up to cfg.steps; ``on_step(trainer, metrics)`` after each step (may raise to stop)."""
+        from tqdm import tqdm
+
+        history, writer, rows = [], None, None
+        if self.rank == 0:
+            writer, rows = self._open_logs()
+        bar = tqdm(total=self.cfg.steps, initial=self.step, disable=not self.progress, desc="train", unit="step")
+        window_start, window_samples = time.perf_counter(), 0
+        try:
+            while self.step < self.cfg.steps:
+                metrics = self.train_step()
+                window_samples += self.cfg.batch_size * self.world
+                metrics["step"] = self.step
+                history.append(metrics)
+                if self.step % self.cfg.log_every == 0 or self.step == self.cfg.steps:
+                    now = time.perf_counter()
+                    metrics["samples_per_s"] = window_samples / max(now - window_start, 1e-9)
+                    window_start, window_samples = now, 0
+                    if self.rank == 0:
+                        self._log(writer, rows, metrics)
+                    bar.set_postfix(loss=f"{metrics['loss']:.4f}", acc=f"{metrics['accuracy']:.2f}")
+                bar.update(1)
+                if self.step % self.cfg.checkpoint_every == 0 or self.step == self.cfg.steps:
+                    self.save_checkpoint()
+                if on_step is not None:
+                    on_step(self, metrics)
+        finally:
+            bar.close()
+            if writer is not None:
+                writer.close()
+        if self.rank == 0:
+            ckpt.save_model(self.model, self.out / "model.safetensors", self.step, {"train": asdict(self.cfg)})
+        return history
+
+    # -- checkpoints ---------------------------------------------------------------
+    def checkpoint_dir(self) -> Path:
+        return self.out / "checkpoints"
+
+    def save_checkpoint(self) -> None:
+        if self.rank != 0:
+            return
+        d = self.checkpoint_dir()
+        stem = d / f"step_{self.step:07d}"
+        state, meta = {}, {"step": str(self.step), "model_config": self.model_cfg.to_json()}
+        for n, p in zip(self.names, self.params):
+            s = self.optimizer.state.get(p, {})
+            state[f"target.{n}"] = self.target[n]
+            for key in ("exp_avg", "exp_avg_sq"):
+                if key in s:
+                    state[f"adam.{key}.{n}"] = s[key]
+            if "step" in s:
+                state[f"adam.step.{n}"] = torch.as_tensor(s["step"], dtype=torch.float32).reshape(1)
+        ckpt.atomic_save(state, stem.with_suffix(".state.safetensors"), meta)
+        ckpt.save_model(self.model, stem.with_suffix(".safetensors"), self.step, {"train": asdict(self.cfg)})
+        done = sorted(self._checkpoints())
+        for step, path in done[:-self.cfg.keep_checkpoints]:
+            path.unlink(missing_ok=True)
+            path.with_suffix(".state.safetensors").unlink(missing_ok=True)
+
+    def _checkpoints(self) -> list[tuple[int, Path]]:
+        found = []
+        for path in self.checkpoint_dir().glob("step_*.safetensors"):
+            m = CHECKPOINT_RE.search(path.name)
+            if m and path.with_suffix(".state.safetensors").is_file():
+                found.append((int(m.group(1)), path))
+        return found
+
+    def _resume(self) -> Path | None:
+        found = sorted(self._checkpoints()) if self.checkpoint_dir().is_dir() else []
+        if not found:
+            return None
+        step, path = found[-1]
+        tensors, meta, config = ckpt.header(path)
+        if ModelConfig.from_dict(config) != self.model_cfg:
+            raise ckpt.CheckpointError(f"{path}: cannot resume: its model config differs from this run's")
+        ckpt.load_weights(self.model, tensors, meta, str(path))
+        state, _ = ckpt.read(path.with_suffix(".state.safetensors"))
+        with torch.no_grad():
+            for n, p in zip(self.names, self.params):
+                self.target[n].copy_(state[f"target.{n}"])
+                if f"adam.exp_avg.{n}" in state:
+                    self.optimizer.state[p] = {
+                        "step": state[f"adam.step.{n}"].reshape(()).clone(),
+                        "exp_avg": state[f"adam.exp_avg.{n}"].to(p.device).clone(),
+                        "exp_avg_sq": state[f"adam.exp_avg_sq.{n}"].to(p.device).clone(),
+                    }
+        self.step = step
+        if self.rank == 0:
+            print(f"resuming from {path} (step {step})", file=sys.stderr)
+        return path
+
+    # -- logs ----------------------------------------------------------------------
+    def _open_logs(self):
+        from torch.utils.tensorboard import SummaryWriter
+
+        self.out.mkdir(parents=True, exist_ok=True)
+        path = self.out / "metrics.csv"
+        kept = []
+        if path.is_file():  # drop rows a killed run logged after its last checkpoint
+            with path.open() as f:
+                kept = [r for r in csv.DictReader(f) if int(r["step"]) <= self.step]
+        rows = {"path": path, "rows": kept}
+        writer = SummaryWriter(str(self.out / "tensorboard"), purge_step=self.step + 1 if self.step else None)
+        return writer, rows
+
+    def _log(self, writer, rows, metrics: dict) -> None:
+        for key, value in metrics.items():
+            if key != "step":
+                writer.add_scalar(f"train/{key}", value, metrics["step"])
+        rows["rows"].append({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in metrics.items()})
+        keys = sorted({k for r in rows["rows"] for k in r}, key=lambda k: (k != "step", k))
+        tmp = rows["path"].with_suffix(".csv.tmp")
+        with tmp.open("w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=keys)
+            w.writeheader()
+            w.writerows(rows["rows"])
+        os.replace(tmp, rows["path"])
+
+
+def load_dataset(args, image_size: int):
+    if args.synthetic:
+        from more_ros.rl.synthetic import SyntheticDataset
+
+        return SyntheticDataset(args.synthetic, seed=args.seed or 0, image_size=image_size)
+    if not args.data:
+        raise SystemExit("more-ros train: give --data DIR (a converted dataset) or --synthetic N")
+    from more_ros.data.dataset import MoreDataset
+
+    return MoreDataset(args.data, image_size=image_size)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", default=str(config_path("train_more.yaml")), help="train_*.yaml")
+    parser.add_argument("--data", help="dataset directory (more-ros bag2dataset output)")
+    parser.add_argument("--synthetic", type=int, default=0, metavar="N", help="train on N synthetic frames instead")
+    parser.add_argument("--out", required=True, help="run directory (resumed if it holds checkpoints)")
+    parser.add_argument("--steps", type=int, help="override the config's steps")
+    parser.add_argument("--batch-size", type=int, help="override the config's batch_size (per process)")
+    parser.add_argument("--seed", type=int, help="override the config's seed")
+    parser.add_argument("--threads", type=int, help="torch CPU threads per process")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args) -> int:
+    cfg = TrainConfig.from_yaml(args.config, steps=args.steps, batch_size=args.batch_size, seed=args.seed,
+                                threads=args.threads)
+    model_cfg = cfg.model()
+    dataset = load_dataset(args, model_cfg.image_size)
+    trainer = Trainer(cfg, dataset, args.out, model_cfg, progress=not args.no_progress)
+    history = trainer.fit()
+    if trainer.rank == 0:
+        last = history[-1] if history else {}
+        print(json.dumps({"out": str(args.out), "step": trainer.step, "frames": len(trainer.indices),
+                          "loss": last.get("loss"), "accuracy": last.get("accuracy"),
+                          "params": trainer.model.param_counts()}))
+    if dist.is_initialized():
+        dist.destroy_process_group()
+    return 0
+
+
+if __name__ == "__main__":
+    _parser = argparse.ArgumentParser(prog="more_ros.rl.trainer")
+    add_arguments(_parser)
+    sys.exit(run(_parser.parse_args()))

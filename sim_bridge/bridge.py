@@ -1,0 +1,121 @@
+"""The sim_node's core without rclpy: torque validation, the tick schedule, lockstep stamps.
+
+    loop = SimLoop(sim, image_rate_hz=5, odom_rate_hz=50, status_rate_hz=1)
+    due = loop.advance(torques)     # one tick with valid torques (None: the fallback)
+    due.image, due.odom, due.status # what to publish for the new state
+
+Time is kept as an integer tick count, so the stamp of tick ``k`` is exactly
+``k * CONTROL_DT_NS`` and lockstep replies are matched without float error.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from more_ros import go2
+
+CONTROL_DT_NS = int(round(go2.CONTROL_DT_S * 1e9))
+_INDEX = {name: i for i, name in enumerate(go2.JOINT_NAMES)}
+
+
+class TorqueError(ValueError):
+    """A torque message that is refused (names, length or values)."""
+
+
+def torques_by_name(names: Sequence[str], efforts: Sequence[float]) -> np.ndarray:
+    """(names, efforts) of a JointState -> (12,) torques in go2.JOINT_NAMES order.
+
+    Every joint must appear exactly once (any order); efforts must be finite.
+    """
+    names, efforts = list(names), list(efforts)
+    if len(names) != go2.NUM_JOINTS or len(efforts) != go2.NUM_JOINTS:
+        raise TorqueError(f"expected {go2.NUM_JOINTS} names and efforts, got {len(names)} names "
+                          f"and {len(efforts)} efforts")
+    unknown = [n for n in names if n not in _INDEX]
+    if unknown:
+        raise TorqueError(f"unknown joint names {unknown}")
+    if len(set(names)) != len(names):
+        raise TorqueError("duplicate joint names")
+    tau = np.empty(go2.NUM_JOINTS)
+    for n, e in zip(names, efforts):
+        tau[_INDEX[n]] = e
+    if not np.all(np.isfinite(tau)):
+        bad = [n for n, e in zip(names, efforts) if not math.isfinite(e)]
+        raise TorqueError(f"non-finite efforts for {bad}")
+    return tau
+
+
+def stamp_ns(sec: int, nanosec: int) -> int:
+    return int(sec) * 1_000_000_000 + int(nanosec)
+
+
+def split_ns(t_ns: int) -> tuple[int, int]:
+    return t_ns // 1_000_000_000, t_ns % 1_000_000_000
+
+
+@dataclass
+class Due:
+    """What the node should publish after a tick (joint states and IMU: always)."""
+    image: bool = False
+    odom: bool = False
+    status: bool = False
+
+
+class SimLoop:
+    """Steps a Go2Sim one tick at a time and says which periodic outputs fall due.
+
+    A periodic output of rate r falls due on the first tick at or after each
+    multiple of 1/r (the image on tick 0 too, so a fresh episode has a frame).
+    Without valid torques the legs get a joint damping command (-kd * qdot).
+    """
+
+    def __init__(self, sim, image_rate_hz: float = 5.0, odom_rate_hz: float = 50.0,
+                 status_rate_hz: float = 1.0, damping_kd: float = 2.0):
+        for name, rate in (("image_rate_hz", image_rate_hz), ("odom_rate_hz", odom_rate_hz),
+                           ("status_rate_hz", status_rate_hz)):
+            if not rate > 0:
+                raise ValueError(f"{name} must be positive, got {rate}")
+        self.sim = sim
+        self.periods_ticks = {k: max(1, int(round(1.0 / (r * go2.CONTROL_DT_S))))
+                              for k, r in (("image", image_rate_hz), ("odom", odom_rate_hz),
+                                           ("status", status_rate_hz))}
+        self.damping_kd = float(damping_kd)
+        self.tick = 0
+        self.last_torques: np.ndarray | None = None
+        self._last_status = None
+
+    @property
+    def stamp_ns(self) -> int:
+        return self.tick * CONTROL_DT_NS
+
+    def reset(self, task: str | None, seed: int) -> Due:
+        self.sim.reset(task, seed)
+        self.tick = 0
+        self.last_torques = None
+        self._last_status = None
+        return self._due()
+
+    def fallback_torques(self) -> np.ndarray:
+        if self.last_torques is not None:
+            return self.last_torques
+        return -self.damping_kd * self.sim.joint_velocities()
+
+    def advance(self, torques: np.ndarray | None) -> Due:
+        """One tick with ``torques`` (validated, JOINT_NAMES order) or, if None, the fallback."""
+        if torques is not None:
+            self.last_torques = np.asarray(torques, dtype=np.float64)
+        self.sim.step(self.fallback_torques())
+        self.tick += 1
+        return self._due()
+
+    def _due(self) -> Due:
+        p = self.periods_ticks
+        status = self.sim.task_status()
+        key = (status["phase"], status["task"], status["seed"])
+        changed = key != self._last_status
+        self._last_status = key
+        return Due(image=self.tick % p["image"] == 0, odom=self.tick % p["odom"] == 0,
+                   status=changed or self.tick % p["status"] == 0)

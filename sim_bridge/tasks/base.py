@@ -1,0 +1,162 @@
+"""The task base class: one seeded scene of one task family over the shared Go2 + arena.
+
+A task object is made per reset (dm_control style, all randomness from one
+seeded generator, no global state):
+
+    task = GoToTask(config, suite, seed)    # draws start pose, props, colours, words
+    model = task.build_model()              # compiles the scene (Go2 + arena + props)
+    task.initialise(model, data)            # after the robot is placed (e.g. the unload ball)
+    phase, reason = task.evaluate(sim)      # after every physics tick
+    task.privileged(sim)                    # scene facts for scripted experts
+
+Subclasses implement ``layout`` (props and instruction words), ``check``
+(success / task-specific failure) and ``facts`` (privileged state).
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from sim_bridge import go2_model
+from sim_bridge.scene_objects import Placer
+from sim_bridge.suite import COLOURS, TASK_NAMES, Suite, TaskConfig
+
+ROBOT_CLEARANCE_M = 0.6  # no prop closer than this to the start position
+
+
+def unit(angle_rad: float) -> np.ndarray:
+    return np.array([math.cos(angle_rad), math.sin(angle_rad)])
+
+
+def wrap_angle(angle_rad: float) -> float:
+    return (angle_rad + math.pi) % (2 * math.pi) - math.pi
+
+
+def to_local(xy, origin_xy, yaw_rad: float) -> np.ndarray:
+    """World xy -> (along, lateral) in a frame at origin_xy rotated by yaw_rad."""
+    d = np.asarray(xy, dtype=float)[:2] - np.asarray(origin_xy, dtype=float)[:2]
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
+
+
+class Task:
+    """Base of the six task families (see the module docstring)."""
+
+    NAME = ""
+    PARAMS: dict[str, Any] = {}  # task-specific parameters: defaults, floats or (low, high) ranges
+
+    def __init__(self, config: TaskConfig, suite: Suite, seed: int):
+        self.config, self.suite, self.seed = config, suite, int(seed)
+        self.p = dict(self.PARAMS, **config.params)
+        self.rng = np.random.default_rng([self.seed, TASK_NAMES.index(self.NAME)])
+        rng, start = self.rng, suite.start
+        x, y, yaw = rng.uniform(*start.x_m), rng.uniform(*start.y_m), rng.uniform(*start.yaw_rad)
+        self.start_pose = (float(x), float(y), float(yaw))
+        self.start_xy = np.array([x, y])
+        self.speed_word = str(rng.choice(sorted(suite.speeds)))
+        self.speed_scale = float(suite.speeds[self.speed_word])
+        self.gait_word = str(rng.choice(sorted(suite.gaits)))
+        self.gait = suite.gaits[self.gait_word]
+        self.placer = Placer(rng)
+        self.placer.reserve(self.start_xy, ROBOT_CLEARANCE_M)
+        self.assets: list[str] = []
+        self.world: list[str] = []
+        self.loose: list[str] = []
+        self.loose_qpos: list[float] = []
+        self.with_tray = False
+        self.colour_word, self.object_word = "", ""
+        self.landmarks: list[np.ndarray] = []  # points the top-down view should include
+        self.layout()
+        template = str(rng.choice(list(config.templates)))
+        self.instruction = template.format(colour=self.colour_word, object=self.object_word,
+                                           speed=self.speed_word, gait=self.gait_word)
+        self.model = None
+        self._robot_geoms = np.zeros(0, dtype=int)
+
+    # -------------------------------------------------------------- for subclasses
+    def layout(self) -> None:
+        raise NotImplementedError
+
+    def check(self, sim) -> tuple[str, str] | None:
+        """(phase, reason) once the episode is decided, else None."""
+        raise NotImplementedError
+
+    def facts(self, sim) -> dict:
+        raise NotImplementedError
+
+    def on_compiled(self, model: mujoco.MjModel) -> None:
+        """Hook: after compiling (look up ids, paint textures)."""
+
+    def initialise(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        """Hook: after the robot is placed at the start pose (before the first step)."""
+
+    # -------------------------------------------------------------- helpers
+    def rgba(self, colour: str):
+        return COLOURS[colour]
+
+    def pick(self, options, exclude=()):
+        """A uniform choice from ``options`` minus ``exclude`` (sorted, so seeds are stable)."""
+        choices = [o for o in options if o not in exclude]
+        if not choices:
+            raise ValueError(f"{self.NAME}: nothing left to choose from {list(options)} without {list(exclude)}")
+        return choices[int(self.rng.integers(len(choices)))]
+
+    def distractor_count(self) -> int:
+        lo, hi = self.config.distractors
+        return int(self.rng.integers(lo, hi + 1))
+
+    def heading_to(self, xy) -> float:
+        d = np.asarray(xy) - self.start_xy
+        return math.atan2(d[1], d[0])
+
+    def geom_ids(self, model, names) -> np.ndarray:
+        ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in names]
+        if min(ids) < 0:
+            raise RuntimeError(f"{self.NAME}: geoms missing from the scene: {names}")
+        return np.array(ids)
+
+    def robot_touches(self, data: mujoco.MjData, geom_ids: np.ndarray) -> bool:
+        """Whether any robot geom is in contact with any of ``geom_ids`` now."""
+        n = data.ncon
+        if n == 0:
+            return False
+        g1, g2 = data.contact.geom1[:n], data.contact.geom2[:n]
+        hit1 = np.isin(g1, geom_ids) & np.isin(g2, self._robot_geoms)
+        hit2 = np.isin(g2, geom_ids) & np.isin(g1, self._robot_geoms)
+        return bool(np.any(hit1 | hit2))
+
+    # -------------------------------------------------------------- used by Go2Sim
+    def build_model(self, image_size_px: int = 640) -> mujoco.MjModel:
+        model = go2_model.build_model(assets="".join(self.assets), world="\n    ".join(self.world),
+                                      with_tray=self.with_tray, loose_bodies="\n    ".join(self.loose),
+                                      loose_qpos=tuple(self.loose_qpos), image_size_px=image_size_px)
+        base = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, go2_model.BASE_BODY)
+        self._robot_geoms = np.flatnonzero(model.body_rootid[model.geom_bodyid] == base)
+        self.model = model
+        self.on_compiled(model)
+        return model
+
+    def evaluate(self, sim) -> tuple[str, str]:
+        if sim.fallen:
+            return "failure", "fell"
+        decided = self.check(sim)
+        if decided is not None:
+            return decided
+        if sim.time_s >= self.config.time_limit_s:
+            return "failure", f"time limit {self.config.time_limit_s:g} s"
+        return "running", ""
+
+    def privileged(self, sim) -> dict:
+        out = {"time_limit_s": self.config.time_limit_s, "speed_scale": self.speed_scale,
+               "gait_preset": self.gait, "colour": self.colour_word, "object": self.object_word,
+               "start_pose": list(self.start_pose)}
+        out.update(self.facts(sim))
+        return out
+
+    def view_centre_span(self, sim) -> tuple[np.ndarray, float]:
+        pts = np.array([self.start_xy, sim.base_position()[:2], *self.landmarks])
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        return (lo + hi) / 2, float(max(hi - lo)) + 1.5

@@ -1,0 +1,206 @@
+"""The six task scenes: seeded resets, named objects present, success rules at (and not before) the goal."""
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from more_ros import go2
+from more_ros.command import CRAWL_BODY_HEIGHT_M, NOMINAL_BODY_HEIGHT_M
+from more_ros.control import kinematics
+from sim_bridge import go2_model
+from sim_bridge import scene_objects as so
+from sim_bridge.sim import Go2Sim, yaw_quaternion
+from sim_bridge.suite import COLOURS, TASK_NAMES, Suite
+
+SEEDS = (0, 1, 2, 3)
+
+
+@pytest.fixture(scope="module")
+def sim():
+    s = Go2Sim(image_width=64, image_height=64)
+    yield s
+    s.close()
+
+
+def stance_pose(base_height_m: float) -> np.ndarray:
+    """Joint angles that put the feet under the thigh joints with the base at a height (flat base)."""
+    feet = np.c_[np.zeros(4), kinematics.THIGH_OFFSETS_Y, np.full(4, -(base_height_m - go2.FOOT_RADIUS_M))]
+    return kinematics.inverse(feet).reshape(-1)
+
+
+def place(sim, xy, yaw, base_height_m=None):
+    """Teleport the robot (standing pose) and take one PD tick."""
+    pose = go2.HOME_POSE if base_height_m is None else stance_pose(base_height_m)
+    z = go2_model.home_base_height_m() if base_height_m is None else base_height_m
+    d = sim.data
+    d.qpos[0:3] = (xy[0], xy[1], z + 0.001)
+    d.qpos[3:7] = yaw_quaternion(yaw)
+    d.qpos[7:19] = pose
+    d.qvel[:] = 0
+    mujoco.mj_forward(sim.model, d)
+    sim.step(60.0 * (pose - sim.joint_positions()) - 4.0 * sim.joint_velocities())
+    return sim.task_status()
+
+
+def step_standing(sim, n):
+    for _ in range(n):
+        sim.step(60.0 * (go2.HOME_POSE - sim.joint_positions()) - 4.0 * sim.joint_velocities())
+
+
+def rgba_of_body(sim, body):
+    bid = mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_BODY, body)
+    gids = np.flatnonzero(sim.model.geom_bodyid == bid)
+    return [tuple(np.round(sim.model.geom_rgba[g], 3)) for g in gids]
+
+
+@pytest.mark.parametrize("task", TASK_NAMES)
+def test_every_task_resets_with_the_objects_its_instruction_names(sim, task):
+    instructions = set()
+    for seed in SEEDS:
+        info = sim.reset(task, seed)
+        pv = sim.privileged()
+        assert info.task == task and info.seed == seed
+        assert info.speed in info.instruction and info.gait in info.instruction
+        assert pv["speed"] == info.speed and pv["gait"] == info.gait and 0 < pv["speed_scale"] <= 1
+        assert pv["object"] in info.instruction or task == "crawl"
+        colour = tuple(np.round(COLOURS[pv["colour"]], 3)) if pv["colour"] else None
+        if task in ("go_to", "go_avoid"):
+            assert pv["colour"] in info.instruction
+            assert rgba_of_body(sim, "target") == [colour]
+            gtype = sim.model.geom_type[sim.model.geom("target_geom").id]
+            assert gtype == {"ball": mujoco.mjtGeom.mjGEOM_SPHERE, "cube": mujoco.mjtGeom.mjGEOM_BOX,
+                             "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER}[pv["object"]]
+            assert all((d["colour"], d["object"]) != (pv["colour"], pv["object"]) for d in pv["distractors"])
+        if task == "go_avoid":
+            assert sim.model.geom("obstacle_geom") is not None
+        if task == "go_through":
+            assert pv["colour"] in info.instruction and pv["tunnel_shape"] in ("rectangle", "triangle")
+            assert set(rgba_of_body(sim, "tunnel")) == {colour}
+        if task == "crawl":
+            assert "bar" in info.instruction
+            assert 0.29 < pv["bar_underside_m"] < 0.32
+        if task == "distinguish":
+            letters = [b["letter"] for b in pv["boxes"]]
+            assert letters.count(pv["letter"]) == 1 and len(letters) >= 3
+            assert f"letter {pv['letter']}" in info.instruction
+        if task == "unload":
+            assert pv["colour"] in info.instruction
+            assert colour in rgba_of_body(sim, "traybox")
+            assert pv["ball_on_robot"]
+        assert sim.task_status()["phase"] == "running"
+        instructions.add(info.instruction)
+        img = sim.render_camera()
+        assert img.shape == (64, 64, 3) and img.std() > 5
+    # seeds vary the scene; the same seed gives the same scene
+    again = sim.reset(task, SEEDS[0])
+    first = sim.privileged()
+    sim.reset(task, SEEDS[1])
+    other = sim.privileged()
+    sim.reset(task, SEEDS[0])
+    assert sim.privileged()["start_pose"] == first["start_pose"] != other["start_pose"]
+    assert again.instruction == sim.info.instruction
+
+
+@pytest.mark.parametrize("task", ("go_to", "go_avoid"))
+def test_reaching_the_target(sim, task):
+    for seed in SEEDS[:2]:
+        sim.reset(task, seed)
+        pv = sim.privileged()
+        target = np.array(pv["target_xy"])
+        start = np.array(pv["robot_xy"])
+        away = (start - target) / np.linalg.norm(start - target)
+        assert place(sim, start, 0.0)["phase"] == "running"
+        assert place(sim, target + 1.15 * away, 0.0)["phase"] == "running"  # not yet within 1 m
+        status = place(sim, target + 0.8 * away, 0.0)
+        assert status["phase"] == "success" and status["success"], status
+
+
+def test_go_avoid_touching_the_obstacle_fails(sim):
+    sim.reset("go_avoid", 0)
+    pv = sim.privileged()
+    obstacle, yaw = np.array(pv["obstacle_xy"]), pv["obstacle_yaw"]
+    # stand with the nose pushed into the obstacle's near face
+    xy = obstacle - (pv["obstacle_half_size_m"][0] + 0.2) * np.array([math.cos(yaw), math.sin(yaw)])
+    status = place(sim, xy, yaw)
+    for _ in range(5):
+        if status["phase"] != "running":
+            break
+        step_standing(sim, 1)
+        status = sim.task_status()
+    assert status["phase"] == "failure" and "obstacle" in status["reason"]
+
+
+def test_go_through_needs_the_tunnel(sim):
+    sim.reset("go_through", 1)
+    pv = sim.privileged()
+    goal, yaw = np.array(pv["goal_xy"]), pv["axis_yaw"]
+    assert place(sim, goal, yaw)["phase"] == "running"  # at the goal but never went through
+    assert place(sim, np.array(pv["centre_xy"]), yaw)["phase"] == "running"
+    assert sim.privileged()["passed"]
+    assert place(sim, goal, yaw)["phase"] == "success"
+
+
+def test_crawl_bar_stops_a_standing_robot_and_passes_a_crawling_one(sim):
+    sim.reset("crawl", 2)
+    pv = sim.privileged()
+    bar, yaw = np.array(pv["bar_xy"]), pv["axis_yaw"]
+    status = place(sim, bar, yaw, base_height_m=NOMINAL_BODY_HEIGHT_M)
+    assert status["phase"] == "failure" and status["reason"] == "hit the bar"
+    sim.reset("crawl", 2)
+    status = place(sim, bar, yaw, base_height_m=CRAWL_BODY_HEIGHT_M)
+    assert status["phase"] == "running" and sim.privileged()["passed"]
+    assert place(sim, np.array(pv["goal_xy"]), yaw, base_height_m=CRAWL_BODY_HEIGHT_M)["phase"] == "success"
+
+
+def test_crawl_bar_height_sits_between_the_crawling_and_nominal_body_top():
+    top = go2_model.BODY_HALF_HEIGHT_M
+    lo, hi = Suite.default().task("crawl").params["bar_underside_m"]
+    assert CRAWL_BODY_HEIGHT_M + top + 0.05 < lo and hi < NOMINAL_BODY_HEIGHT_M + top - 0.02
+
+
+def test_distinguish_success_in_front_of_the_target_letter_only(sim):
+    sim.reset("distinguish", 3)
+    pv = sim.privileged()
+    facing = pv["target_facing_yaw"]
+    front = np.array([math.cos(facing), math.sin(facing)])
+    target = np.array(pv["target_xy"])
+    assert place(sim, target + 1.6 * front, facing + math.pi)["phase"] == "running"
+    status = place(sim, target + 0.9 * front, facing + math.pi)
+    assert status["phase"] == "success" and pv["letter"] in status["reason"]
+    sim.reset("distinguish", 3)
+    wrong = next(b for b in pv["boxes"] if b["letter"] != pv["letter"])
+    status = place(sim, np.array(wrong["xy"]) + 0.6 * front, facing + math.pi)
+    assert status["phase"] == "failure" and wrong["letter"] in status["reason"]
+
+
+def _put_ball(sim, xyz):
+    qadr = sim.task._ball_qadr
+    sim.data.qpos[qadr:qadr + 3] = xyz
+    sim.data.qvel[sim.task._ball_vadr:sim.task._ball_vadr + 6] = 0
+    mujoco.mj_forward(sim.model, sim.data)
+    step_standing(sim, 1)
+    return sim.task_status()
+
+
+def test_unload_ball_rides_then_counts_only_in_the_named_traybox(sim):
+    sim.reset("unload", 0)
+    step_standing(sim, 500)  # standing 1 s: the ball stays in the tray on the back
+    pv = sim.privileged()
+    assert pv["ball_on_robot"] and sim.task_status()["phase"] == "running"
+    box = np.array(pv["traybox_xy"])
+    r = so.PAYLOAD_BALL_RADIUS_M
+    assert _put_ball(sim, [box[0], box[1], 0.01 + r])["phase"] == "success"
+    sim.reset("unload", 0)
+    assert _put_ball(sim, [box[0] + 1.2, box[1] + 1.2, r])["reason"] == "dropped the ball outside the traybox"
+    sim.reset("unload", 0)
+    other = next(t for t in pv["trayboxes"] if not t["target"])
+    status = _put_ball(sim, [other["xy"][0], other["xy"][1], 0.01 + r])
+    assert status["phase"] == "failure" and other["colour"] in status["reason"]
+
+
+def test_time_limit_fails_the_episode(sim):
+    sim.reset("go_to", 0)
+    sim.data.time = sim.task.config.time_limit_s - 0.001
+    step_standing(sim, 1)
+    assert sim.task_status()["phase"] == "failure" and "time limit" in sim.task_status()["reason"]
