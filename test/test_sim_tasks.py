@@ -51,7 +51,11 @@ def step_standing(sim, n):
 def rgba_of_body(sim, body):
     bid = mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_BODY, body)
     gids = np.flatnonzero(sim.model.geom_bodyid == bid)
-    return [tuple(np.round(sim.model.geom_rgba[g], 3)) for g in gids]
+    return [_rgba_key(sim.model.geom_rgba[g]) for g in gids]
+
+
+def _rgba_key(rgba):
+    return tuple(float(x) for x in np.round(np.asarray(rgba, dtype=np.float32), 3))
 
 
 @pytest.mark.parametrize("task", TASK_NAMES)
@@ -64,7 +68,7 @@ def test_every_task_resets_with_the_objects_its_instruction_names(sim, task):
         assert info.speed in info.instruction and info.gait in info.instruction
         assert pv["speed"] == info.speed and pv["gait"] == info.gait and 0 < pv["speed_scale"] <= 1
         assert pv["object"] in info.instruction or task == "crawl"
-        colour = tuple(np.round(COLOURS[pv["colour"]], 3)) if pv["colour"] else None
+        colour = _rgba_key(COLOURS[pv["colour"]]) if pv["colour"] else None
         if task in ("go_to", "go_avoid"):
             assert pv["colour"] in info.instruction
             assert rgba_of_body(sim, "target") == [colour]
@@ -110,9 +114,11 @@ def test_reaching_the_target(sim, task):
         target = np.array(pv["target_xy"])
         start = np.array(pv["robot_xy"])
         away = (start - target) / np.linalg.norm(start - target)
-        assert place(sim, start, 0.0)["phase"] == "running"
-        assert place(sim, target + 1.15 * away, 0.0)["phase"] == "running"  # not yet within 1 m
-        status = place(sim, target + 0.8 * away, 0.0)
+        facing = math.atan2(-away[1], -away[0])
+        assert place(sim, start, facing)["phase"] == "running"
+        status = place(sim, target + 1.1 * away, facing)
+        assert status["phase"] == "running", status  # not yet within 1 m
+        status = place(sim, target + 0.8 * away, facing)
         assert status["phase"] == "success" and status["success"], status
 
 

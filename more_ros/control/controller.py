@@ -55,9 +55,9 @@ class GaitParams:
     gravity_feedforward: float = 1.0  # fraction of m g carried by stance-leg feed-forward
     raibert_gain_s: float = 0.1  # k in p_td = ... + k (v_meas - v_cmd)
     velocity_filter_tau_s: float = 0.05
-    velocity_integrator_gain: float = 1.0  # 1/s
-    velocity_integrator_limit_mps: float = 0.3
-    yaw_integrator_gain: float = 1.0
+    velocity_integrator_gain: float = 3.0  # 1/s
+    velocity_integrator_limit_mps: float = 0.5
+    yaw_integrator_gain: float = 3.0
     yaw_integrator_limit_radps: float = 0.4
     accel_limit_mps2: float = 2.0  # command ramp
     yaw_accel_limit_radps2: float = 4.0
@@ -73,28 +73,37 @@ class GaitParams:
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any] | None) -> "GaitParams":
+        """Parameters by name (unknown names are an error); missing ones keep their defaults."""
         values = dict(values or {})
         known = {f.name: f for f in fields(cls)}
-        unknown = set(values) - set(known) - {"command_timeout_s", "joint_state_timeout_s", "use_sim_time"}
+        unknown = set(values) - set(known)
         if unknown:
-            raise ValueError(f"unknown gait parameters {sorted(unknown)}")
+            raise ValueError(f"unknown gait parameters {sorted(unknown)}; known: {', '.join(known)}")
         out = {}
-        for name, f in known.items():
-            if name in values:
-                v = values[name]
-                if isinstance(f.default, tuple):
-                    out[name] = tuple(float(x) for x in v)
-                elif isinstance(f.default, bool):
-                    out[name] = bool(v)
-                else:
-                    out[name] = float(v)
+        for name, value in values.items():
+            default = known[name].default
+            if isinstance(default, tuple):
+                if len(value) != len(default):
+                    raise ValueError(f"gait parameter {name} needs {len(default)} values, got {value!r}")
+                out[name] = tuple(float(x) for x in value)
+            elif isinstance(default, bool):
+                out[name] = bool(value)
+            else:
+                out[name] = float(value)
         return cls(**out)
 
     @classmethod
     def from_config(cls, path=None) -> "GaitParams":
+        """The controller's entries of config/gait.yaml (the node's own entries are skipped)."""
         from more_ros.config import config_path, load_params
 
-        return cls.from_mapping(load_params(path or config_path(CONFIG_FILE), NODE_NAME))
+        section = load_params(path or config_path(CONFIG_FILE), NODE_NAME)
+        names = {f.name for f in fields(cls)}
+        return cls.from_mapping({k: v for k, v in section.items() if k in names})
+
+    def as_dict(self) -> dict[str, Any]:
+        return {f.name: (list(getattr(self, f.name)) if isinstance(f.default, tuple) else getattr(self, f.name))
+                for f in fields(self)}
 
 
 def _rate_limit(current: float, target: float, max_step: float) -> float:

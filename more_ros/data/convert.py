@@ -25,6 +25,19 @@ from more_ros.data.episodes import QUALITIES, BagError, episodes, read_bag
 from more_ros.data.lerobot import LeRobotWriter
 
 
+def expand_bags(paths) -> list[Path]:
+    """Each path as given, except a folder of bags (as ``more-ros collect`` writes) -> its bags, sorted."""
+    out = []
+    for path in map(Path, paths):
+        if path.is_dir() and not (path / "metadata.yaml").exists():
+            inner = sorted(p for p in path.iterdir() if (p / "metadata.yaml").exists())
+            if inner:
+                out.extend(inner)
+                continue
+        out.append(path)
+    return out
+
+
 class ConversionError(RuntimeError):
     """No dataset could be produced (no bag converted, or the output exists)."""
 
@@ -35,6 +48,7 @@ def convert(bags, out: str | Path, fps: float = 5.0, overwrite: bool = False, de
     from tqdm import tqdm
 
     out = Path(out)
+    bags = expand_bags(bags)
     if out.exists() and not overwrite:
         raise ConversionError(f"{out} exists already (use --overwrite to replace it)")
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -72,7 +86,7 @@ def convert(bags, out: str | Path, fps: float = 5.0, overwrite: bool = False, de
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("bags", nargs="+", help="rosbag2 directories (or .mcap files)")
+    parser.add_argument("bags", nargs="+", help="rosbag2 directories, .mcap files, or folders of bags")
     parser.add_argument("--out", required=True, help="dataset folder to create")
     parser.add_argument("--fps", type=float, default=5.0, help="frame rate of the dataset (default 5)")
     parser.add_argument("--overwrite", action="store_true", help="replace DIR if it exists")

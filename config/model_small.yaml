@@ -1,0 +1,21 @@
+# The embedded small MoRE model (ModelConfig defaults): a Fuyu-architecture decoder
+# sized to train on 2 CPU cores. Its frozen backbone is regenerated from backbone_seed.
+more_model:
+  ros__parameters:
+    variant: more            # more | dense ("w/o MoE") | full (QUART-like full fine-tuning)
+    hidden_size: 256
+    num_layers: 4
+    num_heads: 4
+    intermediate_size: 1024
+    image_size: 120          # 120x120 -> 64 patches of 15x15 (paper: 240 / 30)
+    patch_size: 15
+    max_text_tokens: 48      # byte tokens; longer instructions are truncated with a warning
+    rope_theta: 25000.0
+    init_std: 0.02
+    backbone_seed: 0
+    backbone_dir: ""
+    num_experts: 8           # MixLoRA (FACTS §5)
+    top_k: 2
+    lora_rank: 8
+    lora_alpha: 16.0
+    router_init_std: 0.02

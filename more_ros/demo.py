@@ -1,0 +1,68 @@
+"""``more-ros demo`` (``make demo``): the whole node graph on one instruction, with pictures.
+
+sim_node (lockstep) + gait_controller_node + vla_node with the shipped
+checkpoint; a user node publishes the instruction on /instruction. Prints the
+outcome and writes ``runs/demo/``: the camera video, a top-down trajectory plot,
+the first camera frame and a JSON summary.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--task", default="go_to", help="task scene (go_to, go_avoid, go_through, crawl, "
+                                                         "distinguish, unload)")
+    parser.add_argument("--seed", type=int, default=100_000, help="scene seed (eval seeds start at 100000)")
+    parser.add_argument("--instruction", default=None, help="instruction to publish (default: the scene's own)")
+    parser.add_argument("--checkpoint", default="", help="MoRE checkpoint (default: the shipped one)")
+    parser.add_argument("--out", default="runs/demo", help="output folder")
+    parser.add_argument("--image-size", type=int, default=120)
+
+
+def run(args) -> int:
+    import rclpy
+    import torch
+
+    from more_ros.config import config_path
+    from more_ros.eval.graph import run_graph_episode
+    from more_ros.eval.media import plot_trajectory, write_video
+    from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
+    from imageio.v3 import imwrite
+
+    torch.set_num_threads(2)
+    checkpoint = args.checkpoint or str(DEFAULT_CHECKPOINT)
+    policy = MorePolicy.from_checkpoint(checkpoint)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        print(f"demo: task {args.task}, seed {args.seed}, checkpoint {checkpoint}", file=sys.stderr)
+        outcome = run_graph_episode(context, policy, args.task, args.seed, suite=str(config_path("suite_train.yaml")),
+                                    image_size=args.image_size, instruction=args.instruction, record=True)
+    finally:
+        context.try_shutdown()
+    files = {}
+    if outcome.frames:
+        files["video"] = str(write_video(outcome.frames, out / "demo.mp4"))
+        files["first_frame"] = str(out / "camera_first.png")
+        imwrite(files["first_frame"], outcome.frames[0])
+    if outcome.topdown is not None:
+        verdict = "success" if outcome.success else f"failure ({outcome.reason})"
+        files["trajectory"] = str(plot_trajectory(outcome.topdown, outcome.extent, outcome.trajectory,
+                                                  out / "trajectory.png",
+                                                  f"{outcome.instruction!r}: {verdict} at {outcome.time_s:.1f} s"))
+    summary = {"task": args.task, "seed": args.seed, "instruction": outcome.instruction,
+               "success": outcome.success, "reason": outcome.reason, "sim_time_s": round(outcome.time_s, 2),
+               "wall_time_s": round(outcome.wall_s, 2), "checkpoint": checkpoint, "files": files}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    print(f"\ninstruction: {outcome.instruction!r}")
+    print(f"result:      {'SUCCESS' if outcome.success else 'FAILURE'} ({outcome.reason}) after "
+          f"{outcome.time_s:.1f} s sim time, {outcome.wall_s:.1f} s wall time")
+    for name, path in files.items():
+        print(f"{name + ':':<13}{path}")
+    return 0

@@ -1,0 +1,38 @@
+"""One episode in-process (``more-ros eval --direct``): the same sim, controller and VLA session
+as the node graph, called directly in one loop (more_ros.data.rollout)."""
+from __future__ import annotations
+
+import numpy as np
+
+from more_ros import command as cmd
+from more_ros.experts.base import Policy
+from more_ros.vla_session import VlaSession
+
+
+class VlaRolloutPolicy(Policy):
+    """The VLA session as a 5 Hz rollout policy: renders the sim's camera at each decision."""
+
+    name = "vla"
+    quality = "eval"
+
+    def __init__(self, sim, policy, record: bool = False):
+        self.sim = sim
+        self.session = VlaSession(policy)
+        self.record = record
+        self.frames: list[np.ndarray] = []
+        self.trajectory: list[tuple[float, float, float]] = []
+
+    def reset(self, privileged: dict, rng: np.random.Generator) -> None:
+        super().reset(privileged, rng)
+        self.session.set_instruction(self.sim.info.instruction)
+        self.frames.clear()
+        self.trajectory.clear()
+
+    def act(self, privileged: dict) -> np.ndarray:
+        image = self.sim.render_camera()
+        if self.record:
+            self.frames.append(image)
+        x, y, _ = self.sim.base_position()
+        self.trajectory.append((self.sim.time_s, float(x), float(y)))
+        command = self.session.step(image)
+        return cmd.STAND_COMMAND if command is None else command

@@ -1,0 +1,74 @@
+"""Pictures people would rather look at than read: episode videos, trajectory plots, success bars."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def write_video(frames: list[np.ndarray], path: str | Path, fps: float = 5.0) -> Path:
+    """Camera frames (uint8 HxWx3) -> an H.264 mp4 (imageio + PyAV)."""
+    import imageio.v3 as iio
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    frames = [_even(f) for f in frames]
+    iio.imwrite(path, np.stack(frames), fps=fps, codec="libx264", plugin="pyav")
+    return path
+
+
+def _even(frame: np.ndarray) -> np.ndarray:
+    """H.264 wants even sides: pad by one row / column where needed."""
+    h, w = frame.shape[:2]
+    return np.pad(frame, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
+
+
+def plot_trajectory(topdown: np.ndarray, extent: tuple[float, float, float, float], trajectory, path: str | Path,
+                    title: str = "") -> Path:
+    """The base's (t, x, y) path over a top-down render covering ``extent`` = (x0, x1, y0, y1) metres."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(figsize=(6, 6 * topdown.shape[0] / topdown.shape[1]))
+    ax.imshow(topdown, extent=extent, origin="upper")
+    if len(trajectory):
+        xy = np.asarray(trajectory, dtype=float)[:, 1:3]
+        ax.plot(xy[:, 0], xy[:, 1], color="magenta", linewidth=2, label="base path")
+        ax.plot(*xy[0], "o", color="white", markeredgecolor="black", label="start")
+        ax.plot(*xy[-1], "*", color="magenta", markersize=14, markeredgecolor="black", label="end")
+        ax.legend(loc="upper right", fontsize=8)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def plot_success(tasks: dict[str, dict], path: str | Path, title: str) -> Path:
+    """Bar plot of per-task success rates (the paper's Table I as a picture)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    names = list(tasks)
+    rates = [tasks[n]["success_rate"] for n in names]
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    bars = ax.bar(names, rates, color="tab:blue")
+    for bar, rate in zip(bars, rates):
+        ax.text(bar.get_x() + bar.get_width() / 2, rate + 0.02, f"{rate:.2f}", ha="center", fontsize=8)
+    ax.set_ylim(0, 1.1)
+    ax.set_ylabel("success rate")
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

@@ -1,0 +1,149 @@
+"""``more-ros eval``: success rates of a checkpoint per task family, like the paper's Table I.
+
+By default every episode runs through the real node graph (sim_node in
+lockstep + gait_controller_node + vla_node, one in-process executor);
+``--direct`` runs the same sim, controller and policy in one Python loop.
+Episodes use seeds ``seed_base + i`` of the suite's scene distribution, so
+they are scenes the training data (seeds from 0) never showed.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from more_ros.config import config_path
+
+# The paper's column order (Table I).
+TASK_ORDER = ("distinguish", "go_to", "go_avoid", "go_through", "crawl", "unload")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--checkpoint", default="", help="MoRE checkpoint (.safetensors); default: the shipped one")
+    parser.add_argument("--suite", default=str(config_path("suite_train.yaml")), help="task suite YAML")
+    parser.add_argument("--episodes", type=int, default=25, help="episodes per task (paper: 25)")
+    parser.add_argument("--tasks", nargs="*", default=None, help="subset of tasks (default: all of the suite)")
+    parser.add_argument("--direct", action="store_true", help="in-process loop instead of the node graph")
+    parser.add_argument("--videos", action="store_true", help="write one camera video per episode")
+    parser.add_argument("--json", action="store_true", help="print the result JSON on stdout (table to stderr)")
+    parser.add_argument("--out", default="", help="output folder (default runs/eval/<suite>-<graph|direct>)")
+    parser.add_argument("--seed-base", type=int, default=100_000, help="first scene seed of each task")
+    parser.add_argument("--image-size", type=int, default=120, help="camera resolution fed to the policy")
+    parser.add_argument("--threads", type=int, default=2, help="torch threads for inference")
+
+
+def run(args) -> int:
+    import torch
+
+    from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
+    from sim_bridge.suite import Suite
+
+    torch.set_num_threads(max(1, args.threads))
+    suite = Suite.load(args.suite)
+    tasks = [t for t in TASK_ORDER if t in suite.tasks] if args.tasks is None else list(args.tasks)
+    unknown = [t for t in tasks if t not in suite.tasks]
+    if unknown:
+        print(f"more-ros eval: tasks {unknown} are not in suite {args.suite}", file=sys.stderr)
+        return 2
+    checkpoint = args.checkpoint or str(DEFAULT_CHECKPOINT)
+    policy = MorePolicy.from_checkpoint(checkpoint)
+    mode = "direct" if args.direct else "graph"
+    out = Path(args.out or f"runs/eval/{suite.name}-{mode}")
+    out.mkdir(parents=True, exist_ok=True)
+
+    episodes = [(t, args.seed_base + i) for t in tasks for i in range(args.episodes)]
+    runner = _DirectRunner(policy, args) if args.direct else _GraphRunner(policy, args)
+    rows = []
+    try:
+        for task, seed in tqdm(episodes, desc=f"eval ({mode})", unit="ep", file=sys.stderr):
+            outcome = runner.run(task, seed)
+            rows.append({"task": task, "seed": seed, "instruction": outcome.instruction,
+                         "success": outcome.success, "reason": outcome.reason,
+                         "time_s": round(outcome.time_s, 3), "wall_s": round(outcome.wall_s, 3)})
+            if args.videos and outcome.frames:
+                from more_ros.eval.media import write_video
+
+                write_video(outcome.frames, out / "videos" / f"{task}-{seed}.mp4")
+    finally:
+        runner.close()
+
+    result = summarise(rows, suite.name, checkpoint, mode, args.episodes)
+    (out / "eval.json").write_text(json.dumps(result, indent=2))
+    from more_ros.eval.media import plot_success
+
+    plot_success(result["tasks"], out / "success.png",
+                 f"{Path(checkpoint).name} on {suite.name} ({mode}), average {result['average']:.2f}")
+    table = markdown_table(result)
+    print(table, file=sys.stderr if args.json else sys.stdout)
+    print(f"wrote {out / 'eval.json'} and {out / 'success.png'}", file=sys.stderr)
+    if args.json:
+        print(json.dumps(result))
+    return 0
+
+
+def summarise(rows: list[dict], suite: str, checkpoint: str, mode: str, episodes_per_task: int) -> dict:
+    tasks = {}
+    for task in dict.fromkeys(r["task"] for r in rows):
+        mine = [r for r in rows if r["task"] == task]
+        wins = sum(r["success"] for r in mine)
+        tasks[task] = {"success_rate": wins / len(mine), "episodes": len(mine), "successes": wins,
+                       "mean_time_s": float(np.mean([r["time_s"] for r in mine]))}
+    average = float(np.mean([t["success_rate"] for t in tasks.values()])) if tasks else 0.0
+    return {"suite": suite, "checkpoint": checkpoint, "mode": mode, "episodes_per_task": episodes_per_task,
+            "tasks": tasks, "average": average, "episodes": rows}
+
+
+def markdown_table(result: dict) -> str:
+    names = list(result["tasks"])
+    head = "| " + " | ".join(names + ["average"]) + " |"
+    rule = "|" + "---|" * (len(names) + 1)
+    body = "| " + " | ".join(f"{result['tasks'][n]['success_rate']:.2f}" for n in names) + \
+        f" | {result['average']:.2f} |"
+    return "\n".join([head, rule, body])
+
+
+class _DirectRunner:
+    def __init__(self, policy, args):
+        from more_ros.control.controller import GaitController
+        from more_ros.eval.direct import VlaRolloutPolicy
+        from sim_bridge.suite import Suite
+        from sim_bridge.sim import Go2Sim
+
+        self.sim = Go2Sim(args.image_size, args.image_size, suite=Suite.load(args.suite))
+        self.controller = GaitController()
+        self.policy = VlaRolloutPolicy(self.sim, policy, record=args.videos)
+
+    def run(self, task: str, seed: int):
+        from more_ros.data.rollout import run_episode
+        from more_ros.eval.graph import EpisodeOutcome
+
+        start = time.monotonic()
+        r = run_episode(self.sim, self.controller, self.policy, task, seed, np.random.default_rng(seed))
+        return EpisodeOutcome(task, seed, r.instruction, r.success, r.reason, r.duration_s,
+                              time.monotonic() - start, list(self.policy.frames), list(self.policy.trajectory))
+
+    def close(self) -> None:
+        self.sim.close()
+
+
+class _GraphRunner:
+    def __init__(self, policy, args):
+        import rclpy
+
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.policy, self.args = policy, args
+
+    def run(self, task: str, seed: int):
+        from more_ros.eval.graph import run_graph_episode
+
+        return run_graph_episode(self.context, self.policy, task, seed, suite=self.args.suite,
+                                 image_size=self.args.image_size, record=self.args.videos)
+
+    def close(self) -> None:
+        self.context.try_shutdown()

@@ -1,0 +1,163 @@
+"""gait_controller_node: /more/command + robot state -> /joint_torques (more_ros.control.GaitController).
+
+Subscribes /more/command (std_msgs/Float32MultiArray, 12 values in
+more_ros.command.NAMES order), /joint_states, /imu and /odom; answers every
+/joint_states with one /joint_torques (sensor_msgs/JointState, names =
+go2.JOINT_NAMES, effort = N m) stamped with the state's stamp: the lockstep
+protocol of sim_node, which also serves its real-time mode.
+
+Safe behaviour (the node never dies on input):
+* a malformed command (wrong length, NaN / inf) is logged and dropped; the last
+  valid one stays in force; out-of-range values are clamped by the controller;
+* no command for ``command_timeout_s`` (node clock: sim time with use_sim_time)
+  -> the last command with T = 1: the velocity ramps to zero and the robot stands;
+* a malformed joint state is answered with damping torques (-kd dq);
+* no joint state for ``joint_state_timeout_s`` (steady wall clock) -> a
+  watchdog publishes zero torque (limp legs on the motors' own damping: without
+  a fresh joint velocity the node cannot damp actively), until states come back;
+* /odom older than ``odom_timeout_s`` -> no velocity feedback (feed-forward stepping).
+A joint-state stamp that goes backwards (a sim reset) resets the controller.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import rclpy
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Float32MultiArray
+
+from more_ros import command as cmd
+from more_ros import go2, msgs, topics
+from more_ros.control.controller import NODE_NAME, GaitController, GaitParams
+
+NODE_PARAMETERS = {
+    "command_timeout_s": 0.5, "joint_state_timeout_s": 0.1, "odom_timeout_s": 0.2, "watchdog_rate_hz": 50.0,
+    "command_topic": topics.COMMAND, "joint_states_topic": topics.JOINT_STATES, "imu_topic": topics.IMU,
+    "odom_topic": topics.ODOM, "torques_topic": topics.JOINT_TORQUES,
+}
+PARAMETERS = {**GaitParams().as_dict(), **NODE_PARAMETERS}  # config/gait.yaml holds the same defaults
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+_INDEX = {name: i for i, name in enumerate(go2.JOINT_NAMES)}
+
+
+def joint_state_arrays(msg) -> tuple[np.ndarray, np.ndarray]:
+    """JointState -> (q, dq) (12,) in JOINT_NAMES order (by name; unnamed = already in order)."""
+    pos, vel = np.asarray(msg.position, dtype=np.float64), np.asarray(msg.velocity, dtype=np.float64)
+    if pos.shape != (go2.NUM_JOINTS,) or vel.shape != (go2.NUM_JOINTS,):
+        raise ValueError(f"joint state has {pos.size} positions and {vel.size} velocities, expected {go2.NUM_JOINTS}")
+    names = list(msg.name)
+    if names and names != list(go2.JOINT_NAMES):
+        if sorted(names) != sorted(go2.JOINT_NAMES):
+            raise ValueError(f"joint state names {names} are not go2.JOINT_NAMES")
+        order = [_INDEX[n] for n in names]
+        pos[order], vel[order] = pos.copy(), vel.copy()
+    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
+        raise ValueError("joint state has non-finite values")
+    return pos, vel
+
+
+class GaitControllerNode(Node):
+    def __init__(self, context=None, parameter_overrides=None, **kwargs):
+        super().__init__(NODE_NAME, context=context, parameter_overrides=parameter_overrides or [], **kwargs)
+        p = {k: self.declare_parameter(k, v).value for k, v in PARAMETERS.items()}
+        self.p = p
+        self.ctl = GaitController(GaitParams.from_mapping({k: p[k] for k in GaitParams().as_dict()}))
+        self.command = cmd.STAND_COMMAND.copy()
+        self.command_time = None  # node-clock time of the last valid command
+        self.quat, self.gyro = np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3)
+        self.lin_vel, self.odom_time = None, None
+        self.last_state_wall = None
+        self.last_stamp_ns = -1
+        self.dropped_commands = 0
+        self.pub = self.create_publisher(JointState, p["torques_topic"], RELIABLE)
+        self.create_subscription(Float32MultiArray, p["command_topic"], self.on_command, RELIABLE)
+        self.create_subscription(JointState, p["joint_states_topic"], self.on_joint_state, RELIABLE)
+        self.create_subscription(Imu, p["imu_topic"], self.on_imu, RELIABLE)
+        self.create_subscription(Odometry, p["odom_topic"], self.on_odom, RELIABLE)
+        self.wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(1.0 / p["watchdog_rate_hz"], self.on_watchdog, clock=self.wall)
+
+    # ------------------------------------------------------------ inputs
+    def on_command(self, msg: Float32MultiArray) -> None:
+        try:
+            self.command = self.ctl.set_command(msgs.multiarray_to_command(msg))
+            self.command_time = self.get_clock().now()
+        except cmd.CommandError as exc:
+            self.dropped_commands += 1
+            self.get_logger().warning(f"dropped command: {exc}", throttle_duration_sec=1.0)
+
+    def on_imu(self, msg: Imu) -> None:
+        o, w = msg.orientation, msg.angular_velocity
+        quat, gyro = np.array([o.w, o.x, o.y, o.z]), np.array([w.x, w.y, w.z])
+        if np.all(np.isfinite(quat)) and np.all(np.isfinite(gyro)) and quat @ quat > 0.5:
+            self.quat, self.gyro = quat, gyro
+
+    def on_odom(self, msg: Odometry) -> None:
+        v = msg.twist.twist.linear  # child (base) frame
+        lin = np.array([v.x, v.y, v.z])
+        if np.all(np.isfinite(lin)):
+            self.lin_vel, self.odom_time = lin, self.get_clock().now()
+
+    def on_joint_state(self, msg: JointState) -> None:
+        now = self.get_clock().now()
+        self.last_state_wall = self.wall.now()
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if stamp < self.last_stamp_ns:
+            self.ctl.reset()  # the sim was reset: stand up again from wherever the legs are
+        self.last_stamp_ns = stamp
+        try:
+            q, dq = joint_state_arrays(msg)
+        except ValueError as exc:
+            self.get_logger().warning(f"joint state refused, legs in damping: {exc}", throttle_duration_sec=1.0)
+            self.publish(self.ctl.damping_torques(np.asarray(msg.velocity) if len(msg.velocity) == 12 else
+                                                  np.zeros(12)), msg.header.stamp)
+            return
+        command = self.command
+        if self.command_time is None or age_s(now, self.command_time) > self.p["command_timeout_s"]:
+            if not cmd.is_terminal(command):
+                self.get_logger().warning("command stale: stopping", throttle_duration_sec=2.0)
+            command = command.copy()
+            command[cmd.INDEX["T"]] = 1.0
+        odom_fresh = self.odom_time is not None and age_s(now, self.odom_time) <= self.p["odom_timeout_s"]
+        try:
+            tau = self.ctl.step(command, q, dq, self.quat, self.gyro, self.lin_vel if odom_fresh else None)
+        except Exception as exc:  # never let a controller error take the node (and the robot) down
+            self.get_logger().error(f"controller error, legs in damping: {exc}", throttle_duration_sec=1.0)
+            tau = self.ctl.damping_torques(dq)
+        self.publish(tau, msg.header.stamp)
+
+    def on_watchdog(self) -> None:
+        if self.last_state_wall is None:
+            return
+        if age_s(self.wall.now(), self.last_state_wall) > self.p["joint_state_timeout_s"]:
+            self.get_logger().warning("no joint states: legs in damping", throttle_duration_sec=2.0)
+            self.publish(np.zeros(go2.NUM_JOINTS), self.get_clock().now().to_msg())
+
+    # ------------------------------------------------------------ output
+    def publish(self, tau: np.ndarray, stamp) -> None:
+        out = JointState()
+        out.header.stamp = stamp
+        out.name = list(go2.JOINT_NAMES)
+        out.effort = [float(t) if math.isfinite(t) else 0.0 for t in tau]
+        self.pub.publish(out)
+
+
+def age_s(now, then) -> float:
+    return (now - then).nanoseconds * 1e-9
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args)
+    node = GaitControllerNode()
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()

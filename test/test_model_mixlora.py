@@ -1,0 +1,163 @@
+"""MoRE model: adapters, routing, the lean forward vs transformers', decoding, fuyu-8b shape."""
+import pytest
+import torch
+
+from more_ros import command
+from more_ros.model.lora import MixLoRAFFN
+from more_ros.model.more import ModelConfig, MoreModel
+from more_ros.model.tokens import NUM_ACTION_TOKENS, patchify
+
+TINY = dict(hidden_size=64, num_layers=2, num_heads=2, intermediate_size=256, max_text_tokens=16)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _one_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def _inputs(model, batch=2, seed=0):
+    gen = torch.Generator().manual_seed(seed)
+    images = torch.randint(0, 256, (batch, 120, 120, 3), dtype=torch.uint8, generator=gen)
+    prefix = model.layout.prefix_ids(["go to the red cube", "crawl under the bar", "", "unload"][:batch])
+    bins = torch.randint(0, command.NUM_BINS, (batch, command.NUM_DIMS), generator=gen)
+    return patchify(images, 15), prefix, bins
+
+
+def _randomise_lora_b(model):
+    gen = torch.Generator().manual_seed(1)
+    with torch.no_grad():
+        for name, p in model.named_parameters():
+            if name.endswith("lora_b") or name.endswith("up_b") or name.endswith("down_b"):
+                p.copy_(torch.randn(p.shape, generator=gen) * 0.05)
+
+
+@pytest.mark.parametrize("variant", ["more", "dense"])
+def test_zero_lora_b_equals_base_model(variant):
+    base = MoreModel(ModelConfig(variant="full", **TINY)).eval()
+    adapted = MoreModel(ModelConfig(variant=variant, **TINY)).eval()
+    patches, prefix, bins = _inputs(base)
+    ids = base.layout.action_ids(bins)
+    with torch.no_grad():
+        expected = base(patches, prefix, ids)
+        got = adapted(patches, prefix, ids)
+        assert torch.allclose(got, expected, atol=1e-5)
+        _randomise_lora_b(adapted)
+        assert not torch.allclose(adapted(patches, prefix, ids), expected, atol=1e-3)
+
+
+@pytest.mark.parametrize("variant", ["more", "dense", "full"])
+def test_lean_forward_matches_transformers_fuyu(variant):
+    model = MoreModel(ModelConfig(variant=variant, **TINY)).eval()
+    _randomise_lora_b(model)
+    patches, prefix, bins = _inputs(model)
+    ids = model.layout.action_ids(bins)
+    with torch.no_grad():
+        ours = model(patches, prefix, ids)
+        full_ids = torch.cat([prefix, ids[:, :-1]], dim=1)
+        theirs = model.backbone(input_ids=full_ids, pixel_values=patches, use_cache=False).logits[:, -12:]
+    assert torch.allclose(ours, theirs, atol=1e-4), (ours - theirs).abs().max()
+
+
+def test_gradients_reach_only_adapters_and_routers():
+    model = MoreModel(ModelConfig(variant="more", **TINY))
+    _randomise_lora_b(model)
+    patches, prefix, bins = _inputs(model)
+    model(patches, prefix, model.layout.action_ids(bins)).logsumexp(-1).mean().backward()
+    adapter_words = ("lora_a", "lora_b", "up_a", "up_b", "down_a", "down_b", "router.weight")
+    for name, p in model.named_parameters():
+        is_adapter = name.endswith(adapter_words)
+        assert p.requires_grad == is_adapter, name
+        if is_adapter:
+            assert p.grad is not None and p.grad.abs().sum() > 0, name
+        else:
+            assert p.grad is None, name
+
+
+def test_top_k_routing_picks_k_experts_per_token():
+    model = MoreModel(ModelConfig(variant="more", num_experts=6, top_k=2, **TINY)).eval()
+    ffn = model.moe_layers()[0]
+    x = torch.randn(37, 64)
+    gates, experts, probs = ffn.router(x)
+    assert experts.shape == (37, 2) and gates.shape == (37, 2) and probs.shape == (37, 6)
+    assert all(len(set(row.tolist())) == 2 for row in experts)
+    assert torch.allclose(gates.sum(-1), torch.ones(37))
+    # the kept experts are the two most probable, gates their renormalised probabilities
+    top = probs.topk(2, dim=-1)
+    assert torch.equal(experts, top.indices)
+    assert torch.allclose(gates, top.values / top.values.sum(-1, keepdim=True))
+
+
+def test_moe_output_is_gate_weighted_sum_of_experts():
+    """Eq. 2 / eq. 6 written out per expert, against the layer (both evaluation paths)."""
+    model = MoreModel(ModelConfig(variant="more", **TINY)).eval()
+    _randomise_lora_b(model)
+    ffn: MixLoRAFFN = model.moe_layers()[0]
+    x = torch.randn(12, 64)
+    r, s = ffn.rank, ffn.scale
+    with torch.no_grad():
+        gates, experts, _ = ffn.router(x)
+        expected = torch.zeros(12, 64)
+        for t in range(12):
+            for g, k in zip(gates[t], experts[t].tolist()):
+                rows = slice(k * r, (k + 1) * r)
+                w_up = ffn.up_base.weight + s * ffn.up_b[rows].T @ ffn.up_a[rows]
+                w_down = ffn.down_base.weight + s * ffn.down_b[rows].T @ ffn.down_a[rows]
+                hidden = ffn.act(x[t] @ w_up.T + ffn.up_base.bias)
+                expected[t] += g * (hidden @ w_down.T + ffn.down_base.bias)
+        for gather_max in (0, 100):  # dense-in-rank, gathered
+            ffn.gather_max_tokens = gather_max
+            assert torch.allclose(ffn(x), expected, atol=1e-5)
+
+
+def test_decoding_emits_only_valid_bins_and_cache_matches_no_cache():
+    model = MoreModel(ModelConfig(variant="more", **TINY)).eval()
+    _randomise_lora_b(model)
+    # make invalid ids the most likely ones: decoding must still pick valid bins
+    with torch.no_grad():
+        model.backbone.lm_head.weight[:model.layout.action_offset] *= 50.0
+        model.backbone.lm_head.weight[model.layout.dim_slice(3)] *= 50.0
+    patches, prefix, _ = _inputs(model, batch=3)
+    bins = model.decode(patches, prefix, use_cache=True)
+    assert bins.shape == (3, 12) and bins.min() >= 0 and bins.max() < command.NUM_BINS
+    assert torch.equal(bins, model.decode(patches, prefix, use_cache=False))
+    with torch.no_grad():  # greedy: each bin is the argmax of its dimension given the previous ones
+        logits = model(patches, prefix, model.layout.action_ids(bins))
+    assert torch.equal(model.layout.action_logits(logits).argmax(-1), bins)
+    assert command.decode(bins.numpy()).shape == (3, 12)
+
+
+def test_fuyu_8b_shape_on_meta_device_has_expected_parameter_count():
+    from transformers import FuyuConfig, FuyuForCausalLM
+
+    from more_ros.model.more import add_adapters
+
+    config = FuyuConfig()  # fuyu-8b sizes
+    t = config.text_config
+    d, inner, vocab, layers = t.hidden_size, t.intermediate_size, t.vocab_size, t.num_hidden_layers
+    head_dim = d // t.num_attention_heads
+    per_layer = (d * 3 * d + 3 * d) + (d * d + d) + (d * inner + inner) + (inner * d + d) + 4 * d + 4 * head_dim
+    patch = config.patch_size ** 2 * config.num_channels
+    expected = layers * per_layer + 2 * vocab * d + 2 * d + (patch * d + d)
+    with torch.device("meta"):
+        model = FuyuForCausalLM(config)
+        assert sum(p.numel() for p in model.parameters()) == expected
+        assert 9.3e9 < expected < 9.5e9
+        cfg = ModelConfig(variant="more")
+        add_adapters(model, cfg)
+    r, n = cfg.lora_rank, cfg.num_experts
+    adapters = layers * (r * (d + 3 * d) + r * (d + d) + n * d + n * 2 * r * (d + inner))
+    assert sum(p.numel() for p in model.parameters() if p.requires_grad) == adapters
+
+
+def test_action_token_ids_are_reserved_and_distinct_per_dimension():
+    model = MoreModel(ModelConfig(**TINY))
+    layout = model.layout
+    bins = torch.tensor([[0] * 12, [255] * 12])
+    ids = layout.action_ids(bins)
+    assert ids.min() == layout.action_offset and ids.max() == layout.action_offset + NUM_ACTION_TOKENS - 1
+    assert len(set(ids.flatten().tolist())) == 24
+    text_ids = set(layout.prefix_ids(["any text at all"]).flatten().tolist())
+    assert not text_ids & set(range(layout.action_offset, layout.vocab_size))
