@@ -33,7 +33,7 @@ suite:
         templates:
           - "pass through the {object} tunnel that is {colour} {speed} with a {gait} gait"
         distractors: [1, 2]
-        params: {tunnel_bearing_rad: [-0.45, 0.45]}
+        params: {tunnel_bearing_rad: [-0.45, 0.45], distractor_distance_m: [1.8, 3.6], distractor_bearing_rad: [-1.2, 1.2]}
       crawl:
         time_limit_s: 20.0
         objects: [bar]
@@ -56,4 +56,4 @@ suite:
         templates:
           - "drop the ball into the {colour} traybox {speed} with a {gait} gait"
         distractors: [1, 2]
-        params: {traybox_bearing_rad: [-0.45, 0.45]}
+        params: {traybox_bearing_rad: [-0.45, 0.45], distractor_distance_m: [1.6, 3.6], distractor_bearing_rad: [-1.2, 1.2]}

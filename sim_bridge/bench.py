@@ -40,12 +40,16 @@ def measure(task: str = "go_to", seconds: float = 4.0, frames: int = 100, image_
 
     sim = Go2Sim(224, 224)
     ticks = int(round(seconds / go2.CONTROL_DT_S))
-    t0 = time.perf_counter()
     sim.reset(task, 0)
-    reset_ms = 1e3 * (time.perf_counter() - t0)
-    t0 = time.perf_counter()
-    sim.render_camera()  # first frame of a new scene: uploads the model to the GL context
-    first_frame_ms = 1e3 * (time.perf_counter() - t0)
+    sim.render_camera()  # warm-up: suite file, imports, GL context
+    reset_ms, first_frame_ms = [], []
+    for seed in range(1, 11):
+        t0 = time.perf_counter()
+        sim.reset(task, seed)  # scene generation + MJCF compile
+        t1 = time.perf_counter()
+        sim.render_camera()  # the first frame of a new scene uploads the model to the GL context
+        reset_ms.append(1e3 * (t1 - t0))
+        first_frame_ms.append(1e3 * (time.perf_counter() - t1))
     steps_per_s = _physics(sim, ticks)
     times = []
     for _ in range(frames):
@@ -78,8 +82,8 @@ def measure(task: str = "go_to", seconds: float = 4.0, frames: int = 100, image_
         "render_ms_224_by_task": per_task,
         "realtime_factor_with_camera": round(with_camera, 2),
         "image_rate_hz": image_rate_hz,
-        "reset_ms": round(reset_ms, 2),
-        "first_frame_ms": round(first_frame_ms, 2),
+        "reset_ms": round(statistics.median(reset_ms), 2),
+        "first_frame_ms": round(statistics.median(first_frame_ms), 2),
     }
 
 

@@ -54,7 +54,7 @@ THIGH_RADIUS_M = 0.024
 CALF_RADIUS_M = 0.013
 
 
-def _fmt(values) -> str:
+def xml_numbers(values) -> str:
     return " ".join(f"{float(v):.6g}" for v in values)
 
 
@@ -99,19 +99,19 @@ def _leg_xml(leg: str) -> str:
     calf_mass = go2.CALF_MASS_KG + go2.FOOT_MASS_KG
     calf_inertia = _rod_inertia(calf_mass, calf_len, 0.015)
     return f"""
-    <body name="{leg}_hip" pos="{_fmt(hip_pos)}">
-      <inertial pos="{_fmt((-0.005 * go2.LEG_SIGN_X[leg], 0.01 * sy, 0))}" mass="{go2.HIP_MASS_KG}"
-                diaginertia="{_fmt((hip_inertia[2], hip_inertia[0], hip_inertia[1]))}"/>
+    <body name="{leg}_hip" pos="{xml_numbers(hip_pos)}">
+      <inertial pos="{xml_numbers((-0.005 * go2.LEG_SIGN_X[leg], 0.01 * sy, 0))}" mass="{go2.HIP_MASS_KG}"
+                diaginertia="{xml_numbers((hip_inertia[2], hip_inertia[0], hip_inertia[1]))}"/>
       {_joint(hip_name, "1 0 0", i)}
       <geom name="{leg}_hip_geom" type="cylinder" size="0.046 0.02" euler="0 1.5708 0"
             pos="0 {0.01 * sy:.4g} 0" rgba="0.2 0.2 0.22 1" {NO_COLLISION}/>
       <body name="{leg}_thigh" pos="0 {go2.THIGH_OFFSET_Y_M * sy:.6g} 0">
-        <inertial pos="0 {-0.02 * sy:.4g} -0.033" mass="{go2.THIGH_MASS_KG}" diaginertia="{_fmt(thigh_inertia)}"/>
+        <inertial pos="0 {-0.02 * sy:.4g} -0.033" mass="{go2.THIGH_MASS_KG}" diaginertia="{xml_numbers(thigh_inertia)}"/>
         {_joint(thigh_name, "0 1 0", i + 1)}
         <geom name="{leg}_thigh_geom" type="capsule" size="{THIGH_RADIUS_M}" fromto="0 0 0 0 0 {-thigh_len + 0.03:.6g}"
               rgba="0.75 0.75 0.78 1" {ROBOT_COLLISION}/>
         <body name="{leg}_calf" pos="0 0 {-thigh_len:.6g}">
-          <inertial pos="0.005 0 {-calf_len * 0.55:.6g}" mass="{calf_mass:.6g}" diaginertia="{_fmt(calf_inertia)}"/>
+          <inertial pos="0.005 0 {-calf_len * 0.55:.6g}" mass="{calf_mass:.6g}" diaginertia="{xml_numbers(calf_inertia)}"/>
           {_joint(calf_name, "0 1 0", i + 2)}
           <geom name="{leg}_calf_geom" type="capsule" size="{CALF_RADIUS_M}" fromto="0 0 0 0 0 {-calf_len + 0.03:.6g}"
                 rgba="0.2 0.2 0.22 1" {ROBOT_COLLISION}/>
@@ -138,9 +138,10 @@ def _tray_xml(tilt_rad: float) -> str:
         ("left", (hx, hy + w / 2, t + h / 2), (hx, w / 2, h / 2)),
         ("right", (hx, -hy - w / 2, t + h / 2), (hx, w / 2, h / 2)),
     ]
-    parts = [f'<geom name="tray_floor" type="box" size="{hx:.4g} {hy + w:.4g} {t / 2:.4g}" pos="{hx:.4g} 0 {t / 2:.4g}" '
+    parts = [f'<geom name="tray_floor" type="box" size="{hx:.4g} {hy + w:.4g} {t / 2:.4g}" '
+             f'pos="{hx:.4g} 0 {t / 2:.4g}" '
              f'{rgba} {ROBOT_COLLISION}/>']
-    parts += [f'<geom name="tray_{n}" type="box" size="{_fmt(s)}" pos="{_fmt(p)}" {rgba} {ROBOT_COLLISION}/>'
+    parts += [f'<geom name="tray_{n}" type="box" size="{xml_numbers(s)}" pos="{xml_numbers(p)}" {rgba} {ROBOT_COLLISION}/>'
               for n, p, s in walls]
     parts.append(f'<site name="{TRAY_SITE}" pos="{hx:.4g} 0 {t:.4g}" size="0.005"/>')
     inner = "\n        ".join(parts)
@@ -158,14 +159,14 @@ def robot_xml(with_tray: bool = False, tray_tilt_rad: float = TRAY_TILT_RAD) -> 
     legs = "".join(_leg_xml(leg) for leg in go2.LEGS)
     tray = _tray_xml(tray_tilt_rad) if with_tray else ""
     return f"""
-  <body name="{BASE_BODY}" pos="{_fmt(home_qpos()[:3])}">
+  <body name="{BASE_BODY}" pos="{xml_numbers(home_qpos()[:3])}">
     <freejoint name="root"/>
-    <inertial pos="0.021 0 -0.005" mass="{go2.BASE_MASS_KG}" diaginertia="{_fmt(go2.BASE_INERTIA_DIAG)}"/>
-    <geom name="base_geom" type="box" size="{_fmt(BODY_HALF_SIZE_M)}" rgba="0.8 0.8 0.82 1" {ROBOT_COLLISION}/>
-    <geom name="head_geom" type="box" size="{_fmt(HEAD_HALF_SIZE_M)}" pos="{_fmt(HEAD_POS_M)}" rgba="0.15 0.15 0.17 1"
+    <inertial pos="0.021 0 -0.005" mass="{go2.BASE_MASS_KG}" diaginertia="{xml_numbers(go2.BASE_INERTIA_DIAG)}"/>
+    <geom name="base_geom" type="box" size="{xml_numbers(BODY_HALF_SIZE_M)}" rgba="0.8 0.8 0.82 1" {ROBOT_COLLISION}/>
+    <geom name="head_geom" type="box" size="{xml_numbers(HEAD_HALF_SIZE_M)}" pos="{xml_numbers(HEAD_POS_M)}" rgba="0.15 0.15 0.17 1"
           {ROBOT_COLLISION}/>
     <site name="{IMU_SITE}" pos="0 0 0" size="0.01"/>
-    <camera name="{CAMERA_NAME}" pos="{_fmt(CAMERA_POS_M)}" fovy="{CAMERA_FOVY_DEG}"
+    <camera name="{CAMERA_NAME}" pos="{xml_numbers(CAMERA_POS_M)}" fovy="{CAMERA_FOVY_DEG}"
             xyaxes="0 -1 0 {math.sin(a):.6f} 0 {math.cos(a):.6f}"/>
     {tray}{legs}
   </body>"""
@@ -175,6 +176,11 @@ def _actuators_xml() -> str:
     rows = [f'<motor name="{n}_motor" joint="{n}" gear="1" ctrllimited="true" ctrlrange="{-lim:.6g} {lim:.6g}"/>'
             for n, lim in zip(go2.JOINT_NAMES, go2.TORQUE_LIMITS_NM)]
     return "\n    ".join(rows)
+
+
+def touch_sensor_xml(name: str, geom: str) -> str:
+    """A contact sensor counting contacts between ``geom`` and any geom of the robot."""
+    return f'<contact name="{name}" geom1="{geom}" subtree2="{BASE_BODY}" num="1" data="found"/>'
 
 
 def _sensors_xml() -> str:
@@ -190,21 +196,24 @@ def _backdrop_xml() -> str:
     """Four tall visual-only walls round the arena: a cheap 'sky' instead of a skybox."""
     h, t, z = ARENA_HALF_SIZE_M, 0.1, 4.0
     walls = [((h, 0, z), (t, h, z)), ((-h, 0, z), (t, h, z)), ((0, h, z), (h, t, z)), ((0, -h, z), (h, t, z))]
-    return "\n    ".join(f'<geom name="backdrop_{i}" type="box" pos="{_fmt(p)}" size="{_fmt(s)}" '
+    return "\n    ".join(f'<geom name="backdrop_{i}" type="box" pos="{xml_numbers(p)}" size="{xml_numbers(s)}" '
                           f'rgba="0.72 0.8 0.88 1" {NO_COLLISION} group="2"/>' for i, (p, s) in enumerate(walls))
 
 
 def scene_xml(assets: str = "", world: str = "", with_tray: bool = False, loose_bodies: str = "",
-              loose_qpos: tuple[float, ...] = (), tray_tilt_rad: float = TRAY_TILT_RAD, floor_rgba: tuple[float, float, float] = (0.55, 0.55, 0.5), image_size_px: int = 640) -> str:
+              loose_qpos: tuple[float, ...] = (), tray_tilt_rad: float = TRAY_TILT_RAD,
+              floor_rgba: tuple[float, float, float] = (0.55, 0.55, 0.5), image_size_px: int = 640,
+              sensors: str = "") -> str:
     """A full model: options, the arena floor, the Go2, optional scene XML.
 
     ``assets`` goes into ``<asset>``; ``world`` (static scene geoms, bodies)
-    and ``loose_bodies`` (free bodies after the robot) into ``<worldbody>``.
+    and ``loose_bodies`` (free bodies after the robot) into ``<worldbody>``;
+    ``sensors`` (e.g. :func:`touch_sensor_xml`) into ``<sensor>``.
     The ``home`` keyframe holds the robot at the home pose on the floor; free
     bodies take ``loose_qpos`` (7 numbers per free body, in XML order).
     """
     r, g, b = floor_rgba
-    key_qpos = _fmt(np.concatenate([home_qpos(), np.asarray(loose_qpos, dtype=float)]))
+    key_qpos = xml_numbers(np.concatenate([home_qpos(), np.asarray(loose_qpos, dtype=float)]))
     return f"""<mujoco model="go2_scene">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{go2.CONTROL_DT_S}" cone="elliptic" impratio="100"/>
@@ -236,6 +245,7 @@ def scene_xml(assets: str = "", world: str = "", with_tray: bool = False, loose_
   </actuator>
   <sensor>
     {_sensors_xml()}
+    {sensors}
   </sensor>
   <keyframe>
     <key name="home" qpos="{key_qpos}"/>

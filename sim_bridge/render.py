@@ -12,6 +12,10 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+# Mesa's software rasteriser (llvmpipe) draws small frames faster in the calling thread than with
+# its worker threads when the CPU is shared with physics: 224x224 took ~6.2 ms vs ~8.8 ms here
+# (2 busy cores). Set LP_NUM_THREADS yourself to override; it must be set before GL starts.
+os.environ.setdefault("LP_NUM_THREADS", "0")
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
@@ -76,15 +80,21 @@ class SceneRenderer:
         self._camera.fixedcamid = camera_id
         return self._render(data, width, height)
 
+    def render_free(self, data: mujoco.MjData, lookat, distance_m: float, azimuth_deg: float,
+                    elevation_deg: float, width: int, height: int) -> np.ndarray:
+        """From a free camera ``distance_m`` from ``lookat``, looking along (azimuth, elevation)."""
+        self._camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+        self._camera.lookat[:] = [float(v) for v in lookat]
+        self._camera.distance, self._camera.azimuth, self._camera.elevation = distance_m, azimuth_deg, elevation_deg
+        return self._render(data, width, height)
+
     def render_topdown(self, data: mujoco.MjData, centre_xy, span_m: float, width: int, height: int) -> np.ndarray:
         """A view straight down on ``centre_xy``, +x to the right, +y up, about ``span_m`` across."""
-        self._camera.type = mujoco.mjtCamera.mjCAMERA_FREE
-        self._camera.lookat[:] = (float(centre_xy[0]), float(centre_xy[1]), 0.0)
-        self._camera.elevation = -90.0
-        self._camera.azimuth = 90.0
+        if self._model is None:
+            raise RuntimeError("SceneRenderer.bind(model) was not called")
         fovy_rad = np.deg2rad(self._model.vis.global_.fovy)
-        self._camera.distance = 0.5 * span_m / np.tan(fovy_rad / 2)
-        return self._render(data, width, height)
+        distance = 0.5 * span_m / np.tan(fovy_rad / 2)
+        return self.render_free(data, (centre_xy[0], centre_xy[1], 0.0), distance, 90.0, -90.0, width, height)
 
     def close(self) -> None:
         if self._gl is not None:

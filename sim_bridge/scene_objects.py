@@ -8,11 +8,10 @@ direction its front face looks (letter box, traybox).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
-from sim_bridge.go2_model import LOOSE_COLLISION, WORLD_COLLISION, _fmt
+from sim_bridge.go2_model import LOOSE_COLLISION, WORLD_COLLISION, xml_numbers
 
 # Prop dimensions (m).
 BALL_RADIUS_M = 0.12
@@ -36,10 +35,6 @@ PAYLOAD_BALL_RADIUS_M = 0.03
 PAYLOAD_BALL_MASS_KG = 0.05
 
 
-def _rgba(rgba) -> str:
-    return _fmt(rgba)
-
-
 def _body(name: str, x: float, y: float, yaw: float, inner: str) -> str:
     return f'<body name="{name}" pos="{x:.4f} {y:.4f} 0" euler="0 0 {yaw:.5f}">{inner}</body>'
 
@@ -55,7 +50,7 @@ def shape_xml(name: str, shape: str, rgba, x: float, y: float, yaw: float = 0.0)
              f'pos="0 0 {CYLINDER_HALF_HEIGHT_M}"')
     else:
         raise ValueError(f"unknown shape {shape!r}")
-    return _body(name, x, y, yaw, f'<geom name="{name}_geom" {g} rgba="{_rgba(rgba)}" {WORLD_COLLISION}/>')
+    return _body(name, x, y, yaw, f'<geom name="{name}_geom" {g} rgba="{xml_numbers(rgba)}" {WORLD_COLLISION}/>')
 
 
 def shape_radius_m(shape: str) -> float:
@@ -65,15 +60,15 @@ def shape_radius_m(shape: str) -> float:
 
 def obstacle_xml(name: str, rgba, x: float, y: float, yaw: float, half_size) -> str:
     """A box obstacle (go_avoid); half_size = (along x, along y, height/2)."""
-    hx, hy, hz = half_size
-    return _body(name, x, y, yaw, f'<geom name="{name}_geom" type="box" size="{_fmt(half_size)}" pos="0 0 {hz}" '
-                                  f'rgba="{_rgba(rgba)}" {WORLD_COLLISION}/>')
+    hz = half_size[2]
+    return _body(name, x, y, yaw, f'<geom name="{name}_geom" type="box" size="{xml_numbers(half_size)}" pos="0 0 {hz}" '
+                                  f'rgba="{xml_numbers(rgba)}" {WORLD_COLLISION}/>')
 
 
 def tunnel_xml(name: str, shape: str, rgba, x: float, y: float, yaw: float) -> str:
     """A rectangle (two walls and a roof) or triangle (A-frame) tunnel; its axis is local +x."""
     L, t = TUNNEL_HALF_LENGTH_M, WALL_THICKNESS_M / 2
-    c = f'rgba="{_rgba(rgba)}" {WORLD_COLLISION}'
+    c = f'rgba="{xml_numbers(rgba)}" {WORLD_COLLISION}'
     if shape == "rectangle":
         w, h = RECT_TUNNEL_INNER_HALF_WIDTH_M, RECT_TUNNEL_HEIGHT_M
         geoms = [
@@ -105,12 +100,13 @@ def bar_xml(name: str, rgba, x: float, y: float, yaw: float, underside_m: float)
     """The crawl bar: a horizontal beam across local y on two posts; crossing is along local +x."""
     t, s = BAR_HALF_THICKNESS_M, BAR_HALF_SPAN_M
     top = underside_m + 2 * t
-    c = f'{WORLD_COLLISION}'
+    c = WORLD_COLLISION
     post = 'rgba="0.3 0.3 0.3 1"'
     return _body(name, x, y, yaw,
                  f'<geom name="{name}_beam" type="box" size="{t} {s} {t}" pos="0 0 {underside_m + t:.4f}" '
-                 f'rgba="{_rgba(rgba)}" {c}/>'
-                 f'<geom name="{name}_post_left" type="box" size="0.04 0.04 {top / 2:.4f}" pos="0 {s + 0.04} {top / 2:.4f}" '
+                 f'rgba="{xml_numbers(rgba)}" {c}/>'
+                 f'<geom name="{name}_post_left" type="box" size="0.04 0.04 {top / 2:.4f}" '
+                 f'pos="0 {s + 0.04} {top / 2:.4f}" '
                  f'{post} {c}/>'
                  f'<geom name="{name}_post_right" type="box" size="0.04 0.04 {top / 2:.4f}" '
                  f'pos="0 {-s - 0.04} {top / 2:.4f}" {post} {c}/>')
@@ -163,16 +159,17 @@ def paint_letter(model, texture_name: str, letter: str, rgba, letter_rgb=(0.05, 
 
 
 # The four side faces of a MuJoCo cube texture (+x, -x, +y, -y) and how to turn the bitmap
-# on each so the letter reads upright to a viewer facing that side (checked by rendering).
+# on each so the letter reads upright to a viewer facing that side (measured by rendering an
+# asymmetric test pattern: +x shows the array turned clockwise, -x anticlockwise, +y upside down).
 FACE_ORIENTATION = {
-    0: lambda m: np.rot90(m, 2), 1: lambda m: np.rot90(m, 2), 2: lambda m: np.rot90(m, 2), 3: lambda m: m,
+    0: lambda m: np.rot90(m, 1), 1: lambda m: np.rot90(m, -1), 2: lambda m: np.rot90(m, 2), 3: lambda m: m,
 }
 
 
 def traybox_xml(name: str, rgba, x: float, y: float, yaw: float) -> str:
     """An open box on the floor (unload target)."""
     a, hw, t = TRAYBOX_INNER_HALF_M, TRAYBOX_WALL_HEIGHT_M / 2, TRAYBOX_WALL_THICKNESS_M / 2
-    c = f'rgba="{_rgba(rgba)}" {WORLD_COLLISION}'
+    c = f'rgba="{xml_numbers(rgba)}" {WORLD_COLLISION}'
     walls = [((a + t, 0), (t, a + 2 * t)), ((-a - t, 0), (t, a + 2 * t)),
              ((0, a + t), (a, t)), ((0, -a - t), (a, t))]
     geoms = [f'<geom name="{name}_floor" type="box" size="{a + 2 * t} {a + 2 * t} 0.005" pos="0 0 0.005" {c}/>']
@@ -186,14 +183,11 @@ def payload_ball_xml(name: str, rgba) -> str:
     r = PAYLOAD_BALL_RADIUS_M
     return (f'<body name="{name}" pos="0 0 1"><freejoint name="{name}_joint"/>'
             f'<geom name="{name}_geom" type="sphere" size="{r}" mass="{PAYLOAD_BALL_MASS_KG}" '
-            f'friction="0.6 0.01 0.0005" condim="6" rgba="{_rgba(rgba)}" {LOOSE_COLLISION}/></body>')
+            f'friction="0.6 0.01 0.0005" condim="6" rgba="{xml_numbers(rgba)}" {LOOSE_COLLISION}/></body>')
 
 
-@dataclass
 class Placer:
     """Rejection sampling of non-overlapping planar positions."""
-    rng: np.random.Generator
-    taken: list
 
     def __init__(self, rng: np.random.Generator):
         self.rng, self.taken = rng, []

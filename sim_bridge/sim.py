@@ -13,6 +13,7 @@ only when asked, and the task's success / failure rules run after every tick.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -113,9 +114,12 @@ class Go2Sim:
     def step(self, torques) -> None:
         """One physics tick with joint torques (12,) in JOINT_NAMES order, clipped to the limits."""
         tau = np.asarray(torques, dtype=np.float64).reshape(-1)
-        if tau.shape[0] != go2.NUM_JOINTS or not np.all(np.isfinite(tau)):
+        # (a sum is finite only if every term is: one cheap check for NaN and inf)
+        if tau.shape[0] != go2.NUM_JOINTS or not math.isfinite(tau.sum()):
             raise ValueError(f"torques must be {go2.NUM_JOINTS} finite values, got {tau.tolist()}")
-        self.data.ctrl[:] = np.clip(tau, -go2.TORQUE_LIMITS_NM, go2.TORQUE_LIMITS_NM)
+        ctrl = self.data.ctrl
+        np.minimum(tau, go2.TORQUE_LIMITS_NM, out=ctrl)
+        np.maximum(ctrl, -go2.TORQUE_LIMITS_NM, out=ctrl)
         mujoco.mj_step(self.model, self.data)
         self._update_status()
 
@@ -153,8 +157,8 @@ class Go2Sim:
         return self.data.xmat[self._base_id].reshape(3, 3).copy()
 
     def base_yaw_rad(self) -> float:
-        r = self.base_rotation()
-        return float(np.arctan2(r[1, 0], r[0, 0]))
+        r = self.data.xmat[self._base_id]  # row-major 3x3: r[3] = R10, r[0] = R00
+        return math.atan2(r[3], r[0])
 
     def base_linear_velocity_body(self) -> np.ndarray:
         return self.base_rotation().T @ self.data.qvel[0:3]

@@ -24,15 +24,17 @@ import time
 
 import rclpy
 from nav_msgs.msg import Odometry
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, Imu, JointState
 from std_msgs.msg import String
 
 from more_ros import go2, msgs, topics
 from sim_bridge import go2_model
-from sim_bridge.bridge import SimLoop, TorqueError, split_ns, stamp_ns, torques_by_name
+from sim_bridge.bridge import Due, SimLoop, TorqueError, split_ns, stamp_ns, torques_by_name
 from sim_bridge.sim import Go2Sim
 
 PARAMETERS = {
@@ -45,6 +47,10 @@ PARAMETERS = {
     "clock_topic": topics.CLOCK, "torques_topic": topics.JOINT_TORQUES, "status_topic": topics.TASK_STATUS,
     "reset_topic": topics.RESET, "instruction_topic": topics.INSTRUCTION,
 }
+# Lockstep: until the first torques of an episode arrive, the tick-0 state is re-sent at this wall
+# period (a controller that subscribed after the first publication would otherwise never start).
+STARTUP_REPUBLISH_S = 0.25
+MAX_CATCH_UP_TICKS = 25  # real time: at most this many ticks per 10 ms timer callback
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 CAMERA_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -79,6 +85,8 @@ class SimNode(Node):
         if p["mode"] == "realtime":
             self._wall_start = time.monotonic()
             self.create_timer(0.01, self.on_timer)
+        else:
+            self.create_timer(STARTUP_REPUBLISH_S, self.on_startup_timer)
         self.reset(p["task"] or None, int(p["seed"]))
 
     # ------------------------------------------------------------ callbacks
@@ -98,9 +106,19 @@ class SimNode(Node):
         self.publish(self.loop.advance(torques))
 
     def on_timer(self) -> None:
+        if not self.context.ok():  # shutting down (SIGINT / SIGTERM)
+            return
         wall_ticks = int((time.monotonic() - self._wall_start) * self.p["realtime_factor"] / go2.CONTROL_DT_S)
-        for _ in range(min(wall_ticks - self.loop.tick, 50)):  # catch up with the wall clock, bounded
+        behind = wall_ticks - self.loop.tick
+        if behind > MAX_CATCH_UP_TICKS:  # too slow for real time: let the sim lag instead of sprinting later
+            self._wall_start += (behind - MAX_CATCH_UP_TICKS) * go2.CONTROL_DT_S / self.p["realtime_factor"]
+            behind = MAX_CATCH_UP_TICKS
+        for _ in range(behind):
             self.publish(self.loop.advance(None))
+
+    def on_startup_timer(self) -> None:
+        if self.loop.tick == 0 and self.context.ok():
+            self.publish(Due())
 
     def on_reset(self, msg: String) -> None:
         try:
@@ -121,7 +139,9 @@ class SimNode(Node):
 
     def publish(self, due) -> None:
         sec, nsec = split_ns(self.loop.stamp_ns)
-        stamp = rclpy.time.Time(seconds=sec, nanoseconds=nsec).to_msg()
+        stamp = Time(seconds=sec, nanoseconds=nsec).to_msg()
+        if self.pub_clock is not None:  # first, so use_sim_time nodes know the time of what follows
+            self.pub_clock.publish(Clock(clock=stamp))
         if due.image:  # rendered before this tick's joint state goes out
             self.pub_image.publish(msgs.array_to_image(self.sim.render_camera(), stamp, self.p["camera_frame"]))
             self.pub_info.publish(self.camera_info(stamp))
@@ -143,8 +163,6 @@ class SimNode(Node):
         js.velocity = self.sim.joint_velocities().tolist()
         js.effort = self.sim.data.ctrl.tolist()  # torques applied in the tick that led here
         self.pub_joints.publish(js)
-        if self.pub_clock is not None:
-            self.pub_clock.publish(Clock(clock=stamp))
         if due.status:
             self.pub_status.publish(String(data=json.dumps(self.sim.task_status())))
 
@@ -179,8 +197,11 @@ def main(args=None) -> None:
     node = SimNode()
     try:
         rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+    except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if rclpy.ok():  # a real error, not a publish racing the shutdown
+            raise
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

@@ -7,7 +7,7 @@ from more_ros.model.lora import MixLoRAFFN
 from more_ros.model.more import ModelConfig, MoreModel
 from more_ros.model.tokens import NUM_ACTION_TOKENS, patchify
 
-TINY = dict(hidden_size=64, num_layers=2, num_heads=2, intermediate_size=256, max_text_tokens=16)
+TINY = dict(hidden_size=64, num_layers=2, num_heads=2, intermediate_size=256, max_text_tokens=24)
 
 
 @pytest.fixture(scope="module", autouse=True)

@@ -87,18 +87,15 @@ def test_parameter_defaults_match_config_file():
 
 def test_images_joint_states_and_lockstep_stepping(ros_context, graph):
     executor, add = graph
-    sim_node = add(make_sim_node(ros_context, image_rate_hz=50.0))
+    sim_node = add(make_sim_node(ros_context, image_rate_hz=50.0, status_rate_hz=20.0))
     images, infos, statuses = [], [], []
     listener = add(Node("listener", context=ros_context))
     listener.create_subscription(Image, topics.CAMERA_IMAGE, images.append, qos_profile_sensor_data)
     listener.create_subscription(CameraInfo, topics.CAMERA_INFO, infos.append, qos_profile_sensor_data)
     listener.create_subscription(String, topics.TASK_STATUS, statuses.append, RELIABLE)
     pd = add(PdResponder(ros_context))
-    # the first state went out before anyone listened: the responder kicks the loop off via reset
-    reset_pub = listener.create_publisher(String, topics.RESET, RELIABLE)
-    spin_until(executor, lambda: reset_pub.get_subscription_count() > 0, 500)
-    reset_pub.publish(String(data=json.dumps({"task": None, "seed": 0})))
-    assert spin_until(executor, lambda: sim_node.loop.tick >= 100 and len(images) >= 3)
+    # the tick-0 state went out before anyone listened: the node re-sends it until torques come
+    assert spin_until(executor, lambda: sim_node.loop.tick >= 100 and len(images) >= 3 and statuses)
     # joint states carry the 12 names in order, stamps advance one tick at a time
     stamps = [s + ns * 1e-9 for s, ns, *_ in pd.states]
     assert all(names == list(go2.JOINT_NAMES) for _, _, names, _, _ in pd.states)
@@ -205,3 +202,17 @@ def test_torques_by_name_and_loop_schedule():
     assert sim.fallen and sim.task_status()["reason"] == "fell"
     assert sum(d.status for d in dues) == 3
     sim.close()
+
+
+def test_realtime_mode_steps_on_the_wall_clock_with_latest_torques(ros_context, graph):
+    import time
+
+    executor, add = graph
+    sim_node = add(make_sim_node(ros_context, mode="realtime"))
+    pd = add(PdResponder(ros_context))
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 0.6:
+        executor.spin_once(timeout_sec=0.01)
+    assert sim_node.loop.tick > 50  # it advanced without lockstep replies being required
+    assert len(pd.states) > 20  # bursts may overwrite queued states: real time keeps only the latest
+    assert sim_node.loop.last_torques is not None  # the responder's torques were taken up

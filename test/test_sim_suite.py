@@ -86,3 +86,14 @@ def test_unknown_task_and_missing_section_are_refused(tmp_path):
         Suite.load(path)
     with pytest.raises(SuiteError, match="no such file"):
         Suite.load(tmp_path / "missing.yaml")
+
+
+@pytest.mark.parametrize("path", ["config/suite_train.yaml", "config/suite_heldout.yaml"])
+def test_every_episode_of_the_shipped_suites_lays_out(path):
+    """Each (task, seed) of the suite places all its props (no 'no free place' errors)."""
+    from sim_bridge import tasks
+
+    suite = Suite.load(path)
+    for name, seed in suite.episodes():
+        task = tasks.make(name, seed, suite)
+        assert task.instruction and task.object_word in task.instruction or name == "crawl"

@@ -210,3 +210,28 @@ def test_time_limit_fails_the_episode(sim):
     sim.data.time = sim.task.config.time_limit_s - 0.001
     step_standing(sim, 1)
     assert sim.task_status()["phase"] == "failure" and "time limit" in sim.task_status()["reason"]
+
+
+@pytest.mark.parametrize("side", range(4))
+def test_letters_read_upright_on_every_side_face(side):
+    """Render a lettered box head-on and compare with the letter bitmap in all 8 orientations."""
+    from sim_bridge.render import SceneRenderer
+
+    letter, rgba = "b", (1.0, 1.0, 1.0, 1.0)
+    model = go2_model.build_model(assets=so.letter_box_asset_xml("box", rgba),
+                                  world=so.letter_box_xml("box", 0.0, 0.0, 0.0))
+    so.paint_letter(model, "box_tex", letter, rgba)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    renderer = SceneRenderer(640, 640)
+    renderer.bind(model)
+    azimuth = {0: 180.0, 1: 0.0, 2: 270.0, 3: 90.0}[side]  # looking at the +x, -x, +y, -y face
+    h = so.LETTER_BOX_HALF_M
+    fovy = math.radians(model.vis.global_.fovy)
+    img = renderer.render_free(data, (0, 0, h), h / math.tan(fovy / 2) + h, azimuth, 0.0, 128, 128)
+    renderer.close()
+    dark = (img.mean(axis=2) < 128).astype(float)
+    ref = so.letter_bitmap(letter, 128)
+    candidates = [np.rot90(ref, k) for k in range(4)] + [np.rot90(ref[:, ::-1], k) for k in range(4)]
+    scores = [float(np.sum(dark * (c > 0.5)) / np.sqrt(dark.sum() * (c > 0.5).sum())) for c in candidates]
+    assert int(np.argmax(scores)) == 0, scores

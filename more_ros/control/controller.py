@@ -7,11 +7,19 @@ The pipeline of one tick (unitree_guide-style split, each step its own module):
 3. stance feet move in the heading frame at the commanded body twist, swing
    feet fly from lift-off to a Raibert touchdown point (:mod:`.foot_placement`,
    :mod:`.swing`) with apex ``hzf``;
-4. the heading-frame foot targets are rotated by the commanded pitch ``phi``
-   into the base frame, offset by the hips and solved by analytic IK
-   (:mod:`.kinematics`);
-5. joint PD plus a gravity feed-forward tau = J^T F on the stance legs, clipped
-   to :data:`more_ros.go2.TORQUE_LIMITS_NM`.
+4. the heading-frame foot targets go into the base frame -- planted feet by
+   the commanded attitude (pitch ``phi``, no roll), so their PD pulls the body
+   towards it; swing feet by the measured attitude, so they land where planned --
+   offset by the hips and solved by analytic IK (:mod:`.kinematics`);
+5. joint PD (stance / swing gains) plus a gravity feed-forward tau = J^T F on
+   the stance legs (each pushes m g / (4 duty): on average 4 duty feet are
+   planted, so the gait carries m g whatever theta1..3 are), clipped to
+   :data:`more_ros.go2.TORQUE_LIMITS_NM`.
+
+Body height ``hz`` is an offset from ``command.NOMINAL_BODY_HEIGHT_M``; stance
+width ``sy`` is the foot-to-foot lateral distance; the command's velocities
+ramp at ``accel_limit_mps2`` and a small integrator on the velocity error
+removes the steady-state lag (FACTS §7 describes the same recipe).
 
 Velocity feedback uses ``lin_vel_body``: in simulation the true base velocity
 (odometry). A real Go2 has no such sensor; it would estimate the body velocity
@@ -118,7 +126,10 @@ def _clip(x: np.ndarray, low, high, out: np.ndarray | None = None) -> np.ndarray
 def heading_rotation(quat_wxyz) -> tuple[np.ndarray, float]:
     """(R_HB, yaw): body -> heading-frame rotation (roll and pitch only) and the yaw angle."""
     w, x, y, z = (float(v) for v in quat_wxyz)
-    n = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+    norm2 = w * w + x * x + y * y + z * z
+    if not norm2 > 1e-12:  # no usable orientation (also NaN): assume level
+        w, x, y, z, norm2 = 1.0, 0.0, 0.0, 0.0, 1.0
+    n = 1.0 / math.sqrt(norm2)
     w, x, y, z = w * n, x * n, y * n, z * n
     r00, r01, r02 = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
     r10, r11, r12 = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)

@@ -34,11 +34,13 @@ class SplitBagWriter:
     ``topics`` maps topic name -> rosbag2 type name (default: the recorded
     schema). ``write(topic, stamp_ns, data)`` takes CDR bytes; ``write_message``
     serializes a rosbags message first. ``custom_data`` (str -> str) lands in
-    ``metadata.yaml`` at every flush.
+    ``metadata.yaml`` at every flush. ``compress`` zstd-compresses the MCAP
+    chunks (rosbag2's storage compression; readers decompress transparently).
     """
 
-    def __init__(self, path: str | Path, topics: dict[str, str] | None = None):
+    def __init__(self, path: str | Path, topics: dict[str, str] | None = None, compress: bool = False):
         self.path = Path(path)
+        self.compress = bool(compress)
         if self.path.exists():
             raise BagWriteError(f"{self.path} exists already, not overwriting")
         self.topics = dict(schema.RECORDED_TOPICS if topics is None else topics)
@@ -53,11 +55,13 @@ class SplitBagWriter:
 
     # -- writing ---------------------------------------------------------------------------
     def _open_split(self) -> None:
-        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 
         if self._staging.exists():
             shutil.rmtree(self._staging)
         self._writer = Writer(self._staging, version=9, storage_plugin=StoragePlugin.MCAP)
+        if self.compress:
+            self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         self._writer.open()
         ts = schema.typestore()
         self._connections = {

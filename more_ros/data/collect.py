@@ -52,7 +52,8 @@ def plan_episodes(task_names, base_seed: int, episodes: int, suboptimal_fraction
     return plan
 
 
-def collect_in_process(plan: list[dict], bag_path: Path, suite_path: str, image_size: int, report=None) -> list:
+def collect_in_process(plan: list[dict], bag_path: Path, suite_path: str, image_size: int, report=None,
+                       compress: bool = True) -> list:
     """Run ``plan`` in this process, recording to ``bag_path``; returns the EpisodeResults."""
     from more_ros.control.controller import GaitController
     from more_ros.data.bagwriter import RunWriter, SplitBagWriter
@@ -65,7 +66,7 @@ def collect_in_process(plan: list[dict], bag_path: Path, suite_path: str, image_
     suite = Suite.load(suite_path)
     sim = Go2Sim(image_width=image_size, image_height=image_size, suite=suite)
     controller = GaitController()
-    bag = SplitBagWriter(bag_path)
+    bag = SplitBagWriter(bag_path, compress=compress)
     writer = RunWriter(bag)
     labels, results, t0 = {}, [], 0
     try:
@@ -86,7 +87,7 @@ def collect_in_process(plan: list[dict], bag_path: Path, suite_path: str, image_
     return results
 
 
-def _worker(plan, bag_path, suite_path, image_size, through_ros, queue):
+def _worker(plan, bag_path, suite_path, image_size, through_ros, compress, queue):
     import os
 
     os.environ.setdefault("MUJOCO_GL", "egl")
@@ -95,7 +96,8 @@ def _worker(plan, bag_path, suite_path, image_size, through_ros, queue):
             from more_ros.data.collect_ros import collect_through_ros as run
         else:
             run = collect_in_process
-        run(plan, Path(bag_path), suite_path, image_size, report=lambda r: queue.put(("episode", r.__dict__)))
+        run(plan, Path(bag_path), suite_path, image_size, report=lambda r: queue.put(("episode", r.__dict__)),
+            compress=compress)
         queue.put(("done", None))
     except BaseException as exc:  # report, never hang the parent
         queue.put(("error", f"{type(exc).__name__}: {exc}"))
@@ -127,6 +129,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tasks", help="comma list of task families (default: the suite's)")
     parser.add_argument("--image-size", type=int, default=120, help="camera image side in px (default 120)")
     parser.add_argument("--through-ros", action="store_true", help="run the real node graph (lockstep)")
+    parser.add_argument("--compression", choices=("zstd", "none"), default="zstd",
+                        help="MCAP chunk compression (default zstd, about 10x smaller)")
     parser.add_argument("--no-progress", action="store_true")
 
 
@@ -157,7 +161,8 @@ def run(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
-    procs = [ctx.Process(target=_worker, args=(p, str(path), args.suite, args.image_size, args.through_ros, queue))
+    procs = [ctx.Process(target=_worker, args=(p, str(path), args.suite, args.image_size, args.through_ros,
+                                                 args.compression == "zstd", queue))
              for p, path in parts]
     start = time.monotonic()
     for p in procs:

@@ -63,7 +63,11 @@ def convert(bags, out: str | Path, fps: float = 5.0, overwrite: bool = False, de
             try:
                 recording = read_bag(bag)
                 for ep in episodes(recording, fps=fps, default_quality=default_quality, errors=errors):
-                    writer.add_episode(ep)
+                    try:
+                        writer.add_episode(ep)
+                    except ValueError as exc:  # e.g. an image size that differs from the dataset's
+                        errors.append(BagError(bag, f"episode {ep.task} seed {ep.seed}: {exc}"))
+                        continue
                     converted += 1
             except BagError as err:
                 errors.append(err)

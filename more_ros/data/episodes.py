@@ -6,7 +6,8 @@ task / seed / instruction changes, or when the status ``time_s`` goes back (a
 reset); it ends at its first ``success`` or ``failure`` status (or, not
 terminated, where the next one starts or the bag ends).
 
-Frames are the camera images inside an episode, thinned to at most ``fps``.
+Frames are the camera images inside an episode, thinned to at most ``fps``
+(the last image of a decided episode is always kept: the deciding frame).
 Each frame pairs its image (time t) with
 
 - ``action``: the latest ``/more/command`` stamped at or before t + half a
@@ -200,6 +201,8 @@ def episodes(rec: Recording, fps: float = 5.0, default_quality: str = "expert",
             if last_kept is None or img_t[i] - last_kept >= 0.75 * period_ns:
                 chosen.append(i)
                 last_kept = img_t[i]
+        if span.terminated and stop > first and chosen[-1] != stop - 1:
+            chosen.append(stop - 1)  # the deciding frame stays, however soon after the last one
         frames = []
         for i in chosen:
             t = int(img_t[i])

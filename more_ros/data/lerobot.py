@@ -169,8 +169,7 @@ class LeRobotWriter:
         if self._image_shape is None:
             self._image_shape = list(images.shape[1:])
         elif list(images.shape[1:]) != self._image_shape:
-            raise ValueError(f"{ep.source}: image size {list(images.shape[1:])} differs from the dataset's"
-                             f" {self._image_shape}")
+            raise ValueError(f"image size {list(images.shape[1:])} differs from the dataset's {self._image_shape}")
         encode = lambda im: encode_png(im, self.png_level)  # noqa: E731
         pngs = list(self._pool.map(encode, ep.images)) if self._pool else [encode(im) for im in ep.images]
         actions = np.asarray(ep.actions, dtype=np.float64)

@@ -46,9 +46,9 @@ class Recorder:
     """Throttled, flushable bag recording. ``max_rates_hz[topic] <= 0`` keeps every message."""
 
     def __init__(self, bag_path: str | Path, topics: dict[str, str],
-                 max_rates_hz: dict[str, float] | None = None):
+                 max_rates_hz: dict[str, float] | None = None, compress: bool = False):
         self.topics = dict(topics)
-        self.bag = SplitBagWriter(bag_path, self.topics)
+        self.bag = SplitBagWriter(bag_path, self.topics, compress=compress)
         self._min_gap_ns = {t: int(1e9 / r) for t, r in (max_rates_hz or {}).items() if r and r > 0}
         self._last_ns: dict[str, int] = {}
         self._offset_ns = 0

@@ -67,13 +67,24 @@ class GoAvoidExpert(GoToExpert):
         obstacle = np.asarray(priv["obstacle_xy"], float)
         yaw = float(priv["obstacle_yaw"])
         half_along, half_across = priv["obstacle_half_size_m"][:2]
-        lateral = float(to_local(start, obstacle, yaw)[1])
-        side = 1.0 if lateral >= 0 else -1.0  # the side of the obstacle the robot starts on
-        off = (half_across + ROBOT_HALF_WIDTH_M + 0.3) * side
         across = unit(yaw + math.pi / 2)
-        before = obstacle - (half_along + 0.55) * unit(yaw) + off * across
-        after = obstacle + (half_along + 0.55) * unit(yaw) + off * across
-        obstacles = [(d["xy"], 0.15) for d in priv.get("distractors", [])]
+        distractors = [np.asarray(d["xy"], float) for d in priv.get("distractors", [])]
+
+        def side_waypoints(side):
+            off = (half_across + ROBOT_HALF_WIDTH_M + 0.3) * side
+            return [obstacle - (half_along + 0.55) * unit(yaw) + off * across,
+                    obstacle + (half_along + 0.55) * unit(yaw) + off * across]
+
+        def clearance(points):
+            return min((float(np.hypot(*(p - d))) for p in points for d in distractors), default=np.inf)
+
+        lateral = float(to_local(start, obstacle, yaw)[1])
+        near = 1.0 if lateral >= 0 else -1.0  # the side of the obstacle the robot starts on
+        sides = [near, -near]
+        if clearance(side_waypoints(near)) < 0.8:  # a distractor crowds the near side
+            sides.sort(key=lambda s: -clearance(side_waypoints(s)))
+        before, after = side_waypoints(sides[0])
+        obstacles = [(d, 0.15) for d in distractors]
         return [before, after] + detour(after, target, obstacles, OBJECT_CLEARANCE_M)
 
 
@@ -94,6 +105,9 @@ class PassageExpert(WaypointExpert):
     def extra(self, priv, along: float) -> dict:
         return {}
 
+    def speed_limit(self, along: float) -> float:
+        return self.speed_mps
+
     def act(self, priv):
         along, lateral = to_local(priv["robot_xy"], self.centre, self.axis_yaw)
         if priv["passed"] and np.hypot(*(np.asarray(priv["robot_xy"]) - priv["goal_xy"])) <= priv["success_radius_m"]:
@@ -107,9 +121,9 @@ class PassageExpert(WaypointExpert):
         if self.stage == "align" and abs(wrap_angle(float(priv["robot_yaw"]) - self.axis_yaw)) < 0.15:
             self.stage = "through"
         goal = np.asarray(priv["goal_xy"], float)
-        speed = None
+        speed = self.speed_limit(along)
         if self.stage == "align":
-            speed = 0.0 if abs(lateral) > 0.1 else min(self.speed_mps, 0.3)
+            speed = 0.0 if abs(lateral) > 0.1 else min(speed, 0.3)
         return self.steer(priv, goal, heading_rad=self.axis_yaw, axis=(self.centre, self.axis_yaw),
                           lateral_gain=1.5, speed_mps=speed, **self.extra(priv, along))
 
@@ -120,10 +134,16 @@ class GoThroughExpert(PassageExpert):
 
 class CrawlExpert(PassageExpert):
     lineup_m = 0.9
+    crawl_speed_mps = 0.5  # low trotting gets bouncy faster than this
+
+    def _low(self, along: float) -> bool:
+        return -self.lineup_m - 0.4 < along < 0.7
 
     def extra(self, priv, along: float) -> dict:
-        low = -self.lineup_m - 0.4 < along < 0.7
-        return {"hz": CRAWL_HZ_M} if low else {}
+        return {"hz": CRAWL_HZ_M} if self._low(along) else {}
+
+    def speed_limit(self, along: float) -> float:
+        return min(self.speed_mps, self.crawl_speed_mps) if self._low(along) else self.speed_mps
 
 
 class DistinguishExpert(WaypointExpert):

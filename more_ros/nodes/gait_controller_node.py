@@ -26,6 +26,7 @@ import numpy as np
 import rclpy
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, JointState
@@ -74,11 +75,15 @@ class GaitControllerNode(Node):
         self.last_state_wall = None
         self.last_stamp_ns = -1
         self.dropped_commands = 0
-        self.pub = self.create_publisher(JointState, p["torques_topic"], RELIABLE)
-        self.create_subscription(Float32MultiArray, p["command_topic"], self.on_command, RELIABLE)
-        self.create_subscription(JointState, p["joint_states_topic"], self.on_joint_state, RELIABLE)
-        self.create_subscription(Imu, p["imu_topic"], self.on_imu, RELIABLE)
-        self.create_subscription(Odometry, p["odom_topic"], self.on_odom, RELIABLE)
+        # no QoS-event handlers: each is one more entity every executor wait scans, 500 times a second
+        self.pub = self.create_publisher(JointState, p["torques_topic"], RELIABLE,
+                                         event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
+        for msg_type, topic, callback in ((Float32MultiArray, p["command_topic"], self.on_command),
+                                          (JointState, p["joint_states_topic"], self.on_joint_state),
+                                          (Imu, p["imu_topic"], self.on_imu),
+                                          (Odometry, p["odom_topic"], self.on_odom)):
+            self.create_subscription(msg_type, topic, callback, RELIABLE,
+                                     event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0 / p["watchdog_rate_hz"], self.on_watchdog, clock=self.wall)
 

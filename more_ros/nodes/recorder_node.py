@@ -28,6 +28,7 @@ PARAMETERS = {
     "best_effort_topics": [topics.CAMERA_IMAGE],  # matched with any publisher; others reliable
     "flush_period_s": 2.0,
     "queue_depth": 1000,
+    "compress": True,  # zstd MCAP chunks
 }
 DEFAULT_MAX_RATES_HZ = {topics.JOINT_STATES: 50.0, topics.ODOM: 50.0}
 
@@ -55,7 +56,7 @@ class RecorderNode(Node):
         types = list(p["types"]) if any(p["types"]) else []
         rates = {t: DEFAULT_MAX_RATES_HZ.get(t, 0.0) if r < 0 else r
                  for t, r in _per_topic(p["max_rates_hz"], names).items()}
-        self.recorder = Recorder(p["bag_path"], resolve_topics(names, types), rates)
+        self.recorder = Recorder(p["bag_path"], resolve_topics(names, types), rates, compress=bool(p["compress"]))
         best_effort = set(p["best_effort_topics"])
         for topic, msgtype in self.recorder.topics.items():
             qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(p["queue_depth"]),

@@ -356,7 +356,8 @@ def run(args) -> int:
     history = trainer.fit()
     if trainer.rank == 0:
         last = history[-1] if history else {}
-        print(json.dumps({"out": str(args.out), "step": trainer.step, "frames": len(trainer.indices),
+        print(json.dumps({"out": str(args.out), "step": trainer.step, "world_size": trainer.world,
+                          "frames": len(trainer.indices),
                           "loss": last.get("loss"), "accuracy": last.get("accuracy"),
                           "params": trainer.model.param_counts()}))
     if dist.is_initialized():

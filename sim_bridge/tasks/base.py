@@ -66,6 +66,7 @@ class Task:
         self.world: list[str] = []
         self.loose: list[str] = []
         self.loose_qpos: list[float] = []
+        self.touch_geoms: list[str] = []  # scene geoms whose contact with the robot is sensed
         self.with_tray = False
         self.colour_word, self.object_word = "", ""
         self.landmarks: list[np.ndarray] = []  # points the top-down view should include
@@ -74,7 +75,6 @@ class Task:
         self.instruction = template.format(colour=self.colour_word, object=self.object_word,
                                            speed=self.speed_word, gait=self.gait_word)
         self.model = None
-        self._robot_geoms = np.zeros(0, dtype=int)
 
     # -------------------------------------------------------------- for subclasses
     def layout(self) -> None:
@@ -112,29 +112,22 @@ class Task:
         d = np.asarray(xy) - self.start_xy
         return math.atan2(d[1], d[0])
 
-    def geom_ids(self, model, names) -> np.ndarray:
-        ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in names]
-        if min(ids) < 0:
-            raise RuntimeError(f"{self.NAME}: geoms missing from the scene: {names}")
-        return np.array(ids)
+    def watch_touch(self, geom: str) -> None:
+        """Add a contact sensor between ``geom`` and the robot (call in ``layout``)."""
+        self.touch_geoms.append(geom)
 
-    def robot_touches(self, data: mujoco.MjData, geom_ids: np.ndarray) -> bool:
-        """Whether any robot geom is in contact with any of ``geom_ids`` now."""
-        n = data.ncon
-        if n == 0:
-            return False
-        g1, g2 = data.contact.geom1[:n], data.contact.geom2[:n]
-        hit1 = np.isin(g1, geom_ids) & np.isin(g2, self._robot_geoms)
-        hit2 = np.isin(g2, geom_ids) & np.isin(g1, self._robot_geoms)
-        return bool(np.any(hit1 | hit2))
+    def robot_touches(self, data: mujoco.MjData, geom: str) -> bool:
+        """Whether the robot touches a watched geom (its contact sensor, read after each step)."""
+        return data.sensordata[self._touch_adr[geom]] > 0
 
     # -------------------------------------------------------------- used by Go2Sim
     def build_model(self, image_size_px: int = 640) -> mujoco.MjModel:
         model = go2_model.build_model(assets="".join(self.assets), world="\n    ".join(self.world),
                                       with_tray=self.with_tray, loose_bodies="\n    ".join(self.loose),
-                                      loose_qpos=tuple(self.loose_qpos), image_size_px=image_size_px)
-        base = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, go2_model.BASE_BODY)
-        self._robot_geoms = np.flatnonzero(model.body_rootid[model.geom_bodyid] == base)
+                                      loose_qpos=tuple(self.loose_qpos), image_size_px=image_size_px,
+                                      sensors="\n    ".join(go2_model.touch_sensor_xml(f"touch_{g}", g)
+                                                             for g in self.touch_geoms))
+        self._touch_adr = {g: int(model.sensor(f"touch_{g}").adr[0]) for g in self.touch_geoms}
         self.model = model
         self.on_compiled(model)
         return model

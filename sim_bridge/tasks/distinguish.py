@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from sim_bridge import scene_objects as so
-from sim_bridge.tasks.base import Task, to_local, unit, wrap_angle
+from sim_bridge.tasks.base import Task, unit, wrap_angle
 
 
 class DistinguishTask(Task):
@@ -62,19 +62,20 @@ class DistinguishTask(Task):
 
     def _alignment(self, sim) -> tuple[float, float, float]:
         """(distance to target box, lateral offset from its facing axis, heading error to it)."""
-        xy = sim.base_position()[:2]
-        dist = float(np.linalg.norm(xy - self.target_xy))
-        lateral = float(to_local(xy, self.target_xy, self.target_facing)[1])
-        bearing = math.atan2(*(self.target_xy - xy)[::-1])
-        return dist, lateral, abs(wrap_angle(bearing - sim.base_yaw_rad()))
+        x, y = sim.data.qpos[0], sim.data.qpos[1]
+        dx, dy = self.target_xy[0] - x, self.target_xy[1] - y
+        dist = math.hypot(dx, dy)
+        c, s = math.cos(self.target_facing), math.sin(self.target_facing)
+        lateral = s * dx - c * dy  # the robot's lateral coordinate in the box's (facing, left) frame
+        return dist, lateral, abs(wrap_angle(math.atan2(dy, dx) - sim.base_yaw_rad()))
 
     def check(self, sim):
-        xy = sim.base_position()[:2]
+        x, y = sim.data.qpos[0], sim.data.qpos[1]
         dist, lateral, heading_err = self._alignment(sim)
         for bx in self.boxes:
             if bx["letter"] == self.object_word:
                 continue
-            d_other = float(np.linalg.norm(xy - np.array(bx["xy"])))
+            d_other = math.hypot(bx["xy"][0] - x, bx["xy"][1] - y)
             if d_other < self.p["wrong_box_distance_m"] and d_other < dist:
                 return "failure", f"went to letter {bx['letter']}"
         if dist <= self.p["reach_distance_m"] and (abs(lateral) < self.p["lateral_tolerance_m"]
@@ -84,7 +85,8 @@ class DistinguishTask(Task):
 
     def facts(self, sim) -> dict:
         dist, lateral, heading_err = self._alignment(sim)
-        return {"letter": self.object_word, "target_xy": self.target_xy.tolist(), "target_facing_yaw": self.target_facing,
+        return {"letter": self.object_word, "target_xy": self.target_xy.tolist(),
+                "target_facing_yaw": self.target_facing,
                 "boxes": [{k: v for k, v in bx.items() if k != "name"} for bx in self.boxes],
                 "box_half_size_m": so.LETTER_BOX_HALF_M, "reach_distance_m": self.p["reach_distance_m"],
                 "distance_to_target_m": dist, "lateral_offset_m": lateral, "heading_error_rad": heading_err}

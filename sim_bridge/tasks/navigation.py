@@ -47,7 +47,8 @@ class GoToTask(Task):
         self.landmarks = [self.target_xy] + [np.array(d["xy"]) for d in self.distractors]
 
     def distance_to_target(self, sim) -> float:
-        return float(np.linalg.norm(sim.base_position()[:2] - self.target_xy))
+        q = sim.data.qpos
+        return math.hypot(q[0] - self.target_xy[0], q[1] - self.target_xy[1])
 
     def check(self, sim):
         if self.distance_to_target(sim) <= self.p["success_radius_m"]:
@@ -86,6 +87,7 @@ class GoAvoidTask(GoToTask):
         self.obstacle_yaw = path_yaw
         self.obstacle_half_size = (0.1, float(rng.uniform(*p["obstacle_half_width_m"])), OBSTACLE_HALF_HEIGHT_M)
         self.placer.reserve(self.obstacle_xy, self.obstacle_half_size[1] + 0.4)
+        self.watch_touch("obstacle_geom")
         self.world.append(so.shape_xml("target", self.object_word, self.rgba(self.colour_word), *self.target_xy))
         self.world.append(so.obstacle_xml("obstacle", OBSTACLE_RGBA, *self.obstacle_xy, self.obstacle_yaw,
                                           self.obstacle_half_size))
@@ -100,11 +102,8 @@ class GoAvoidTask(GoToTask):
             self.distractors.append({"colour": colour, "object": shape, "xy": xy.tolist()})
         self.landmarks = [self.target_xy, self.obstacle_xy] + [np.array(d["xy"]) for d in self.distractors]
 
-    def on_compiled(self, model) -> None:
-        self._obstacle_geoms = self.geom_ids(model, ["obstacle_geom"])
-
     def check(self, sim):
-        if self.robot_touches(sim.data, self._obstacle_geoms):
+        if self.robot_touches(sim.data, "obstacle_geom"):
             return "failure", "touched the obstacle"
         return super().check(sim)
 
@@ -140,14 +139,18 @@ class _PassTask(Task):
 
     def _update_passed(self, sim) -> None:
         """Passed = the base went through the passage: inside its footprint, or crossed its mid plane within it."""
-        along, lateral = self._passage_coords(sim)
+        q = sim.data.qpos
+        dx, dy = q[0] - self.centre_xy[0], q[1] - self.centre_xy[1]
+        c, s = math.cos(self.axis_yaw), math.sin(self.axis_yaw)
+        along, lateral = c * dx + s * dy, -s * dx + c * dy
         inside = abs(along) <= self.half_length_m and abs(lateral) <= self.half_width_m
         crossed = self._last_along is not None and self._last_along < 0 <= along and abs(lateral) <= self.half_width_m
         self.passed = self.passed or inside or crossed
         self._last_along = along
 
     def _reached_goal(self, sim) -> bool:
-        return float(np.linalg.norm(sim.base_position()[:2] - self.goal_xy)) <= self.p["success_radius_m"]
+        q = sim.data.qpos
+        return math.hypot(q[0] - self.goal_xy[0], q[1] - self.goal_xy[1]) <= self.p["success_radius_m"]
 
     def passage_facts(self, sim) -> dict:
         along, lateral = self._passage_coords(sim)
@@ -185,7 +188,8 @@ class GoThroughTask(_PassTask):
         for i in range(self.distractor_count()):
             colour, shape = self.pick(pairs, exclude=used)
             used.add((colour, shape))
-            dxy, dyaw = self._place_prop("distractor_distance_m", "distractor_bearing_rad", "tunnel_yaw_jitter_rad", 0.9)
+            dxy, dyaw = self._place_prop("distractor_distance_m", "distractor_bearing_rad",
+                                         "tunnel_yaw_jitter_rad", 0.9)
             self.world.append(so.tunnel_xml(f"distractor{i}", shape, self.rgba(colour), *dxy, dyaw))
             self.distractors.append({"colour": colour, "object": shape, "xy": dxy.tolist(), "yaw": dyaw})
         self.landmarks = [self.centre_xy, self.goal_xy] + [np.array(d["xy"]) for d in self.distractors]
@@ -226,13 +230,11 @@ class CrawlTask(_PassTask):
         xy, yaw = self._place_prop("bar_distance_m", "bar_bearing_rad", "bar_yaw_jitter_rad", 1.0)
         self._setup_passage(xy, yaw, p["goal_beyond_m"])
         self.world.append(so.bar_xml("bar", self.rgba(self.colour_word), *xy, yaw, self.bar_underside_m))
+        self.watch_touch("bar_beam")
         self.landmarks = [self.centre_xy, self.goal_xy]
 
-    def on_compiled(self, model) -> None:
-        self._beam_geoms = self.geom_ids(model, ["bar_beam"])
-
     def check(self, sim):
-        if self.robot_touches(sim.data, self._beam_geoms):
+        if self.robot_touches(sim.data, "bar_beam"):
             return "failure", "hit the bar"
         self._update_passed(sim)
         if self.passed and self._reached_goal(sim):

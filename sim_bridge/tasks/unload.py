@@ -21,10 +21,15 @@ from sim_bridge import scene_objects as so
 from sim_bridge.tasks.base import Task, to_local
 
 BALL_RGBA = (0.95, 0.95, 0.95, 1.0)
-BALL_DOWN_HEIGHT_M = so.TRAYBOX_WALL_HEIGHT_M + so.PAYLOAD_BALL_RADIUS_M  # below this the ball is off the robot
+BALL_DOWN_HEIGHT_M = so.TRAYBOX_WALL_HEIGHT_M  # ball centre below the traybox rim: off the robot and down
 # Measured: pitching a standing Go2 to 0.35 rad rolls the ball off the nose; it lands about this far
 # ahead of the base centre (so the base should stop about this far short of the traybox centre or less).
 BALL_LANDING_AHEAD_M = 0.35
+# Measured with the gait controller: stopping with the base this far from the traybox centre, facing
+# it, then commanding phi = 0.35 rad dropped the ball in on every seed tried (front feet just short
+# of the near wall).
+UNLOAD_STAND_OFF_M = 0.57
+UNLOAD_PITCH_RAD = 0.35
 
 
 class UnloadTask(Task):
@@ -97,4 +102,6 @@ class UnloadTask(Task):
                 "traybox_inner_half_m": so.TRAYBOX_INNER_HALF_M, "traybox_rim_height_m": so.TRAYBOX_WALL_HEIGHT_M,
                 "trayboxes": self.trayboxes, "ball_pos": ball.tolist(), "tray_pos": tray.tolist(),
                 "ball_on_robot": bool(np.linalg.norm(ball - tray) < 0.25),
-                "tray_tilt_rad": go2_model.TRAY_TILT_RAD, "ball_landing_ahead_m": BALL_LANDING_AHEAD_M, "success_margin_m": self.p["success_margin_m"]}
+                "tray_tilt_rad": go2_model.TRAY_TILT_RAD, "ball_landing_ahead_m": BALL_LANDING_AHEAD_M,
+                "stand_off_m": UNLOAD_STAND_OFF_M, "unload_pitch_rad": UNLOAD_PITCH_RAD,
+                "success_margin_m": self.p["success_margin_m"]}

@@ -1,0 +1,271 @@
+"""``more-ros bench gait``: controller tick time, command tracking, gaits, height, soak, ROS real-time factor.
+
+Prints ONE JSON object on stdout (progress goes to stderr):
+
+* ``tick_us``: mean wall time of one GaitController.step in closed loop (trot, vx 0.5);
+* ``tracking``: rows {command, measured, rel_error, fell} over vx in {-0.5, 0.3, 0.6, 1.0},
+  vy in {-0.3, 0.3}, wz in {-0.8, 0.8} (trot, nominal height), each measured over the last
+  ``--window`` seconds of a ``--seconds`` run from a stand;
+* ``gaits``: trot / pace / bound / pronk at vx 0.4 for 10 s: {fell, vx_rel_error};
+* ``height``: commanded vs measured base height over the hz range (stand and trot at 0.3 m/s);
+* ``unload_pitch``: in the Unload scene, a pitch command tips the ball off the robot;
+* ``soak_falls``: falls during 60 s of random in-range commands changing every 2 s;
+* ``ros_realtime_factor``: sim_node (lockstep) + gait_controller_node + a command publisher
+  in one in-process SingleThreadedExecutor, sim seconds per wall second.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+from more_ros import command as cmd
+from more_ros.control.controller import GaitController, GaitParams
+from more_ros.control.rollout import simulate
+
+TRACKING_GRID = [{"vx": v} for v in (-0.5, 0.3, 0.6, 1.0)] + [{"vy": v} for v in (-0.3, 0.3)] \
+    + [{"wz": v} for v in (-0.8, 0.8)]
+GAIT_SPEED_MPS = 0.4
+SOAK_SECONDS, SOAK_PERIOD_S = 60.0, 2.0
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--json", action="store_true", help="print the JSON object only (the default output)")
+    parser.add_argument("--seconds", type=float, default=6.0, help="length of each tracking run (s)")
+    parser.add_argument("--window", type=float, default=3.0, help="measure over the last WINDOW s of a run")
+    parser.add_argument("--soak-seed", type=int, default=0)
+    parser.add_argument("--ros-seconds", type=float, default=5.0, help="sim seconds of the ROS graph run")
+    parser.add_argument("--skip-ros", action="store_true", help="leave ros_realtime_factor null")
+    parser.add_argument("--config", default=None, help="gait parameter file (default config/gait.yaml)")
+
+
+def _new_sim():
+    from sim_bridge.sim import Go2Sim
+
+    sim = Go2Sim(image_width=64, image_height=64)
+    sim.reset(None, 0)
+    return sim
+
+
+def _run(params: GaitParams, command, seconds: float, **kwargs):
+    return simulate(_new_sim(), GaitController(params), command, seconds, **kwargs)
+
+
+def tick_time_us(params: GaitParams) -> float:
+    run = _run(params, cmd.make_command(vx=0.5), 3.0, time_controller=True)
+    walking = np.array(run.controller_s[int(1.0 / 0.002):])  # after the stand-up
+    return float(walking.mean() * 1e6)
+
+
+def tracking_rows(params: GaitParams, seconds: float, window: float, progress) -> list[dict]:
+    rows = []
+    for values in TRACKING_GRID:
+        run = _run(params, cmd.make_command("trot", **values), seconds)
+        measured = run.mean_velocity(window)
+        rel = {k: abs(measured[k] - v) / abs(v) for k, v in values.items()}
+        rows.append({"command": {"vx": 0.0, "vy": 0.0, "wz": 0.0, **values},
+                     "measured": {k: round(v, 4) for k, v in measured.items()},
+                     "rel_error": {k: round(v, 4) for k, v in rel.items()}, "fell": run.fell})
+        progress.update()
+    return rows
+
+
+def gait_rows(params: GaitParams, window: float, progress) -> dict:
+    out = {}
+    for gait in ("trot", "pace", "bound", "pronk"):
+        run = _run(params, cmd.make_command(gait, vx=GAIT_SPEED_MPS), 10.0)
+        vx = run.mean_velocity(window)["vx"]
+        out[gait] = {"fell": run.fell, "vx_measured": round(vx, 4),
+                     "vx_rel_error": round(abs(vx - GAIT_SPEED_MPS) / GAIT_SPEED_MPS, 4)}
+        progress.update()
+    return out
+
+
+def height_rows(params: GaitParams, progress) -> list[dict]:
+    lo, hi = cmd.DIMENSIONS[cmd.INDEX["hz"]].low, cmd.DIMENSIONS[cmd.INDEX["hz"]].high
+    rows = []
+    for hz in np.linspace(lo, hi, 5):
+        target = cmd.NOMINAL_BODY_HEIGHT_M + hz
+        stand = _run(params, cmd.make_command(hz=hz, T=1.0), 3.0)
+        walk = _run(params, cmd.make_command(vx=0.3, hz=hz), 5.0)
+        rows.append({"hz": round(float(hz), 4), "commanded_height_m": round(float(target), 4),
+                     "stand_height_m": round(stand.mean_height(1.0), 4),
+                     "walk_height_m": round(walk.mean_height(2.0), 4),
+                     "max_abs_error_m": round(max(abs(stand.mean_height(1.0) - target),
+                                                  abs(walk.mean_height(2.0) - target)), 4),
+                     "walk_vx_measured": round(walk.mean_velocity(2.0)["vx"], 4),
+                     "fell": stand.fell or walk.fell})
+        progress.update()
+    return rows
+
+
+def unload_pitch(params: GaitParams) -> dict:
+    """Unload scene: walk 2 s with the ball, stand 1 s, then pitch to the top of the phi range."""
+    from sim_bridge.sim import Go2Sim
+
+    sim = Go2Sim(image_width=64, image_height=64)
+    sim.reset("unload", 0)
+    ctl = GaitController(params)
+    simulate(sim, ctl, cmd.make_command(vx=0.3), 2.0)
+    simulate(sim, ctl, cmd.make_command(T=1.0), 1.0)
+    carried = bool(sim.privileged()["ball_on_robot"])
+    phi = float(cmd.HIGH[cmd.INDEX["phi"]])
+    off_after = None
+    for k in range(30):  # 3 s in 0.1 s slices
+        run = simulate(sim, ctl, cmd.make_command(T=1.0, phi=phi), 0.1)
+        if not sim.privileged()["ball_on_robot"]:
+            off_after = round(0.1 * (k + 1), 2)
+            break
+    return {"phi": phi, "ball_carried_while_walking": carried, "ball_off_after_s": off_after,
+            "fell": bool(run.fell or sim.fallen), "task_phase": sim.task_status()["phase"]}
+
+
+def soak_commands(seed: int, count: int) -> list[np.ndarray]:
+    """Random in-range commands: every dimension uniform over its range; T = 1 with probability 0.1."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(count):
+        c = rng.uniform(cmd.LOW, cmd.HIGH)
+        c[cmd.INDEX["T"]] = float(rng.random() < 0.1)
+        out.append(c)
+    return out
+
+
+def soak(params: GaitParams, seed: int) -> dict:
+    commands = soak_commands(seed, int(SOAK_SECONDS / SOAK_PERIOD_S))
+    run = _run(params, lambda t: commands[min(int(t / SOAK_PERIOD_S), len(commands) - 1)], SOAK_SECONDS)
+    fall_command = None
+    if run.fell:
+        fall_command = cmd.as_dict(commands[min(int(run.fall_time_s / SOAK_PERIOD_S), len(commands) - 1)])
+    return {"falls": int(run.fell), "fall_time_s": run.fall_time_s, "fall_command": fall_command,
+            "distribution": "each dimension uniform over its command range, T=1 with p=0.1", "seed": seed}
+
+
+class GaitGraph:
+    """sim_node (lockstep) + gait_controller_node + a /more/command publisher in one executor.
+
+    ``command_fn()`` gives the command the publisher sends every ``command_period_s``
+    (None: send nothing). The controller and the publisher run on sim time
+    (use_sim_time, from sim_node's /clock), so command staleness is judged in
+    sim seconds however fast the graph runs. rclpy is imported here, not at
+    module level: the rest of this module needs no ROS.
+    """
+
+    def __init__(self, context, command_fn, command_period_s: float = 0.2, sim_overrides=None,
+                 gait_overrides=None):
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from rclpy.parameter import Parameter
+        from std_msgs.msg import Float32MultiArray
+
+        from more_ros import msgs, topics
+        from more_ros.nodes.gait_controller_node import RELIABLE, GaitControllerNode
+        from sim_bridge.sim_node import SimNode
+
+        def overrides(values):
+            return [Parameter(k, value=v) for k, v in (values or {}).items()]
+
+        sim_params = {"mode": "lockstep", "image_width": 64, "image_height": 64, **(sim_overrides or {})}
+        self.sim_node = SimNode(context=context, parameter_overrides=overrides(sim_params))
+        self.gait_node = GaitControllerNode(
+            context=context, parameter_overrides=overrides({"use_sim_time": True, **(gait_overrides or {})}))
+        self.commander = Node("gait_commander", context=context,
+                              parameter_overrides=overrides({"use_sim_time": True}))
+        self.command_fn = command_fn
+        self.command_pub = self.commander.create_publisher(Float32MultiArray, topics.COMMAND, RELIABLE)
+        self.commander.create_timer(command_period_s, self._publish_command)
+        self._to_msg = msgs.command_to_multiarray
+        self.executor = SingleThreadedExecutor(context=context)
+        for node in (self.sim_node, self.gait_node, self.commander):
+            self.executor.add_node(node)
+
+    @property
+    def sim(self):
+        return self.sim_node.sim
+
+    def _publish_command(self) -> None:
+        command = self.command_fn()
+        if command is not None:
+            self.command_pub.publish(self._to_msg(command))
+
+    def start(self, wall_limit_s: float = 10.0) -> None:
+        """Wait until the nodes see each other, then reset the sim so tick 0 reaches the controller."""
+        deadline = time.monotonic() + wall_limit_s
+        while not (self.sim_node.pub_joints.get_subscription_count() > 0
+                   and self.gait_node.pub.get_subscription_count() > 0
+                   and self.command_pub.get_subscription_count() > 0):
+            if time.monotonic() > deadline:
+                raise RuntimeError("gait graph: nodes did not discover each other")
+            self.executor.spin_once(timeout_sec=0.01)
+        self.sim_node.reset(None, 0)
+
+    def spin_for(self, sim_seconds: float, wall_limit_s: float = 60.0) -> float:
+        """Spin until ``sim_seconds`` more sim time passed; returns the wall seconds it took."""
+        end = self.sim.time_s + sim_seconds
+        start = time.monotonic()
+        while self.sim.time_s < end - 1e-9:
+            if time.monotonic() - start > wall_limit_s:
+                break
+            self.executor.spin_once(timeout_sec=0.05)
+        return time.monotonic() - start
+
+    def shutdown(self) -> None:
+        self.executor.shutdown()
+        for node in (self.sim_node, self.gait_node, self.commander):
+            node.destroy_node()
+
+
+def ros_realtime_factor(sim_seconds: float) -> tuple[float | None, str]:
+    """Sim seconds per wall second of the lockstep graph walking at 0.5 m/s (after a 1 s warm-up)."""
+    try:
+        import rclpy
+    except ImportError as exc:
+        return None, f"rclpy unavailable: {exc}"
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        graph = GaitGraph(context, lambda: cmd.make_command(vx=0.5))
+        graph.start()
+        graph.spin_for(1.0)
+        t0 = graph.sim.time_s
+        wall = graph.spin_for(sim_seconds, wall_limit_s=10 * sim_seconds)
+        factor = (graph.sim.time_s - t0) / wall
+        fell = graph.sim.fallen
+        graph.shutdown()
+    finally:
+        context.try_shutdown()
+    return round(factor, 3), (f"sim_node lockstep (64x64 camera at its default rate, /clock on) + "
+                              f"gait_controller_node + command publisher, one SingleThreadedExecutor, "
+                              f"{sim_seconds:g} sim s at vx 0.5{' (fell)' if fell else ''}")
+
+
+def run(args) -> int:
+    from tqdm import tqdm
+
+    params = GaitParams.from_config(args.config) if args.config else GaitParams.from_config()
+    progress = tqdm(total=len(TRACKING_GRID) + 4 + 5 + 3, file=sys.stderr, desc="bench gait")
+    result = {"tick_us": round(tick_time_us(params), 2)}
+    progress.update()
+    result["tracking"] = tracking_rows(params, args.seconds, args.window, progress)
+    result["gaits"] = gait_rows(params, 5.0, progress)
+    result["height"] = height_rows(params, progress)
+    result["unload_pitch"] = unload_pitch(params)
+    detail = soak(params, args.soak_seed)
+    result["soak_falls"] = detail["falls"]
+    result["soak"] = detail
+    progress.update()
+    if args.skip_ros:
+        result["ros_realtime_factor"], note = None, "skipped (--skip-ros)"
+    else:
+        result["ros_realtime_factor"], note = ros_realtime_factor(args.ros_seconds)
+    result["ros_realtime_note"] = note
+    progress.update()
+    progress.close()
+    result["notes"] = (f"measured on {os.cpu_count()} CPU cores shared with other work; "
+                       "velocity feedback from the sim's true base velocity")
+    print(json.dumps(result))
+    return 0

@@ -1,0 +1,73 @@
+"""expert_node: a scripted expert (or sub-optimal policy) on /more/command, from privileged state.
+
+One decision per camera image (the sim's 5 Hz image rate, in sim time): read
+the privileged scene state, ask the episode's policy (more_ros.experts), and
+publish the 12-D command. The privileged state comes from the simulator in
+the same process (``ExpertNode(privileged_source=sim.privileged)``, as
+``more-ros collect --through-ros`` runs it) or, run standalone, from JSON on
+``privileged_topic`` (std_msgs/String) if a simulator publishes it there.
+"""
+from __future__ import annotations
+
+import json
+
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import Image
+from std_msgs.msg import Float32MultiArray, String
+
+from more_ros import msgs, topics
+from more_ros.experts.session import ExpertSession
+
+PARAMETERS = {
+    "policy": "expert",  # or a more_ros.experts.suboptimal name
+    "image_topic": topics.CAMERA_IMAGE,
+    "command_topic": topics.COMMAND,
+    "privileged_topic": "/sim/privileged",
+}
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+
+class ExpertNode(Node):
+    def __init__(self, privileged_source=None, **kwargs):
+        super().__init__("expert_node", **kwargs)
+        p = {name: self.declare_parameter(name, default).value for name, default in PARAMETERS.items()}
+        self.session = ExpertSession(p["policy"])
+        self.privileged_source = privileged_source
+        self.latest_privileged = None
+        self.pub = self.create_publisher(Float32MultiArray, p["command_topic"], RELIABLE)
+        self.create_subscription(Image, p["image_topic"], self.on_image, qos_profile_sensor_data)
+        if privileged_source is None:
+            self.create_subscription(String, p["privileged_topic"], self.on_privileged, RELIABLE)
+
+    def on_privileged(self, msg: String) -> None:
+        try:
+            self.latest_privileged = json.loads(msg.data)
+        except json.JSONDecodeError as exc:
+            self.get_logger().warning(f"privileged state is not JSON: {exc}", throttle_duration_sec=5.0)
+
+    def on_image(self, _msg: Image) -> None:
+        priv = self.privileged_source() if self.privileged_source is not None else self.latest_privileged
+        if priv is None:
+            self.get_logger().warning("no privileged state yet: no command", throttle_duration_sec=5.0)
+            return
+        try:
+            command = self.session.step(priv)
+        except Exception as exc:  # a policy failure must never take the node down
+            self.get_logger().error(f"policy failed, no command this step: {exc!r}", throttle_duration_sec=5.0)
+            return
+        if command is not None:
+            self.pub.publish(msgs.command_to_multiarray(command))
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = ExpertNode()
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()

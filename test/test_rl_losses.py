@@ -1,0 +1,97 @@
+"""Offline RL objective terms against hand computation (paper eqs. 7-9)."""
+import math
+
+import pytest
+import torch
+
+from more_ros import command
+from more_ros.model.tokens import NUM_ACTION_TOKENS, ByteTokenizer, PromptLayout
+from more_ros.rl.losses import bellman_targets, conservative_q_loss, imitation_loss, switch_load_balancing_loss
+
+TOK = ByteTokenizer()
+LAYOUT = PromptLayout(TOK, num_patches=64, max_text_tokens=8, vocab_size=TOK.VOCAB_SIZE + NUM_ACTION_TOKENS,
+                      pad_id=TOK.PAD, bos_id=TOK.BOS, image_id=TOK.IMAGE, boa_id=TOK.BOA,
+                      action_offset=TOK.VOCAB_SIZE)
+V = LAYOUT.vocab_size
+sig = lambda x: 1.0 / (1.0 + math.exp(-x))  # noqa: E731
+
+
+def _set_bin(logits, b, position, bin_, value):
+    logits[b, position, LAYOUT.dim_slice(position).start + bin_] = value
+
+
+def test_bellman_targets_on_a_two_step_episode():
+    """Step 0 -> step 1 (last, success, reward 1), gamma 0.9."""
+    gamma = 0.9
+    target = torch.full((2, 12, V), -10.0)
+    picks = torch.linspace(-2.0, 3.0, 12)
+    for b in range(2):
+        for i in range(12):
+            _set_bin(target, b, i, (7 * i + b) % 256, float(picks[i]) + b)
+        target[b, 5, 10] = 20.0                 # an invalid (text) id: never part of a max
+        target[b, 5, LAYOUT.dim_slice(6).start + 3] = 20.0  # another dimension's bin: ignored too
+    next_first = torch.full((2, V), -10.0)
+    next_first[0, LAYOUT.dim_slice(0).start + 42] = 0.5   # Q'(s_1, best a^1) = sigmoid(0.5)
+    next_first[1, LAYOUT.dim_slice(0).start + 1] = 4.0
+    next_first[:, 11] = 30.0                               # invalid at the next state: ignored
+    reward, done = torch.tensor([0.0, 1.0]), torch.tensor([False, True])
+    success, steps_to_end = torch.tensor([True, True]), torch.tensor([1, 0])
+
+    got = bellman_targets(target, next_first, LAYOUT, reward, done, success, steps_to_end, gamma,
+                          monte_carlo_bound=False)
+    for b in range(2):
+        for i in range(11):
+            assert got[b, i].item() == pytest.approx(sig(float(picks[i + 1]) + b), abs=1e-6)
+    assert got[0, 11].item() == pytest.approx(0.0 + gamma * sig(0.5), abs=1e-6)
+    assert got[1, 11].item() == pytest.approx(1.0, abs=1e-6)   # r + gamma * 0 (done)
+
+    bounded = bellman_targets(target, next_first, LAYOUT, reward, done, success, steps_to_end, gamma)
+    mc = torch.tensor([[gamma ** 1], [gamma ** 0]])
+    assert torch.allclose(bounded, torch.maximum(got, mc))
+    assert bounded[0, 11].item() == pytest.approx(0.9)          # MC return 0.9 > 0.9 * sigmoid(0.5)
+    failed = bellman_targets(target, next_first, LAYOUT, reward, done, torch.tensor([False, False]),
+                             steps_to_end, gamma)
+    assert torch.allclose(failed, got)                          # failures: the bound is 0
+
+
+def test_conservative_terms_by_hand():
+    logits = torch.zeros(1, 12, V)          # every Q = 0.5
+    bins = torch.zeros(1, 12, dtype=torch.long)
+    targets = torch.ones(1, 12)
+    terms = conservative_q_loss(logits, bins, targets, LAYOUT)
+    assert terms["bellman"].item() == pytest.approx(0.5 * 0.25)
+    assert terms["conservative"].item() == pytest.approx(0.5 * 0.25)
+    assert terms["invalid"].item() == pytest.approx(0.5 * 0.25)
+    # the taken bin does not count in the conservative term; another valid bin does, 1/255 of it
+    _set_bin(logits, 0, 2, 0, 50.0)
+    _set_bin(logits, 0, 3, 9, 50.0)
+    terms = conservative_q_loss(logits, bins, targets, LAYOUT)
+    others = torch.full((12,), 0.25)
+    others[3] = (254 * 0.25 + 1.0) / 255
+    assert terms["conservative"].item() == pytest.approx(0.5 * others.mean().item(), rel=1e-5)
+    assert terms["bellman"].item() == pytest.approx(0.5 * (11 * 0.25 + 0.0) / 12, rel=1e-4)
+    # an invalid id with Q = 1 raises only the invalid term
+    logits[0, 4, 20] = 50.0
+    invalid = conservative_q_loss(logits, bins, targets, LAYOUT)["invalid"].item()
+    assert invalid == pytest.approx(0.5 * (0.25 + 0.75 / (V - 256) / 12), rel=1e-5)
+
+
+def test_load_balancing_loss_on_hand_built_routing():
+    layer1 = torch.tensor([[0.7, 0.3], [0.6, 0.4], [0.9, 0.1], [0.2, 0.8]])
+    f = torch.tensor([0.75, 0.25])
+    p = layer1.mean(0)
+    expected1 = 2 * float((f * p).sum())
+    assert switch_load_balancing_loss([layer1]).item() == pytest.approx(expected1)
+    uniform = torch.full((6, 3), 1 / 3)
+    uniform_loss = switch_load_balancing_loss([uniform]).item()   # ties: argmax picks expert 0
+    assert uniform_loss == pytest.approx(3 * (1.0 * 1 / 3))
+    balanced = torch.eye(4)            # each token sure of a different expert: f = P = 1/4
+    assert switch_load_balancing_loss([balanced]).item() == pytest.approx(1.0)
+    assert switch_load_balancing_loss([layer1, balanced]).item() == pytest.approx((expected1 + 1.0) / 2)
+
+
+def test_imitation_loss_is_cross_entropy_of_action_ids():
+    logits = torch.zeros(1, 12, V)
+    ids = LAYOUT.action_ids(torch.zeros(1, 12, dtype=torch.long))
+    assert imitation_loss(logits, ids).item() == pytest.approx(math.log(V), rel=1e-5)
+    assert command.NUM_BINS == 256

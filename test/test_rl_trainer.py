@@ -1,0 +1,134 @@
+"""Trainer: learns on synthetic data, resumes after a kill, runs under torchrun (DDP, gloo)."""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from more_ros.config import config_path
+from more_ros.model.more import ModelConfig
+from more_ros.model.policy import MorePolicy
+from more_ros.rl.synthetic import SyntheticDataset
+from more_ros.rl.trainer import Trainer, TrainConfig, expert_indices
+
+TINY = dict(hidden_size=64, num_layers=2, num_heads=2, intermediate_size=256, max_text_tokens=24)
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def _config(**kw):
+    base = dict(batch_size=8, steps=30, lr=2e-3, checkpoint_every=1000, log_every=5, seed=1)
+    return TrainConfig(**{**base, **kw})
+
+
+def test_synthetic_items_follow_the_dataset_contract():
+    ds = SyntheticDataset(20, seed=0)
+    item = ds[4]
+    assert item["image"].dtype == torch.uint8 and item["image"].shape == (120, 120, 3)
+    assert item["next_image"].shape == (120, 120, 3) and isinstance(item["instruction"], str)
+    assert item["action"].dtype == torch.float32 and item["action"].shape == (12,)
+    assert item["action_tokens"].dtype == torch.int64 and item["action_tokens"].shape == (12,)
+    assert bool(item["done"]) and int(item["steps_to_end"]) == 0 and item["quality"] in ("expert", "suboptimal")
+    assert float(item["reward"]) == (1.0 if bool(item["success"]) else 0.0)
+    assert not bool(ds[0]["done"]) and float(ds[0]["reward"]) == 0.0 and int(ds[0]["steps_to_end"]) == 4
+    assert all(ds.qualities[i] == "expert" for i in expert_indices(ds))
+
+
+@pytest.mark.parametrize("objective,variant,drop", [("rl", "more", 0.8), ("il", "dense", 0.95)])
+def test_short_synthetic_run_lowers_the_loss(tmp_path, objective, variant, drop):
+    cfg = _config(objective=objective, variant=variant, steps=25, lr=5e-3)
+    trainer = Trainer(cfg, SyntheticDataset(200, seed=0), tmp_path, ModelConfig(variant=variant, **TINY),
+                      progress=False)
+    history = trainer.fit()
+    first = sum(h["loss"] for h in history[:3]) / 3
+    last = sum(h["loss"] for h in history[-3:]) / 3
+    assert last < drop * first, (first, last)
+    assert (tmp_path / "metrics.csv").is_file() and any((tmp_path / "tensorboard").iterdir())
+    policy = MorePolicy.from_checkpoint(tmp_path / "model.safetensors")
+    assert policy.act(SyntheticDataset(5)[0]["image"].numpy(), "go to the red cube").shape == (12,)
+
+
+class Killed(Exception):
+    pass
+
+
+def test_killed_run_resumes_from_its_checkpoint(tmp_path):
+    data = SyntheticDataset(100, seed=2)
+    cfg = _config(steps=6, checkpoint_every=3, log_every=1, batch_size=4)
+    model_cfg = ModelConfig(**TINY)
+    straight = Trainer(cfg, data, tmp_path / "straight", model_cfg, progress=False).fit()
+
+    def kill_at_4(trainer, metrics):
+        if trainer.step == 4:
+            raise Killed()
+    with pytest.raises(Killed):
+        Trainer(cfg, data, tmp_path / "killed", model_cfg, progress=False).fit(on_step=kill_at_4)
+    assert not (tmp_path / "killed" / "model.safetensors").exists()
+    resumed = Trainer(cfg, data, tmp_path / "killed", model_cfg, progress=False)
+    assert resumed.step == 3 and resumed.resumed_from.name == "step_0000003.safetensors"
+    rest = resumed.fit()
+    assert [h["step"] for h in rest] == [4, 5, 6]
+    for a, b in zip(straight[3:], rest):
+        assert a["loss"] == pytest.approx(b["loss"], rel=1e-5, abs=1e-7)
+    rows = (tmp_path / "killed" / "metrics.csv").read_text().splitlines()[1:]
+    assert [int(r.split(",")[0]) for r in rows] == [1, 2, 3, 4, 5, 6]
+    a = MorePolicy.from_checkpoint(tmp_path / "straight" / "model.safetensors").model.trainable_state()
+    b = MorePolicy.from_checkpoint(tmp_path / "killed" / "model.safetensors").model.trainable_state()
+    assert all(torch.allclose(a[n], b[n], atol=1e-6) for n in a)
+
+
+def test_refuses_to_resume_a_different_model(tmp_path):
+    data = SyntheticDataset(40, seed=0)
+    cfg = _config(steps=1, checkpoint_every=1, batch_size=2)
+    Trainer(cfg, data, tmp_path, ModelConfig(**TINY), progress=False).fit()
+    with pytest.raises(ValueError, match="cannot resume"):
+        Trainer(cfg, data, tmp_path, ModelConfig(**{**TINY, "lora_rank": 4}), progress=False)
+
+
+def test_ablation_configs():
+    expected = {"train_more.yaml": ("more", "rl", "all"), "train_wo_rl.yaml": ("more", "il", "expert"),
+                "train_wo_moe.yaml": ("dense", "rl", "all"), "train_wo_suboptimal.yaml": ("more", "rl", "expert"),
+                "train_quart_like.yaml": ("full", "il", "expert")}
+    for name, (variant, objective, data_filter) in expected.items():
+        cfg = TrainConfig.from_yaml(config_path(name))
+        assert (cfg.variant, cfg.objective, cfg.data_filter) == (variant, objective, data_filter), name
+        assert (cfg.alpha, cfg.beta) == (0.5, 0.002)
+        assert cfg.model().variant == variant
+
+
+def test_ddp_two_processes_with_torchrun(tmp_path):
+    """2 gloo processes x batch 2 == 1 process x batch 4 (same draws; beta 0: every loss term is a mean)."""
+    model_yaml = tmp_path / "model_tiny.yaml"
+    model_yaml.write_text("more_model:\n  ros__parameters:\n"
+                          + "".join(f"    {k}: {v}\n" for k, v in TINY.items()))
+    train_yaml = tmp_path / "train_tiny.yaml"
+    train_yaml.write_text(config_path("train_more.yaml").read_text()
+                          .replace("model_config: model_small.yaml", f"model_config: {model_yaml}")
+                          .replace("beta: 0.002", "beta: 0.0"))
+    out = tmp_path / "run"
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    proc = subprocess.run(
+        [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
+         "-m", "more_ros.rl.trainer", "--config", str(train_yaml), "--synthetic", "40", "--out", str(out),
+         "--steps", "2", "--batch-size", "2", "--threads", "1", "--no-progress"],
+        capture_output=True, text=True, timeout=240, env=env)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert summary["world_size"] == 2 and summary["step"] == 2
+    assert Path(out / "checkpoints" / "step_0000002.safetensors").is_file()
+
+    cfg = TrainConfig.from_yaml(train_yaml, steps=2, batch_size=4)
+    single = Trainer(cfg, SyntheticDataset(40, seed=0), tmp_path / "single", cfg.model(), progress=False)
+    single.fit()
+    ddp = MorePolicy.from_checkpoint(out / "model.safetensors").model.trainable_state()
+    for name, p in single.model.trainable_state().items():
+        assert torch.allclose(p, ddp[name], atol=1e-5), name

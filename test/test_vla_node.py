@@ -1,0 +1,127 @@
+"""vla_node over real DDS: silent before an instruction, a 12-D command after, robust to bad images."""
+import time
+
+import numpy as np
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import Image
+from std_msgs.msg import Float32MultiArray, String
+from geometry_msgs.msg import Twist
+
+from more_ros import command as cmd
+from more_ros import msgs, topics
+from more_ros.nodes.vla_node import VlaNode
+from more_ros.vla_session import VlaSession
+
+
+class ScriptedPolicy:
+    """Stands in for the network (the node's behaviour is under test here, not the model)."""
+
+    def __init__(self, terminate_after=None, fail=False):
+        self.calls = 0
+        self.terminate_after = terminate_after
+        self.fail = fail
+
+    def act(self, image, instruction):
+        self.calls += 1
+        if self.fail:
+            raise RuntimeError("boom")
+        assert image.dtype == np.uint8 and image.shape[2] == 3
+        done = self.terminate_after is not None and self.calls >= self.terminate_after
+        return cmd.make_command(vx=0.5, T=1.0 if done else 0.0)
+
+
+def spin_for(executor, seconds):
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.01)
+
+
+@pytest.fixture
+def graph(ros_context):
+    def build(policy):
+        vla = VlaNode(policy=policy, context=ros_context)
+        user = Node("vla_test_user", context=ros_context)
+        got = {"command": [], "twist": []}
+        user.create_subscription(Float32MultiArray, topics.COMMAND, lambda m: got["command"].append(m), 10)
+        user.create_subscription(Twist, topics.CMD_VEL, lambda m: got["twist"].append(m), 10)
+        pubs = {"image": user.create_publisher(Image, topics.CAMERA_IMAGE, 10),
+                "instruction": user.create_publisher(String, topics.INSTRUCTION, 10)}
+        executor = SingleThreadedExecutor(context=ros_context)
+        executor.add_node(vla)
+        executor.add_node(user)
+        spin_for(executor, 0.5)  # discovery
+        return executor, vla, pubs, got
+
+    yield build
+
+
+def _image(h=48, w=64):
+    return msgs.array_to_image(np.full((h, w, 3), 128, dtype=np.uint8))
+
+
+def _stream_images(executor, pub, seconds, make=_image):
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        pub.publish(make())
+        spin_for(executor, 0.05)
+
+
+def test_nothing_before_instruction_then_12d_commands(graph):
+    executor, vla, pubs, got = graph(ScriptedPolicy())
+    _stream_images(executor, pubs["image"], 1.0)
+    assert got["command"] == []  # no instruction yet: the robot stands
+    pubs["instruction"].publish(String(data="go to the red ball"))
+    _stream_images(executor, pubs["image"], 1.5)
+    assert len(got["command"]) >= 3
+    m = got["command"][-1]
+    assert len(m.data) == cmd.NUM_DIMS and m.layout.dim[0].label == "command" and m.layout.dim[0].size == 12
+    assert got["twist"] and got["twist"][-1].linear.x == pytest.approx(m.data[cmd.INDEX["vx"]])
+
+
+def test_terminate_ends_episode_until_next_instruction(graph):
+    executor, vla, pubs, got = graph(ScriptedPolicy(terminate_after=2))
+    pubs["instruction"].publish(String(data="go to the red ball"))
+    _stream_images(executor, pubs["image"], 1.5)
+    assert len(got["command"]) == 2 and got["command"][-1].data[cmd.INDEX["T"]] == 1.0
+    pubs["instruction"].publish(String(data="crawl under the bar"))  # a new instruction restarts
+    _stream_images(executor, pubs["image"], 1.0)
+    assert len(got["command"]) > 2
+
+
+def test_bad_images_and_inference_errors_do_not_stop_the_node(graph):
+    executor, vla, pubs, got = graph(ScriptedPolicy())
+    pubs["instruction"].publish(String(data="go to the red ball"))
+
+    def bad():
+        m = _image()
+        m.encoding = "mono16"
+        return m
+
+    def short():
+        m = _image()
+        m.data = m.data[:100]
+        return m
+
+    _stream_images(executor, pubs["image"], 0.6, bad)
+    _stream_images(executor, pubs["image"], 0.6, short)
+    assert got["command"] == []
+    _stream_images(executor, pubs["image"], 1.0)  # good images again: it acts
+    assert got["command"]
+    vla.session.policy.fail = True
+    before = len(got["command"])
+    _stream_images(executor, pubs["image"], 0.6)
+    assert len(got["command"]) == before  # errors logged, no command, node alive
+    vla.session.policy.fail = False
+    _stream_images(executor, pubs["image"], 0.8)
+    assert len(got["command"]) > before
+
+
+def test_session_replaces_instruction():
+    s = VlaSession(ScriptedPolicy(terminate_after=1))
+    assert s.step(np.zeros((4, 4, 3), np.uint8)) is None
+    s.set_instruction("a")
+    assert cmd.is_terminal(s.step(np.zeros((4, 4, 3), np.uint8))) and not s.active
+    s.set_instruction("b")
+    assert s.active
