@@ -13,7 +13,7 @@ sim_node:
     damping_kd: 2.0           # N m s/rad, joint damping until the first valid torques
     task: ""                  # "" = flat empty arena; else go_to | go_avoid | go_through | crawl | distinguish | unload
     seed: 0
-    suite: ""                 # "" = config/suite_train.yaml
+    suite: ""                 # "" = config/suite_train.yaml; a path, or a file name in config/ (suite_heldout.yaml)
     base_frame: base
     odom_frame: odom
     camera_frame: front_camera

@@ -106,12 +106,14 @@ def _leg_xml(leg: str) -> str:
       <geom name="{leg}_hip_geom" type="cylinder" size="0.046 0.02" euler="0 1.5708 0"
             pos="0 {0.01 * sy:.4g} 0" rgba="0.2 0.2 0.22 1" {NO_COLLISION}/>
       <body name="{leg}_thigh" pos="0 {go2.THIGH_OFFSET_Y_M * sy:.6g} 0">
-        <inertial pos="0 {-0.02 * sy:.4g} -0.033" mass="{go2.THIGH_MASS_KG}" diaginertia="{xml_numbers(thigh_inertia)}"/>
+        <inertial pos="0 {-0.02 * sy:.4g} -0.033" mass="{go2.THIGH_MASS_KG}"
+                  diaginertia="{xml_numbers(thigh_inertia)}"/>
         {_joint(thigh_name, "0 1 0", i + 1)}
         <geom name="{leg}_thigh_geom" type="capsule" size="{THIGH_RADIUS_M}" fromto="0 0 0 0 0 {-thigh_len + 0.03:.6g}"
               rgba="0.75 0.75 0.78 1" {ROBOT_COLLISION}/>
         <body name="{leg}_calf" pos="0 0 {-thigh_len:.6g}">
-          <inertial pos="0.005 0 {-calf_len * 0.55:.6g}" mass="{calf_mass:.6g}" diaginertia="{xml_numbers(calf_inertia)}"/>
+          <inertial pos="0.005 0 {-calf_len * 0.55:.6g}" mass="{calf_mass:.6g}"
+                    diaginertia="{xml_numbers(calf_inertia)}"/>
           {_joint(calf_name, "0 1 0", i + 2)}
           <geom name="{leg}_calf_geom" type="capsule" size="{CALF_RADIUS_M}" fromto="0 0 0 0 0 {-calf_len + 0.03:.6g}"
                 rgba="0.2 0.2 0.22 1" {ROBOT_COLLISION}/>
@@ -141,7 +143,8 @@ def _tray_xml(tilt_rad: float) -> str:
     parts = [f'<geom name="tray_floor" type="box" size="{hx:.4g} {hy + w:.4g} {t / 2:.4g}" '
              f'pos="{hx:.4g} 0 {t / 2:.4g}" '
              f'{rgba} {ROBOT_COLLISION}/>']
-    parts += [f'<geom name="tray_{n}" type="box" size="{xml_numbers(s)}" pos="{xml_numbers(p)}" {rgba} {ROBOT_COLLISION}/>'
+    parts += [f'<geom name="tray_{n}" type="box" size="{xml_numbers(s)}" pos="{xml_numbers(p)}" '
+              f'{rgba} {ROBOT_COLLISION}/>'
               for n, p, s in walls]
     parts.append(f'<site name="{TRAY_SITE}" pos="{hx:.4g} 0 {t:.4g}" size="0.005"/>')
     inner = "\n        ".join(parts)
@@ -163,7 +166,8 @@ def robot_xml(with_tray: bool = False, tray_tilt_rad: float = TRAY_TILT_RAD) -> 
     <freejoint name="root"/>
     <inertial pos="0.021 0 -0.005" mass="{go2.BASE_MASS_KG}" diaginertia="{xml_numbers(go2.BASE_INERTIA_DIAG)}"/>
     <geom name="base_geom" type="box" size="{xml_numbers(BODY_HALF_SIZE_M)}" rgba="0.8 0.8 0.82 1" {ROBOT_COLLISION}/>
-    <geom name="head_geom" type="box" size="{xml_numbers(HEAD_HALF_SIZE_M)}" pos="{xml_numbers(HEAD_POS_M)}" rgba="0.15 0.15 0.17 1"
+    <geom name="head_geom" type="box" size="{xml_numbers(HEAD_HALF_SIZE_M)}" pos="{xml_numbers(HEAD_POS_M)}"
+          rgba="0.15 0.15 0.17 1"
           {ROBOT_COLLISION}/>
     <site name="{IMU_SITE}" pos="0 0 0" size="0.01"/>
     <camera name="{CAMERA_NAME}" pos="{xml_numbers(CAMERA_POS_M)}" fovy="{CAMERA_FOVY_DEG}"

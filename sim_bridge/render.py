@@ -89,12 +89,21 @@ class SceneRenderer:
         return self._render(data, width, height)
 
     def render_topdown(self, data: mujoco.MjData, centre_xy, span_m: float, width: int, height: int) -> np.ndarray:
-        """A view straight down on ``centre_xy``, +x to the right, +y up, about ``span_m`` across."""
+        """An orthographic view straight down on ``centre_xy``: +x right, +y up, ``span_m`` tall.
+
+        (MuJoCo's orthographic free camera takes its view height from ``vis.global_.fovy``,
+        which is set for the call and restored.)
+        """
         if self._model is None:
             raise RuntimeError("SceneRenderer.bind(model) was not called")
-        fovy_rad = np.deg2rad(self._model.vis.global_.fovy)
-        distance = 0.5 * span_m / np.tan(fovy_rad / 2)
-        return self.render_free(data, (centre_xy[0], centre_xy[1], 0.0), distance, 90.0, -90.0, width, height)
+        saved = self._model.vis.global_.fovy
+        self._camera.orthographic = 1
+        self._model.vis.global_.fovy = span_m
+        try:
+            return self.render_free(data, (centre_xy[0], centre_xy[1], 0.0), 10.0, 90.0, -90.0, width, height)
+        finally:
+            self._model.vis.global_.fovy = saved
+            self._camera.orthographic = 0
 
     def close(self) -> None:
         if self._gl is not None:

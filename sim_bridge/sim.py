@@ -60,14 +60,16 @@ class Go2Sim:
 
     # ------------------------------------------------------------------ reset
     def reset(self, task: str | None = None, seed: int = 0) -> TaskInfo:
-        """Start an episode: ``task`` None is the empty flat arena; else a task family name."""
+        """Start an episode: ``task`` None is the empty flat arena; else a task family name.
+
+        A refused request (unknown task, bad suite) raises and leaves the current episode as it was.
+        """
         seed = int(seed)
         if task is None:
             if self._flat_model is None:
                 self._flat_model = go2_model.build_model(image_size_px=self._buffer_px)
-            self.task = None
-            model, start = self._flat_model, (0.0, 0.0, 0.0)
-            self.info = TaskInfo(None, seed, "")
+            new_task, model, start = None, self._flat_model, (0.0, 0.0, 0.0)
+            info = TaskInfo(None, seed, "")
         else:
             from sim_bridge import tasks
 
@@ -75,10 +77,11 @@ class Go2Sim:
                 from sim_bridge.suite import Suite
 
                 self.suite = Suite.default()
-            self.task = tasks.make(task, seed, suite=self.suite)
-            model = self.task.build_model(image_size_px=self._buffer_px)
-            start = self.task.start_pose
-            self.info = TaskInfo(task, seed, self.task.instruction, self.task.speed_word, self.task.gait_word)
+            new_task = tasks.make(task, seed, suite=self.suite)
+            model = new_task.build_model(image_size_px=self._buffer_px)
+            start = new_task.start_pose
+            info = TaskInfo(task, seed, new_task.instruction, new_task.speed_word, new_task.gait_word)
+        self.task, self.info = new_task, info
         self._bind(model)
         mujoco.mj_resetDataKeyframe(self.model, self.data, self._home_key)
         x, y, yaw = start
@@ -216,11 +219,23 @@ class Go2Sim:
 
     def render_topdown(self, width: int = 480, height: int = 480) -> np.ndarray:
         """The scene from straight above (x right, y up), centred between robot and task area."""
+        return self.render_topdown_with_extent(width, height)[0]
+
+    def render_topdown_with_extent(self, width: int = 480, height: int = 480):
+        """(picture, (x0, x1, y0, y1)): the top-down view and the floor area it covers, in metres.
+
+        Column 0 is x0 and row 0 is y1 (``imshow(img, extent=..., origin="upper")``); the view is
+        orthographic, so the mapping holds at every height.
+        """
         if self.task is not None:
             centre, span = self.task.view_centre_span(self)
         else:
             centre, span = self.base_position()[:2], 3.0
-        return self._ensure_renderer().render_topdown(self.data, centre, span, width, height)
+        img = self._ensure_renderer().render_topdown(self.data, centre, span, width, height)
+        half_y, half_x = span / 2, span / 2 * width / height
+        extent = (float(centre[0] - half_x), float(centre[0] + half_x),
+                  float(centre[1] - half_y), float(centre[1] + half_y))
+        return img, extent
 
     def close(self) -> None:
         if self._renderer is not None:

@@ -23,11 +23,12 @@ import math
 import time
 
 import rclpy
+from builtin_interfaces.msg import Time
 from nav_msgs.msg import Odometry
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, Imu, JointState
 from std_msgs.msg import String
@@ -71,7 +72,12 @@ class SimNode(Node):
         self.sim = Go2Sim(int(p["image_width"]), int(p["image_height"]), suite=suite)
         self.loop = SimLoop(self.sim, p["image_rate_hz"], p["odom_rate_hz"], p["status_rate_hz"], p["damping_kd"])
         self.refused = 0  # torque messages refused so far
-        pub = self.create_publisher
+        # no QoS-event handlers: each is one more entity that every executor wait scans, 500 times a second
+        quiet = PublisherEventCallbacks(use_default_callbacks=False)
+
+        def pub(msg_type, topic, qos):
+            return self.create_publisher(msg_type, topic, qos, event_callbacks=quiet)
+
         self.pub_image = pub(Image, p["image_topic"], CAMERA_QOS)
         self.pub_info = pub(CameraInfo, p["camera_info_topic"], CAMERA_QOS)
         self.pub_joints = pub(JointState, p["joint_states_topic"], RELIABLE)
@@ -80,8 +86,10 @@ class SimNode(Node):
         self.pub_clock = pub(Clock, p["clock_topic"], RELIABLE) if p["publish_clock"] else None
         self.pub_status = pub(String, p["status_topic"], RELIABLE)
         self.pub_instruction = pub(String, p["instruction_topic"], LATCHED) if p["publish_instruction"] else None
-        self.create_subscription(JointState, p["torques_topic"], self.on_torques, RELIABLE)
-        self.create_subscription(String, p["reset_topic"], self.on_reset, RELIABLE)
+        for msg_type, topic, callback in ((JointState, p["torques_topic"], self.on_torques),
+                                          (String, p["reset_topic"], self.on_reset)):
+            self.create_subscription(msg_type, topic, callback, RELIABLE,
+                                     event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
         if p["mode"] == "realtime":
             self._wall_start = time.monotonic()
             self.create_timer(0.01, self.on_timer)
@@ -139,7 +147,7 @@ class SimNode(Node):
 
     def publish(self, due) -> None:
         sec, nsec = split_ns(self.loop.stamp_ns)
-        stamp = Time(seconds=sec, nanoseconds=nsec).to_msg()
+        stamp = Time(sec=sec, nanosec=nsec)
         if self.pub_clock is not None:  # first, so use_sim_time nodes know the time of what follows
             self.pub_clock.publish(Clock(clock=stamp))
         if due.image:  # rendered before this tick's joint state goes out

@@ -94,7 +94,17 @@ class Suite:
 
     @classmethod
     def load(cls, path: str | Path) -> "Suite":
-        """Read and validate a suite file (raises SuiteError naming the field)."""
+        """Read and validate a suite file (raises SuiteError naming the field).
+
+        A bare file name that is not in the working directory is looked up in the package's
+        config directory (source tree or installed share), e.g. ``Suite.load("suite_heldout.yaml")``.
+        """
+        path = Path(path)
+        if not path.exists() and path.parent == Path("."):
+            try:
+                path = config_path(path.name)
+            except ConfigError:
+                pass  # reported below as "no such file"
         try:
             params = load_params(path, "suite")
         except ConfigError as exc:

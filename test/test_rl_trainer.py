@@ -14,7 +14,7 @@ from more_ros.model.policy import MorePolicy
 from more_ros.rl.synthetic import SyntheticDataset
 from more_ros.rl.trainer import Trainer, TrainConfig, expert_indices
 
-TINY = dict(hidden_size=64, num_layers=2, num_heads=2, intermediate_size=256, max_text_tokens=24)
+TINY = dict(hidden_size=64, num_layers=2, num_heads=2, intermediate_size=256, max_text_tokens=32)
 
 
 @pytest.fixture(autouse=True)
@@ -132,3 +132,18 @@ def test_ddp_two_processes_with_torchrun(tmp_path):
     ddp = MorePolicy.from_checkpoint(out / "model.safetensors").model.trainable_state()
     for name, p in single.model.trainable_state().items():
         assert torch.allclose(p, ddp[name], atol=1e-5), name
+
+
+def test_trains_from_a_converted_dataset(tmp_path):
+    """Recorded-schema bags -> bag2dataset -> MoreDataset -> two training steps."""
+    from more_ros.data.convert import convert
+    from more_ros.data.dataset import MoreDataset
+    from more_ros.data.synthetic import write_synthetic_bag
+
+    bag = write_synthetic_bag(tmp_path / "bag", num_episodes=2, frames_per_episode=4)
+    convert([bag], tmp_path / "ds", workers=1, progress=False)
+    data = MoreDataset(tmp_path / "ds", image_size=120)
+    cfg = _config(steps=2, batch_size=2, checkpoint_every=2)
+    history = Trainer(cfg, data, tmp_path / "run", ModelConfig(**TINY), progress=False).fit()
+    assert [h["step"] for h in history] == [1, 2] and all(h["loss"] > 0 for h in history)
+    assert (tmp_path / "run" / "model.safetensors").is_file()

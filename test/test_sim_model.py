@@ -109,3 +109,27 @@ def test_front_camera_renders_rgb(sim):
     assert img[:20].mean() != pytest.approx(img[-20:].mean(), abs=5)
     top = sim.render_topdown(80, 80)
     assert top.shape == (80, 80, 3)
+
+
+def _brightest_blob_world_xy(img, extent):
+    x0, x1, y0, y1 = extent
+    h, w = img.shape[:2]
+    grey_white = (img.min(axis=2) > 170) & (np.ptp(img, axis=2) < 30)  # the trunk, not coloured props
+    rows, cols = np.nonzero(grey_white)
+    return x0 + (cols.mean() + 0.5) / w * (x1 - x0), y1 - (rows.mean() + 0.5) / h * (y1 - y0)
+
+
+def test_topdown_extent_maps_world_to_pixels():
+    """The robot's light-grey trunk lands in the picture where the returned extent puts it."""
+    sim = Go2Sim(32, 32)
+    sim.reset("go_to", 1)
+    for dx, dy in ((0.0, 0.0), (0.6, -0.4)):
+        sim.data.qpos[0:2] = sim.task.start_xy + (dx, dy)
+        mujoco.mj_forward(sim.model, sim.data)
+        img, extent = sim.render_topdown_with_extent(120, 80)
+        assert img.shape == (80, 120, 3)
+        assert (extent[1] - extent[0]) / (extent[3] - extent[2]) == pytest.approx(120 / 80)
+        x, y = _brightest_blob_world_xy(img, extent)
+        base = sim.base_position()
+        assert abs(x - base[0]) < 0.12 and abs(y - base[1]) < 0.12, (x, y, base)
+    sim.close()

@@ -152,18 +152,20 @@ def test_bad_reset_requests_are_refused(ros_context, graph):
 
 
 def _run_lockstep(ros_context, executor, add, ticks, suffix):
-    sim_node = add(make_sim_node(ros_context, task="go_to", seed=7))
+    sim_node = add(make_sim_node(ros_context, task="go_to", seed=6))  # reset to seed 7 below
     pd = add(PdResponder(ros_context, shuffle_names=True))
     kicker = add(Node(f"kicker_{suffix}", context=ros_context))
     pub = kicker.create_publisher(String, topics.RESET, RELIABLE)
     spin_until(executor, lambda: pub.get_subscription_count() > 0 and
                sim_node.count_subscribers(topics.JOINT_TORQUES) > 0, 500)
-    pd.states.clear()
     pub.publish(String(data=json.dumps({"task": "go_to", "seed": 7})))
-    assert spin_until(executor, lambda: sim_node.loop.tick >= ticks)
+    assert spin_until(executor, lambda: sim_node.loop.tick >= ticks and sim_node.sim.info.seed == 7)
     pd.enabled = False
     spin_until(executor, lambda: False, 20)
-    return [(s, ns, q) for s, ns, _, q, _ in pd.states][: ticks]
+    states = [(s, ns, q) for s, ns, _, q, _ in pd.states]
+    # the episode under test starts at the last tick-0 state (earlier ones: start-up, before the reset)
+    first = max(i for i, (s, ns, _) in enumerate(states) if (s, ns) == (0, 0))
+    return states[first:first + ticks]
 
 
 def test_lockstep_is_deterministic(ros_context, graph):

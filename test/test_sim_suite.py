@@ -97,3 +97,8 @@ def test_every_episode_of_the_shipped_suites_lays_out(path):
     for name, seed in suite.episodes():
         task = tasks.make(name, seed, suite)
         assert task.instruction and task.object_word in task.instruction or name == "crawl"
+
+
+def test_a_bare_suite_name_is_found_in_the_config_directory(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert Suite.load("suite_heldout.yaml").name == "heldout"

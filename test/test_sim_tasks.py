@@ -235,3 +235,14 @@ def test_letters_read_upright_on_every_side_face(side):
     candidates = [np.rot90(ref, k) for k in range(4)] + [np.rot90(ref[:, ::-1], k) for k in range(4)]
     scores = [float(np.sum(dark * (c > 0.5)) / np.sqrt(dark.sum() * (c > 0.5).sum())) for c in candidates]
     assert int(np.argmax(scores)) == 0, scores
+
+
+def test_unknown_task_is_refused_and_the_episode_goes_on(sim):
+    from sim_bridge.suite import SuiteError
+
+    sim.reset("go_to", 1)
+    with pytest.raises(SuiteError, match="unknown task 'fly'"):
+        sim.reset("fly", 0)
+    assert sim.info.task == "go_to" and sim.task_status()["task"] == "go_to"
+    step_standing(sim, 5)
+    assert sim.task_status()["phase"] == "running"

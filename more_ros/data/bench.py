@@ -4,8 +4,9 @@
 takes to read and deserialize every message of the bag (no processing);
 ``frames_per_s`` is the same count over the time of a full ``bag2dataset``
 (alignment, PNG encoding, parquet, stats, meta). ``ratio`` = the first /
-the second; the goal is >= 0.5. Without ``--bag`` it measures a synthetic
-bag (more_ros.data.synthetic) of the collector's rates.
+the second; the goal is >= 0.5. Without ``--bag`` it measures the sample
+bag (bags/sample, collected by ``more-ros collect``) if the source tree has
+it, else a synthetic bag (more_ros.data.synthetic) of the collector's rates.
 """
 from __future__ import annotations
 
@@ -16,25 +17,28 @@ import tempfile
 import time
 from pathlib import Path
 
+SAMPLE_BAG = Path(__file__).resolve().parents[2] / "bags" / "sample"
 
-def raw_read_seconds(bag: Path) -> tuple[float, int]:
+
+def raw_read_seconds(bags: list[Path]) -> tuple[float, int]:
     from rosbags.highlevel import AnyReader
 
     start = time.perf_counter()
     count = 0
-    with AnyReader([bag]) as reader:
-        for conn, _, data in reader.messages():
-            reader.deserialize(data, conn.msgtype)
-            count += 1
+    for bag in bags:
+        with AnyReader([bag]) as reader:
+            for conn, _, data in reader.messages():
+                reader.deserialize(data, conn.msgtype)
+                count += 1
     return time.perf_counter() - start, count
 
 
-def convert_seconds(bag: Path, workers: int) -> tuple[float, int]:
+def convert_seconds(bags: list[Path], workers: int) -> tuple[float, int]:
     from more_ros.data.convert import convert
 
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
-        info, errors = convert([bag], Path(tmp) / "ds", workers=workers, progress=False)
+        info, errors = convert(bags, Path(tmp) / "ds", workers=workers, progress=False)
         elapsed = time.perf_counter() - start
     if errors:
         raise RuntimeError(f"conversion reported problems: {errors}")
@@ -42,7 +46,8 @@ def convert_seconds(bag: Path, workers: int) -> tuple[float, int]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--bag", help="bag to measure (default: a synthetic bag)")
+    parser.add_argument("--bag", help="bag (or folder of bags) to measure (default: bags/sample, else synthetic)")
+    parser.add_argument("--synthetic", action="store_true", help="measure a synthetic bag")
     parser.add_argument("--episodes", type=int, default=20, help="synthetic bag: episodes (default 20)")
     parser.add_argument("--frames", type=int, default=50, help="synthetic bag: frames per episode (default 50)")
     parser.add_argument("--repeats", type=int, default=3, help="timed runs of each (median reported)")
@@ -51,20 +56,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
+    from more_ros.data.convert import expand_bags
     from more_ros.data.synthetic import write_synthetic_bag
 
     with tempfile.TemporaryDirectory() as tmp:
-        if args.bag:
-            bag, source = Path(args.bag), args.bag
+        if args.bag or (SAMPLE_BAG.exists() and not args.synthetic):
+            source = args.bag or str(SAMPLE_BAG)
+            bags = expand_bags([source])
         else:
-            bag = write_synthetic_bag(Path(tmp) / "bench", args.episodes, args.frames)
+            bags = [write_synthetic_bag(Path(tmp) / "bench", args.episodes, args.frames)]
             source = f"synthetic ({args.episodes} episodes x {args.frames} frames, 120x120)"
-        raw_read_seconds(bag)  # warm the page cache and the typestore
+        raw_read_seconds(bags)  # warm the page cache and the typestore
         raws, convs = [], []
         for _ in range(max(1, args.repeats)):
-            seconds, messages = raw_read_seconds(bag)
+            seconds, messages = raw_read_seconds(bags)
             raws.append(seconds)
-            seconds, frames = convert_seconds(bag, args.workers)
+            seconds, frames = convert_seconds(bags, args.workers)
             convs.append(seconds)
     raw_s, conv_s = statistics.median(raws), statistics.median(convs)
     result = {

@@ -117,19 +117,39 @@ def summarise(results: list[dict]) -> dict:
     return dict(sorted(table.items()))
 
 
+CONFIG_FILE = "collect.yaml"
+CONFIG_SECTION = "collect"
+
+
+def config_defaults() -> dict:
+    """The ``collect`` section of config/collect.yaml (empty if the file is absent)."""
+    from more_ros.config import ConfigError, config_path, load_params
+
+    try:
+        return load_params(config_path(CONFIG_FILE), CONFIG_SECTION)
+    except ConfigError:
+        return {}
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--suite", default="config/suite_train.yaml", help="task suite (ROS 2 parameter file)")
+    d = config_defaults()
+    policies = d.get("policies")
+    parser.add_argument("--suite", default=d.get("suite", "config/suite_train.yaml"),
+                        help="task suite (ROS 2 parameter file)")
     parser.add_argument("--episodes", type=int, required=True, help="episodes in the whole plan (all shards)")
     parser.add_argument("--out", required=True, help="folder for the bags (one per worker)")
-    parser.add_argument("--suboptimal-fraction", type=float, default=0.0, help="share of sub-optimal episodes")
-    parser.add_argument("--policies", help="comma list of sub-optimal policies to draw from (default: all)")
-    parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    parser.add_argument("--suboptimal-fraction", type=float, default=float(d.get("suboptimal_fraction", 0.0)),
+                        help="share of sub-optimal episodes (config/collect.yaml)")
+    parser.add_argument("--policies", default=",".join(policies) if policies else None,
+                        help="comma list of sub-optimal policies to draw from (default: all)")
+    parser.add_argument("--workers", type=int, default=int(d.get("workers", 1)), help="processes")
     parser.add_argument("--shard-index", type=int, default=0)
     parser.add_argument("--num-shards", type=int, default=1)
     parser.add_argument("--tasks", help="comma list of task families (default: the suite's)")
-    parser.add_argument("--image-size", type=int, default=120, help="camera image side in px (default 120)")
+    parser.add_argument("--image-size", type=int, default=int(d.get("image_size", 120)),
+                        help="camera image side in px (default 120)")
     parser.add_argument("--through-ros", action="store_true", help="run the real node graph (lockstep)")
-    parser.add_argument("--compression", choices=("zstd", "none"), default="zstd",
+    parser.add_argument("--compression", choices=("zstd", "none"), default=d.get("compression", "zstd"),
                         help="MCAP chunk compression (default zstd, about 10x smaller)")
     parser.add_argument("--no-progress", action="store_true")
 

@@ -3,7 +3,8 @@
 Each wraps the task's scripted expert and spoils it one way; whether an
 episode succeeded is decided by the sim's own success rule, never here.
 
-- ``noisy``: Gaussian noise on the velocity commands (and a little on the rest).
+- ``noisy``: Gaussian noise on the velocity commands (and a little on the rest), plus a
+  steady yaw-rate bias.
 - ``delayed``: the expert's command from ``delay`` decisions ago (0.6-1.4 s late).
 - ``wrong_target``: the expert aimed at the wrong thing (a distractor, another
   letter box, or a point 1.2-2 m beside the goal).
@@ -50,14 +51,15 @@ class NoisyPolicy(_Wrapped):
 
     def reset(self, privileged, rng):
         super().reset(privileged, rng)
-        self.sigma = rng.uniform(0.5, 1.0)
+        self.sigma = rng.uniform(0.8, 1.6)
+        self.yaw_bias = rng.normal(0, 0.3)  # a steady pull to one side, as an inattentive operator
 
     def act(self, priv):
         c = np.array(super().act(priv), dtype=np.float64)
         s = self.sigma
         c[_I["vx"]] += self.rng.normal(0, 0.5 * s)
         c[_I["vy"]] += self.rng.normal(0, 0.3 * s)
-        c[_I["wz"]] += self.rng.normal(0, 0.8 * s)
+        c[_I["wz"]] += self.yaw_bias + self.rng.normal(0, 0.8 * s)
         c[_I["hz"]] += self.rng.normal(0, 0.03 * s)
         c[_I["phi"]] += self.rng.normal(0, 0.05 * s)
         c[_I["T"]] = 1.0 if self.rng.random() < 0.01 else c[_I["T"]]

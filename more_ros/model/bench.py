@@ -74,7 +74,7 @@ def train_samples_per_s(steps: int, batch_size: int) -> float:
 
 def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, train_steps: int = 5,
             train_batch: int = 8) -> dict:
-    from more_ros.model.more import ModelConfig, MoreModel
+    from more_ros.model.more import ModelConfig
     from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
     from more_ros.model.tokens import patchify
 

@@ -79,16 +79,18 @@ class MixLoRAFFN(nn.Module):
     W_down (sum_k G_k f(h_k)): the base down projection runs once per token, not
     K times; only f and the rank-r deltas run per selected expert.
 
-    The rank-r deltas have two exact evaluations, picked by size: for a few
-    tokens (decoding) the K selected experts' LoRA matrices are gathered per
-    token; for many tokens (prefix, training) all experts' A and B are applied as
-    one stacked matmul masked to each token's K experts ("dense in rank").
+    Two exact evaluations, picked by size. Few tokens (decoding): every expert
+    runs, weighted by the sparse gate vector G(x) (zero outside the top K),
+    literally eq. 2 — N small rank-r matmuls cost less than gathering the K
+    experts' matrices. Many tokens (prefix, training): all experts' A and B are
+    one stacked matmul masked to each token's K experts ("dense in rank"), so
+    f runs K times per token, not N.
 
     The router's full softmax of the last call is kept in ``last_router_probs``
     (T, N) for the load-balancing loss (eq. 9).
     """
 
-    gather_max_tokens = 8  # at most this many tokens: gather the selected experts' matrices
+    few_tokens_max = 8  # at most this many tokens: run every expert with sparse gates
 
     def __init__(self, mlp: nn.Module, hidden_size: int, num_experts: int, top_k: int,
                  rank: int, alpha: float, router_init_std: float):
@@ -112,35 +114,27 @@ class MixLoRAFFN(nn.Module):
         shape = x.shape
         x = x.reshape(-1, shape[-1])                                  # (T, d)
         gates, experts, self.last_router_probs = self.router(x)       # (T, K)
-        if x.shape[0] <= self.gather_max_tokens:
-            up_delta, down_delta = self._gathered(experts)
+        if x.shape[0] <= self.few_tokens_max:
+            y = self._every_expert(x, gates, experts)
         else:
-            up_delta, down_delta = self._dense_in_rank(experts)
-        h = torch.add(self.up_base(x).unsqueeze(1), up_delta(x), alpha=self.scale)  # (T, K, 4d)
-        a = self.act(h)                                                              # f(h_k)
-        mixed = (gates.unsqueeze(1) @ a).squeeze(1)                                  # sum_k G_k f(h_k)
-        y = torch.add(self.down_base(mixed), down_delta(a, gates), alpha=self.scale)
+            y = self._dense_in_rank(x, gates, experts)
         return y.reshape(shape)
 
-    def _gathered(self, experts: torch.Tensor):
-        n, r = self.num_experts, self.rank
-        up_a, up_b = self.up_a.view(n, r, -1)[experts], self.up_b.view(n, r, -1)[experts]  # (T, K, r, .)
-        down_a, down_b = self.down_a.view(n, r, -1)[experts], self.down_b.view(n, r, -1)[experts]
+    def _every_expert(self, x, gates, experts):
+        t, n, r = x.shape[0], self.num_experts, self.rank
+        g = torch.zeros_like(self.last_router_probs).scatter_(1, experts, gates)     # G(x): (T, N), K non-zero
+        z = F.linear(x, self.up_a).view(t, n, r).transpose(0, 1)                      # A_k x: (N, T, r)
+        h = torch.add(self.up_base(x), z @ self.up_b.view(n, r, -1), alpha=self.scale)  # (N, T, 4d)
+        a = self.act(h)                                                               # f(h_k)
+        mixed = (g.T.unsqueeze(-1) * a).sum(0)                                        # sum_k G_k f(h_k)
+        za = (a @ self.down_a.view(n, r, -1).transpose(1, 2)) * g.T.unsqueeze(-1)     # G_k A_k f(h_k)
+        delta = za.transpose(0, 1).reshape(t, n * r) @ self.down_b
+        return torch.add(self.down_base(mixed), delta, alpha=self.scale)
 
-        def up(x):     # B_k A_k x for each slot: (T, K, 4d)
-            return ((up_a @ x[:, None, :, None]).transpose(-1, -2) @ up_b).squeeze(-2)
-
-        def down(a, gates):  # sum_k G_k B_k A_k f(h_k): (T, d)
-            z = (down_a @ a.unsqueeze(-1)).transpose(-1, -2) @ down_b          # (T, K, 1, d)
-            return (gates.unsqueeze(1) @ z.squeeze(-2)).squeeze(1)
-        return up, down
-
-    def _dense_in_rank(self, experts: torch.Tensor):
-        pick = (experts.unsqueeze(-1) == self.row_expert).to(self.up_a.dtype)   # (T, K, N*r)
-
-        def up(x):
-            return (F.linear(x, self.up_a).unsqueeze(1) * pick) @ self.up_b
-
-        def down(a, gates):
-            return ((a @ self.down_a.T) * pick * gates.unsqueeze(-1)).sum(1) @ self.down_b
-        return up, down
+    def _dense_in_rank(self, x, gates, experts):
+        pick = (experts.unsqueeze(-1) == self.row_expert).to(x.dtype)                # (T, K, N*r)
+        up = (F.linear(x, self.up_a).unsqueeze(1) * pick) @ self.up_b                # B_k A_k x per slot
+        a = self.act(torch.add(self.up_base(x).unsqueeze(1), up, alpha=self.scale))  # (T, K, 4d)
+        mixed = (gates.unsqueeze(1) @ a).squeeze(1)                                  # sum_k G_k f(h_k)
+        delta = ((a @ self.down_a.T) * pick * gates.unsqueeze(-1)).sum(1) @ self.down_b
+        return torch.add(self.down_base(mixed), delta, alpha=self.scale)

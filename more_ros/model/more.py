@@ -30,7 +30,7 @@ from torch import nn
 
 from more_ros import command
 from more_ros.model.lora import DenseLoRAFFN, LoRALinear, MixLoRAFFN
-from more_ros.model.tokens import NUM_ACTION_TOKENS, ByteTokenizer, PromptLayout, patchify
+from more_ros.model.tokens import NUM_ACTION_TOKENS, ByteTokenizer, PromptLayout
 
 VARIANTS = ("more", "dense", "full")
 
@@ -51,7 +51,7 @@ class ModelConfig:
     intermediate_size: int = 1024
     image_size: int = 120
     patch_size: int = 15
-    max_text_tokens: int = 48
+    max_text_tokens: int = 96       # byte tokens: the suites' longest instructions are ~90 bytes
     rope_theta: float = 25000.0
     init_std: float = 0.02
     backbone_seed: int = 0          # the small backbone's weights are regenerated from it
@@ -320,7 +320,7 @@ class MoreModel(nn.Module):
         token (the baseline of the kv_cache_speedup benchmark).
         """
         b = prefix_ids.shape[0]
-        bins = torch.empty(b, command.NUM_DIMS, dtype=torch.long)
+        bins = torch.empty(b, command.NUM_DIMS, dtype=torch.long, device=prefix_ids.device)
         embeds = self.embed(patches, prefix_ids)
         cache = None
         if use_cache:

@@ -49,8 +49,10 @@ class MorePolicy:
         if len(instructions) != images.shape[0]:
             raise ValueError(f"{images.shape[0]} images but {len(instructions)} instructions")
         instructions = [str(t) for t in instructions]
-        ids = self.model.layout.prefix_ids(instructions)
-        return self.model.decode(patchify(images, self.model.cfg.patch_size), ids).numpy()
+        device = self.model.backbone.lm_head.weight.device
+        ids = self.model.layout.prefix_ids(instructions).to(device)
+        patches = patchify(images.to(device), self.model.cfg.patch_size)
+        return self.model.decode(patches, ids).cpu().numpy()
 
     def act_batch(self, images, instructions: list[str]) -> np.ndarray:
         """(B, H, W, 3) uint8 + B instructions -> (B, 12) commands in more_ros.command.NAMES order."""

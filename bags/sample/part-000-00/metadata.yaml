@@ -1,0 +1,156 @@
+rosbag2_bagfile_information:
+  compression_format: ''
+  compression_mode: ''
+  custom_data:
+    more_ros.policies: '{"crawl:0": {"policy": "expert", "quality": "expert"}, "crawl:1":
+      {"policy": "expert", "quality": "expert"}, "distinguish:0": {"policy": "expert",
+      "quality": "expert"}, "distinguish:1": {"policy": "expert", "quality": "expert"},
+      "go_avoid:0": {"policy": "wrong_target", "quality": "suboptimal"}, "go_avoid:1":
+      {"policy": "wander", "quality": "suboptimal"}, "go_through:0": {"policy": "delayed",
+      "quality": "suboptimal"}, "go_through:1": {"policy": "expert", "quality": "expert"},
+      "go_to:0": {"policy": "expert", "quality": "expert"}, "go_to:1": {"policy":
+      "delayed", "quality": "suboptimal"}, "unload:0": {"policy": "wrong_target",
+      "quality": "suboptimal"}, "unload:1": {"policy": "delayed", "quality": "suboptimal"}}'
+  duration:
+    nanoseconds: 115468000000
+  files:
+  - duration:
+      nanoseconds: 3908000000
+    message_count: 439
+    path: part-000-00_0.mcap
+    starting_time:
+      nanoseconds_since_epoch: 0
+  - duration:
+      nanoseconds: 20002000000
+    message_count: 2211
+    path: part-000-00_1.mcap
+    starting_time:
+      nanoseconds_since_epoch: 4908000000
+  - duration:
+      nanoseconds: 9320000000
+    message_count: 1033
+    path: part-000-00_2.mcap
+    starting_time:
+      nanoseconds_since_epoch: 25910000000
+  - duration:
+      nanoseconds: 6380000000
+    message_count: 709
+    path: part-000-00_3.mcap
+    starting_time:
+      nanoseconds_since_epoch: 36230000000
+  - duration:
+      nanoseconds: 4132000000
+    message_count: 463
+    path: part-000-00_4.mcap
+    starting_time:
+      nanoseconds_since_epoch: 43610000000
+  - duration:
+      nanoseconds: 6428000000
+    message_count: 717
+    path: part-000-00_5.mcap
+    starting_time:
+      nanoseconds_since_epoch: 48742000000
+  - duration:
+      nanoseconds: 6140000000
+    message_count: 683
+    path: part-000-00_6.mcap
+    starting_time:
+      nanoseconds_since_epoch: 56170000000
+  - duration:
+      nanoseconds: 20002000000
+    message_count: 2211
+    path: part-000-00_7.mcap
+    starting_time:
+      nanoseconds_since_epoch: 63310000000
+  - duration:
+      nanoseconds: 6088000000
+    message_count: 679
+    path: part-000-00_8.mcap
+    starting_time:
+      nanoseconds_since_epoch: 84312000000
+  - duration:
+      nanoseconds: 10582000000
+    message_count: 1173
+    path: part-000-00_9.mcap
+    starting_time:
+      nanoseconds_since_epoch: 91400000000
+  - duration:
+      nanoseconds: 6204000000
+    message_count: 693
+    path: part-000-00_10.mcap
+    starting_time:
+      nanoseconds_since_epoch: 102982000000
+  - duration:
+      nanoseconds: 5282000000
+    message_count: 591
+    path: part-000-00_11.mcap
+    starting_time:
+      nanoseconds_since_epoch: 110186000000
+  message_count: 11602
+  relative_file_paths:
+  - part-000-00_0.mcap
+  - part-000-00_1.mcap
+  - part-000-00_2.mcap
+  - part-000-00_3.mcap
+  - part-000-00_4.mcap
+  - part-000-00_5.mcap
+  - part-000-00_6.mcap
+  - part-000-00_7.mcap
+  - part-000-00_8.mcap
+  - part-000-00_9.mcap
+  - part-000-00_10.mcap
+  - part-000-00_11.mcap
+  ros_distro: rosbags
+  starting_time:
+    nanoseconds_since_epoch: 0
+  storage_identifier: mcap
+  topics_with_message_count:
+  - message_count: 541
+    topic_metadata:
+      name: /camera/image_raw
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: sensor_msgs/msg/Image
+      type_description_hash: 
+        RIHS01_d31d41a9a4c4bc8eae9be757b0beed306564f7526c88ea6a4588fb9582527d47
+  - message_count: 12
+    topic_metadata:
+      name: /instruction
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: std_msgs/msg/String
+      type_description_hash: 
+        RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
+  - message_count: 541
+    topic_metadata:
+      name: /more/command
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: std_msgs/msg/Float32MultiArray
+      type_description_hash: 
+        RIHS01_0599f6f85b4bfca379873a0b4375a0aca022156bd2d7021275d116ed1fa8bfe0
+  - message_count: 5242
+    topic_metadata:
+      name: /joint_states
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: sensor_msgs/msg/JointState
+      type_description_hash: 
+        RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
+  - message_count: 5242
+    topic_metadata:
+      name: /odom
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: nav_msgs/msg/Odometry
+      type_description_hash: 
+        RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
+  - message_count: 24
+    topic_metadata:
+      name: /task/status
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: std_msgs/msg/String
+      type_description_hash: 
+        RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
+  version: 9

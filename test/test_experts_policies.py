@@ -1,0 +1,79 @@
+"""Scripted experts solve their tasks; sub-optimal policies are labelled by the sim; plans are sharded."""
+import numpy as np
+import pytest
+
+from more_ros import command as cmd
+from more_ros.data.collect import plan_episodes
+from more_ros.experts.session import ExpertSession
+from more_ros.experts.suboptimal import SUBOPTIMAL, make_policy
+
+TASKS = ("go_to", "go_avoid", "go_through", "crawl", "distinguish", "unload")
+
+
+@pytest.fixture(scope="module")
+def sim_and_controller():
+    from more_ros.control.controller import GaitController
+    from sim_bridge.sim import Go2Sim
+
+    sim = Go2Sim(image_width=32, image_height=32)
+    yield sim, GaitController()
+    sim.close()
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_expert_succeeds_and_ends_with_t1(sim_and_controller, task):
+    from more_ros.data.rollout import run_episode
+
+    sim, controller = sim_and_controller
+    expert = make_policy("expert", task)
+    result = run_episode(sim, controller, expert, task, 3, np.random.default_rng(0))
+    assert result.success, result.reason
+    assert cmd.is_terminal(expert.act(sim.privileged()))  # T = 1 once its goal is reached
+
+
+def test_wrong_target_fails_by_the_sims_rule(sim_and_controller):
+    from more_ros.data.rollout import run_episode
+
+    sim, controller = sim_and_controller
+    policy = make_policy("wrong_target", "distinguish")
+    result = run_episode(sim, controller, policy, "distinguish", 3, np.random.default_rng(0))
+    assert (result.quality, result.policy, result.success) == ("suboptimal", "wrong_target", False)
+    assert "went to letter" in result.reason or "time limit" in result.reason
+
+
+def test_suboptimal_commands_are_valid_and_seeded():
+    priv = {"task": "go_to", "seed": 1, "robot_xy": [0.0, 0.0], "robot_yaw": 0.0, "speed_scale": 0.67,
+            "gait_preset": "trot", "target_xy": [2.0, 0.5], "distance_to_target_m": 2.06, "success_radius_m": 1.0,
+            "distractors": [{"xy": [1.5, -1.0]}]}
+    for name in SUBOPTIMAL:
+        runs = []
+        for _ in range(2):
+            policy = make_policy(name, "go_to")
+            policy.reset(priv, np.random.default_rng(5))
+            runs.append(np.stack([policy.act(priv) for _ in range(40)]))
+        assert np.array_equal(runs[0], runs[1]), name
+        assert np.all(runs[0] >= cmd.LOW - 1e-9) and np.all(runs[0] <= cmd.HIGH + 1e-9), name
+    with pytest.raises(ValueError, match="unknown policy"):
+        make_policy("lazy", "go_to")
+
+
+def test_plan_is_deterministic_and_shards_partition_it():
+    full = plan_episodes(TASKS, 0, 60, 0.5)
+    assert full == plan_episodes(TASKS, 0, 60, 0.5)
+    shards = [plan_episodes(TASKS, 0, 60, 0.5, shard_index=s, num_shards=4) for s in range(4)]
+    assert sorted((e["index"] for s in shards for e in s)) == list(range(60))
+    assert sorted((e for s in shards for e in s), key=lambda e: e["index"]) == full
+    assert len({(e["task"], e["seed"]) for e in full}) == 60
+    share = np.mean([e["policy"] != "expert" for e in plan_episodes(TASKS, 0, 600, 0.3)])
+    assert 0.25 < share < 0.35
+    assert all(e["policy"] == "expert" for e in plan_episodes(TASKS, 0, 30, 0.0))
+
+
+def test_session_uses_the_planned_policy_per_episode():
+    session = ExpertSession()
+    priv = {"task": "go_to", "seed": 4, "robot_xy": [0.0, 0.0], "robot_yaw": 0.0, "speed_scale": 1.0,
+            "gait_preset": "trot", "target_xy": [3.0, 0.0], "distance_to_target_m": 3.0, "success_radius_m": 1.0}
+    session.plan("go_to", 4, "early_stop", rng_seed=1)
+    assert session.step(priv) is not None and session.policy.name == "early_stop"
+    assert session.step(dict(priv, seed=5)) is not None and session.policy.name == "expert"
+    assert session.step({"task": None}) is None
