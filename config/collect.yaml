@@ -10,6 +10,7 @@ collect:
     policies: [noisy, delayed, wrong_target, early_stop, wander]   # drawn uniformly
     image_size: 120               # camera px (the model's 120x120 input)
     workers: 1
+    episodes_per_bag: 100         # a new bag after this many (bag2dataset holds one bag in memory)
     compression: zstd             # MCAP chunk compression: zstd | none
 
 recorder_node:

@@ -18,7 +18,7 @@ gait_controller_node:
     velocity_integrator_limit_mps: 0.5
     yaw_integrator_gain: 3.0
     yaw_integrator_limit_radps: 0.4
-    max_foot_offset_m: [0.18, 0.10]      # |x|, |y| of a foot target from its nominal point
+    max_foot_offset_m: [0.12, 0.05]      # |x|, |y| of a foot target from its nominal point (workspace)
     foot_x_offset_m: 0.0
     swing_measured_attitude: true
     # command ramps

@@ -184,3 +184,23 @@ def test_killed_recorder_node_bag_reads_back_to_last_flush(ros_context, tmp_path
     counts = read_counts(bag)
     assert counts == {t: n for t, n in listed.items() if n}  # exactly what the last flush published
     assert set(counts) == set(PUBLISHER_TOPICS) and min(counts.values()) > 5
+
+
+def test_recorder_core_throttles_and_keeps_stamps_monotonic_across_resets(tmp_path):
+    from more_ros.data.recorder import RecorderError, Recorder, resolve_topics
+
+    with pytest.raises(RecorderError, match="unknown message type"):
+        resolve_topics(["/x"], ["foo_msgs/msg/Bar"])
+    with pytest.raises(RecorderError, match="no type given"):
+        resolve_topics(["/x"])
+    rec = Recorder(tmp_path / "bag", resolve_topics([topics.JOINT_STATES, topics.TASK_STATUS]),
+                   {topics.JOINT_STATES: 50.0})
+    js = schema.serialize(schema.joint_state_message(0, np.zeros(12), np.zeros(12)), "sensor_msgs/msg/JointState")
+    written = [rec.record(topics.JOINT_STATES, k * 2_000_000, js) for k in range(100)]  # 500 Hz for 0.2 s
+    assert sum(written) == 10  # thinned to 50 Hz
+    last = rec.stamp(198_000_000)
+    assert rec.stamp(0) > last  # the sim clock restarted (a reset): the bag clock carries on
+    rec.close()
+    with AnyReader([tmp_path / "bag"]) as reader:
+        stamps = [t for _, t, _ in reader.messages()]
+    assert stamps == sorted(stamps) and len(stamps) == 10

@@ -9,7 +9,8 @@ Prints ONE JSON object on stdout (progress goes to stderr):
 * ``gaits``: trot / pace / bound / pronk at vx 0.4 for 10 s: {fell, vx_rel_error};
 * ``height``: commanded vs measured base height over the hz range (stand and trot at 0.3 m/s);
 * ``unload_pitch``: in the Unload scene, a pitch command tips the ball off the robot;
-* ``soak_falls``: falls during 60 s of random in-range commands changing every 2 s;
+* ``soak_falls``: falls in ``--soak-runs`` runs of 60 s of random in-range commands
+  changing every 2 s (every dimension uniform over its range, T = 1 with p = 0.1);
 * ``ros_realtime_factor``: sim_node (lockstep) + gait_controller_node + a command publisher
   in one in-process SingleThreadedExecutor, sim seconds per wall second.
 """
@@ -37,7 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the JSON object only (the default output)")
     parser.add_argument("--seconds", type=float, default=6.0, help="length of each tracking run (s)")
     parser.add_argument("--window", type=float, default=3.0, help="measure over the last WINDOW s of a run")
-    parser.add_argument("--soak-seed", type=int, default=0)
+    parser.add_argument("--soak-seed", type=int, default=0, help="seed of the first soak run")
+    parser.add_argument("--soak-runs", type=int, default=5, help="number of 60 s soak runs (seeds in a row)")
     parser.add_argument("--ros-seconds", type=float, default=5.0, help="sim seconds of the ROS graph run")
     parser.add_argument("--skip-ros", action="store_true", help="leave ros_realtime_factor null")
     parser.add_argument("--config", default=None, help="gait parameter file (default config/gait.yaml)")
@@ -136,26 +138,29 @@ def soak_commands(seed: int, count: int) -> list[np.ndarray]:
 
 
 def soak(params: GaitParams, seed: int) -> dict:
+    """One 60 s run of :func:`soak_commands`, a new command every 2 s; whether and when it fell."""
     commands = soak_commands(seed, int(SOAK_SECONDS / SOAK_PERIOD_S))
     run = _run(params, lambda t: commands[min(int(t / SOAK_PERIOD_S), len(commands) - 1)], SOAK_SECONDS)
-    fall_command = None
+    out = {"seed": seed, "fell": run.fell}
     if run.fell:
-        fall_command = cmd.as_dict(commands[min(int(run.fall_time_s / SOAK_PERIOD_S), len(commands) - 1)])
-    return {"falls": int(run.fell), "fall_time_s": run.fall_time_s, "fall_command": fall_command,
-            "distribution": "each dimension uniform over its command range, T=1 with p=0.1", "seed": seed}
+        out["fall_time_s"] = round(run.fall_time_s, 3)
+        k = min(int(run.fall_time_s / SOAK_PERIOD_S), len(commands) - 1)
+        out["fall_command"] = {n: round(v, 3) for n, v in cmd.as_dict(commands[k]).items()}
+    return out
 
 
 class GaitGraph:
     """sim_node (lockstep) + gait_controller_node + a /more/command publisher in one executor.
 
     ``command_fn()`` gives the command the publisher sends every ``command_period_s``
-    (None: send nothing). The controller and the publisher run on sim time
+    of wall time (None: send nothing). The controller runs on sim time
     (use_sim_time, from sim_node's /clock), so command staleness is judged in
-    sim seconds however fast the graph runs. rclpy is imported here, not at
-    module level: the rest of this module needs no ROS.
+    sim seconds; the publisher's wall timer keeps commands fresh up to a graph
+    speed of command_timeout_s / command_period_s (5x real time). rclpy is
+    imported here, not at module level: the rest of this module needs no ROS.
     """
 
-    def __init__(self, context, command_fn, command_period_s: float = 0.2, sim_overrides=None,
+    def __init__(self, context, command_fn, command_period_s: float = 0.1, sim_overrides=None,
                  gait_overrides=None):
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
@@ -173,8 +178,7 @@ class GaitGraph:
         self.sim_node = SimNode(context=context, parameter_overrides=overrides(sim_params))
         self.gait_node = GaitControllerNode(
             context=context, parameter_overrides=overrides({"use_sim_time": True, **(gait_overrides or {})}))
-        self.commander = Node("gait_commander", context=context,
-                              parameter_overrides=overrides({"use_sim_time": True}))
+        self.commander = Node("gait_commander", context=context)
         self.command_fn = command_fn
         self.command_pub = self.commander.create_publisher(Float32MultiArray, topics.COMMAND, RELIABLE)
         self.commander.create_timer(command_period_s, self._publish_command)
@@ -247,17 +251,21 @@ def run(args) -> int:
     from tqdm import tqdm
 
     params = GaitParams.from_config(args.config) if args.config else GaitParams.from_config()
-    progress = tqdm(total=len(TRACKING_GRID) + 4 + 5 + 3, file=sys.stderr, desc="bench gait")
+    progress = tqdm(total=len(TRACKING_GRID) + 4 + 5 + args.soak_runs + 2, file=sys.stderr, desc="bench gait")
     result = {"tick_us": round(tick_time_us(params), 2)}
     progress.update()
     result["tracking"] = tracking_rows(params, args.seconds, args.window, progress)
     result["gaits"] = gait_rows(params, 5.0, progress)
     result["height"] = height_rows(params, progress)
     result["unload_pitch"] = unload_pitch(params)
-    detail = soak(params, args.soak_seed)
-    result["soak_falls"] = detail["falls"]
-    result["soak"] = detail
-    progress.update()
+    runs = []
+    for seed in range(args.soak_seed, args.soak_seed + args.soak_runs):
+        runs.append(soak(params, seed))
+        progress.update()
+    result["soak_falls"] = sum(r["fell"] for r in runs)
+    result["soak"] = {"runs": len(runs), "seconds_each": SOAK_SECONDS, "command_period_s": SOAK_PERIOD_S,
+                      "distribution": "every dimension uniform over its command range; T = 1 with p = 0.1",
+                      "results": runs}
     if args.skip_ros:
         result["ros_realtime_factor"], note = None, "skipped (--skip-ros)"
     else:

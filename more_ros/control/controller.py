@@ -76,7 +76,7 @@ class GaitParams:
     foot_x_offset_m: float = 0.0  # nominal foot x relative to the hip x
     stand_ramp_s: float = 0.6  # stand-up interpolation after reset
     stop_speed_mps: float = 0.05  # below this a stopping gait plants its feet
-    max_foot_offset_m: tuple[float, float] = (0.18, 0.10)  # |x|, |y| of a foot target from its nominal point
+    max_foot_offset_m: tuple[float, float] = (0.12, 0.05)  # |x|, |y| of a foot target from its nominal point
     swing_measured_attitude: bool = True  # swing feet placed with the measured (not commanded) tilt
 
     @classmethod

@@ -67,6 +67,7 @@ def run(args) -> int:
             bags = [write_synthetic_bag(Path(tmp) / "bench", args.episodes, args.frames)]
             source = f"synthetic ({args.episodes} episodes x {args.frames} frames, 120x120)"
         raw_read_seconds(bags)  # warm the page cache and the typestore
+        convert_seconds(bags, args.workers)  # and the imports of the conversion
         raws, convs = [], []
         for _ in range(max(1, args.repeats)):
             seconds, messages = raw_read_seconds(bags)

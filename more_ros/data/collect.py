@@ -9,9 +9,11 @@ with probability ``--suboptimal-fraction`` one of the sub-optimal policies),
 so the plan is fixed by the arguments alone. Shard ``s`` of ``S`` takes the
 episodes ``i % S == s``: machines running different shards of one plan never
 repeat an episode, and their bags merge in ``bag2dataset``. Within a shard,
-``--workers`` processes take turns; each writes its own bag
-``OUT/part-SSS-WW`` (flushed after every episode, so an interrupted collection
-keeps its finished episodes). Both paths write the same schema:
+``--workers`` processes take turns; each writes its own bags
+``OUT/part-SSS-WW-BBB`` of at most ``--episodes-per-bag`` episodes (flushed
+after every episode, so an interrupted collection keeps its finished
+episodes; bounded bags keep ``bag2dataset``'s memory bounded, as it holds one
+bag's raw messages at a time). Both paths write the same schema:
 in-process (sim + GaitController + policy in a Python loop, the fast path)
 and ``--through-ros`` (sim_node, gait_controller_node, expert_node and
 recorder_node in one executor, lockstep).
@@ -87,7 +89,8 @@ def collect_in_process(plan: list[dict], bag_path: Path, suite_path: str, image_
     return results
 
 
-def _worker(plan, bag_path, suite_path, image_size, through_ros, compress, queue):
+def _worker(jobs, suite_path, image_size, through_ros, compress, queue):
+    """One worker process: each job is (plan chunk, bag path)."""
     import os
 
     os.environ.setdefault("MUJOCO_GL", "egl")
@@ -96,11 +99,23 @@ def _worker(plan, bag_path, suite_path, image_size, through_ros, compress, queue
             from more_ros.data.collect_ros import collect_through_ros as run
         else:
             run = collect_in_process
-        run(plan, Path(bag_path), suite_path, image_size, report=lambda r: queue.put(("episode", r.__dict__)),
-            compress=compress)
+        for plan, bag_path in jobs:
+            run(plan, Path(bag_path), suite_path, image_size,
+                report=lambda r: queue.put(("episode", r.__dict__)), compress=compress)
         queue.put(("done", None))
     except BaseException as exc:  # report, never hang the parent
         queue.put(("error", f"{type(exc).__name__}: {exc}"))
+
+
+def worker_jobs(plan: list[dict], out: Path, shard_index: int, workers: int, episodes_per_bag: int) -> list:
+    """Per worker, its episodes cut into bags ``OUT/part-SSS-WW-BBB`` of at most ``episodes_per_bag``."""
+    jobs = []
+    for k in range(workers):
+        mine = plan[k::workers]
+        jobs.append([(mine[b:b + episodes_per_bag],
+                      str(out / f"part-{shard_index:03d}-{k:02d}-{b // episodes_per_bag:03d}"))
+                     for b in range(0, len(mine), episodes_per_bag)])
+    return jobs
 
 
 def summarise(results: list[dict]) -> dict:
@@ -151,6 +166,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--through-ros", action="store_true", help="run the real node graph (lockstep)")
     parser.add_argument("--compression", choices=("zstd", "none"), default=d.get("compression", "zstd"),
                         help="MCAP chunk compression (default zstd, about 10x smaller)")
+    parser.add_argument("--episodes-per-bag", type=int, default=int(d.get("episodes_per_bag", 100)),
+                        help="start a new bag after this many episodes (keeps conversion memory bounded)")
     parser.add_argument("--no-progress", action="store_true")
 
 
@@ -173,17 +190,17 @@ def run(args) -> int:
         return 2
     out = Path(args.out)
     workers = max(1, min(args.workers, len(plan)))
-    parts = [(plan[k::workers], out / f"part-{args.shard_index:03d}-{k:02d}") for k in range(workers)]
-    existing = [str(p) for _, p in parts if p.exists()]
+    jobs = worker_jobs(plan, out, args.shard_index, workers, max(1, args.episodes_per_bag))
+    paths = [Path(path) for worker in jobs for _, path in worker]
+    existing = [str(p) for p in paths if p.exists()]
     if existing:
         print(f"error: {', '.join(existing)} exist already", file=sys.stderr)
         return 2
     out.mkdir(parents=True, exist_ok=True)
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
-    procs = [ctx.Process(target=_worker, args=(p, str(path), args.suite, args.image_size, args.through_ros,
-                                                 args.compression == "zstd", queue))
-             for p, path in parts]
+    procs = [ctx.Process(target=_worker, args=(j, args.suite, args.image_size, args.through_ros,
+                                               args.compression == "zstd", queue)) for j in jobs]
     start = time.monotonic()
     for p in procs:
         p.start()
@@ -205,7 +222,7 @@ def run(args) -> int:
     minutes = (time.monotonic() - start) / 60.0
     summary = {"episodes": len(results), "wall_min": round(minutes, 2),
                "episodes_per_min": round(len(results) / minutes, 2) if minutes > 0 else None,
-               "workers": workers, "through_ros": bool(args.through_ros), "bags": [str(p) for _, p in parts],
+               "workers": workers, "through_ros": bool(args.through_ros), "bags": [str(p) for p in paths],
                "table": summarise(results)}
     print(json.dumps(summary, indent=2))
     for err in errors:

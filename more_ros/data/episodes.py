@@ -12,7 +12,9 @@ Each frame pairs its image (time t) with
 
 - ``action``: the latest ``/more/command`` stamped at or before t + half a
   frame period (the command computed from this image is published just after
-  it; the next one comes a whole period later),
+  it; the next one comes a whole period later); on the last frame of a decided
+  episode, at or before the deciding status + half a period (the policy's
+  final command, T = 1 for an expert, may follow the last image),
 - ``observation.state``: the latest joint state and odometry at or before t
   (schema.STATE_NAMES),
 - ``instruction``: the latest ``/instruction`` at or before t in the episode,
@@ -193,7 +195,8 @@ def episodes(rec: Recording, fps: float = 5.0, default_quality: str = "expert",
     ins_t = rec.stamps[topics.INSTRUCTION]
     period_ns = int(1e9 / fps)
     types = REQUIRED_TOPICS
-    for span in spans:
+    for n, span in enumerate(spans):
+        next_start = spans[n + 1].start_ns if n + 1 < len(spans) else np.iinfo(np.int64).max
         first = int(np.searchsorted(img_t, span.start_ns, side="left"))
         stop = int(np.searchsorted(img_t, span.end_ns, side="right"))
         chosen, last_kept = [], None
@@ -206,7 +209,10 @@ def episodes(rec: Recording, fps: float = 5.0, default_quality: str = "expert",
         frames = []
         for i in chosen:
             t = int(img_t[i])
-            c = _latest(cmd_t, t + period_ns // 2, span.start_ns)
+            horizon = t + period_ns // 2
+            if span.terminated and i == chosen[-1]:  # the policy's last word on the deciding state
+                horizon = min(max(horizon, span.end_ns + period_ns // 2), next_start - 1)
+            c = _latest(cmd_t, horizon, span.start_ns)
             j = _latest(js_t, t, span.start_ns)
             o = _latest(odom_t, t, span.start_ns)
             if c is None or j is None or o is None:

@@ -28,6 +28,9 @@ CRAWL_HZ_M = float(cmd.LOW[cmd.INDEX["hz"]])
 ROBOT_HALF_WIDTH_M = 0.22  # base centre to the outside of the feet, with a margin
 OBJECT_CLEARANCE_M = 0.45  # from a prop's edge to the base centre when passing it
 UNLOAD_PITCH_RAD = float(cmd.HIGH[cmd.INDEX["phi"]])
+# The distinguish success rule (FACTS §2, QUART): lateral offset or heading error within these.
+LATERAL_TOLERANCE_M = 0.2
+HEADING_TOLERANCE_RAD = math.radians(5.0)
 
 
 def detour(start_xy, goal_xy, obstacles, clearance_m: float):
@@ -96,7 +99,6 @@ class PassageExpert(WaypointExpert):
     def plan(self, priv):
         self.axis_yaw = float(priv["axis_yaw"])
         self.centre = np.asarray(priv["centre_xy"], float)
-        self.exit_along = float(to_local(priv["exit_xy"], self.centre, self.axis_yaw)[0])
         entry = np.asarray(priv["entry_xy"], float)
         self.lineup = entry - self.lineup_m * unit(self.axis_yaw)
         self.stage = "approach"
@@ -161,7 +163,8 @@ class DistinguishExpert(WaypointExpert):
     def act(self, priv):
         dist, lateral, heading_err = (priv["distance_to_target_m"], priv["lateral_offset_m"],
                                       priv["heading_error_rad"])
-        if dist <= priv["reach_distance_m"] and (abs(lateral) < 0.2 or heading_err < math.radians(5)):
+        if dist <= priv["reach_distance_m"] and (abs(lateral) < LATERAL_TOLERANCE_M
+                                                 or heading_err < HEADING_TOLERANCE_RAD):
             return self.stand()
         target = np.asarray(priv["target_xy"], float)
         if dist < priv["reach_distance_m"] + 0.05:  # close but not lined up: turn to face it

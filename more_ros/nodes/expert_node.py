@@ -2,7 +2,9 @@
 
 One decision per camera image (the sim's 5 Hz image rate, in sim time): read
 the privileged scene state, ask the episode's policy (more_ros.experts), and
-publish the 12-D command. The privileged state comes from the simulator in
+publish the 12-D command; when /task/status decides the episode, one last
+decision on the final state (T = 1 for an expert that reached its goal), so
+the recording ends with it. The privileged state comes from the simulator in
 the same process (``ExpertNode(privileged_source=sim.privileged)``, as
 ``more-ros collect --through-ros`` runs it) or, run standalone, from JSON on
 ``privileged_topic`` (std_msgs/String) if a simulator publishes it there.
@@ -24,6 +26,7 @@ PARAMETERS = {
     "policy": "expert",  # or a more_ros.experts.suboptimal name
     "image_topic": topics.CAMERA_IMAGE,
     "command_topic": topics.COMMAND,
+    "status_topic": topics.TASK_STATUS,
     "privileged_topic": "/sim/privileged",
 }
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -38,6 +41,8 @@ class ExpertNode(Node):
         self.latest_privileged = None
         self.pub = self.create_publisher(Float32MultiArray, p["command_topic"], RELIABLE)
         self.create_subscription(Image, p["image_topic"], self.on_image, qos_profile_sensor_data)
+        self.create_subscription(String, p["status_topic"], self.on_status, RELIABLE)
+        self.decided = set()  # episodes whose final command went out
         if privileged_source is None:
             self.create_subscription(String, p["privileged_topic"], self.on_privileged, RELIABLE)
 
@@ -47,7 +52,17 @@ class ExpertNode(Node):
         except json.JSONDecodeError as exc:
             self.get_logger().warning(f"privileged state is not JSON: {exc}", throttle_duration_sec=5.0)
 
-    def on_image(self, _msg: Image) -> None:
+    def on_status(self, msg: String) -> None:
+        try:
+            status = json.loads(msg.data)
+            key = (status.get("task"), int(status.get("seed", 0)))
+        except (json.JSONDecodeError, TypeError, ValueError, AttributeError):
+            return
+        if status.get("phase", "running") != "running" and key == self.session.episode and key not in self.decided:
+            self.decided.add(key)
+            self.on_image(None)
+
+    def on_image(self, _msg) -> None:
         priv = self.privileged_source() if self.privileged_source is not None else self.latest_privileged
         if priv is None:
             self.get_logger().warning("no privileged state yet: no command", throttle_duration_sec=5.0)

@@ -17,89 +17,89 @@ rosbag2_bagfile_information:
   - duration:
       nanoseconds: 3908000000
     message_count: 439
-    path: part-000-00_0.mcap
+    path: part-000-00-000_0.mcap
     starting_time:
       nanoseconds_since_epoch: 0
   - duration:
       nanoseconds: 20002000000
     message_count: 2211
-    path: part-000-00_1.mcap
+    path: part-000-00-000_1.mcap
     starting_time:
       nanoseconds_since_epoch: 4908000000
   - duration:
       nanoseconds: 9320000000
     message_count: 1033
-    path: part-000-00_2.mcap
+    path: part-000-00-000_2.mcap
     starting_time:
       nanoseconds_since_epoch: 25910000000
   - duration:
       nanoseconds: 6380000000
     message_count: 709
-    path: part-000-00_3.mcap
+    path: part-000-00-000_3.mcap
     starting_time:
       nanoseconds_since_epoch: 36230000000
   - duration:
       nanoseconds: 4132000000
     message_count: 463
-    path: part-000-00_4.mcap
+    path: part-000-00-000_4.mcap
     starting_time:
       nanoseconds_since_epoch: 43610000000
   - duration:
       nanoseconds: 6428000000
     message_count: 717
-    path: part-000-00_5.mcap
+    path: part-000-00-000_5.mcap
     starting_time:
       nanoseconds_since_epoch: 48742000000
   - duration:
       nanoseconds: 6140000000
     message_count: 683
-    path: part-000-00_6.mcap
+    path: part-000-00-000_6.mcap
     starting_time:
       nanoseconds_since_epoch: 56170000000
   - duration:
       nanoseconds: 20002000000
     message_count: 2211
-    path: part-000-00_7.mcap
+    path: part-000-00-000_7.mcap
     starting_time:
       nanoseconds_since_epoch: 63310000000
   - duration:
       nanoseconds: 6088000000
     message_count: 679
-    path: part-000-00_8.mcap
+    path: part-000-00-000_8.mcap
     starting_time:
       nanoseconds_since_epoch: 84312000000
   - duration:
       nanoseconds: 10582000000
     message_count: 1173
-    path: part-000-00_9.mcap
+    path: part-000-00-000_9.mcap
     starting_time:
       nanoseconds_since_epoch: 91400000000
   - duration:
       nanoseconds: 6204000000
     message_count: 693
-    path: part-000-00_10.mcap
+    path: part-000-00-000_10.mcap
     starting_time:
       nanoseconds_since_epoch: 102982000000
   - duration:
       nanoseconds: 5282000000
     message_count: 591
-    path: part-000-00_11.mcap
+    path: part-000-00-000_11.mcap
     starting_time:
       nanoseconds_since_epoch: 110186000000
   message_count: 11602
   relative_file_paths:
-  - part-000-00_0.mcap
-  - part-000-00_1.mcap
-  - part-000-00_2.mcap
-  - part-000-00_3.mcap
-  - part-000-00_4.mcap
-  - part-000-00_5.mcap
-  - part-000-00_6.mcap
-  - part-000-00_7.mcap
-  - part-000-00_8.mcap
-  - part-000-00_9.mcap
-  - part-000-00_10.mcap
-  - part-000-00_11.mcap
+  - part-000-00-000_0.mcap
+  - part-000-00-000_1.mcap
+  - part-000-00-000_2.mcap
+  - part-000-00-000_3.mcap
+  - part-000-00-000_4.mcap
+  - part-000-00-000_5.mcap
+  - part-000-00-000_6.mcap
+  - part-000-00-000_7.mcap
+  - part-000-00-000_8.mcap
+  - part-000-00-000_9.mcap
+  - part-000-00-000_10.mcap
+  - part-000-00-000_11.mcap
   ros_distro: rosbags
   starting_time:
     nanoseconds_since_epoch: 0
