@@ -20,6 +20,7 @@ gait_controller_node:
     yaw_integrator_limit_radps: 0.4
     max_foot_offset_m: [0.12, 0.05]      # |x|, |y| of a foot target from its nominal point (workspace)
     foot_x_offset_m: 0.0
+    min_hip_height_m: 0.12               # pitch limited so that no hip comes lower (crawl height + big phi)
     swing_measured_attitude: true
     # command ramps
     accel_limit_mps2: 2.0

@@ -77,6 +77,7 @@ class GaitParams:
     stand_ramp_s: float = 0.6  # stand-up interpolation after reset
     stop_speed_mps: float = 0.05  # below this a stopping gait plants its feet
     max_foot_offset_m: tuple[float, float] = (0.12, 0.05)  # |x|, |y| of a foot target from its nominal point
+    min_hip_height_m: float = 0.12  # pitch is limited so that no hip comes lower (low body + big pitch)
     swing_measured_attitude: bool = True  # swing feet placed with the measured (not commanded) tilt
 
     @classmethod
@@ -298,7 +299,11 @@ class GaitController:
         self.v_xy[1] = _rate_limit(self.v_xy[1], c[_VY] if moving else 0.0, dv)
         self.wz = _rate_limit(self.wz, c[_WZ] if moving else 0.0, p.yaw_accel_limit_radps2 * dt)
         self.height_m = _rate_limit(self.height_m, cmd.NOMINAL_BODY_HEIGHT_M + c[_HZ], p.height_rate_mps * dt)
-        self.pitch_rad = _rate_limit(self.pitch_rad, c[_PHI], p.pitch_rate_radps * dt)
+        # a low body cannot pitch far: keep both hip pairs min_hip_height_m above the ground
+        room = max(0.0, min(1.0, (self.height_m - p.min_hip_height_m) / go2.HIP_OFFSET_X_M))
+        max_pitch = math.asin(room)
+        pitch_target = min(max(c[_PHI], -max_pitch), max_pitch)
+        self.pitch_rad = _rate_limit(self.pitch_rad, pitch_target, p.pitch_rate_radps * dt)
         self.width_m = _rate_limit(self.width_m, c[_SY], p.width_rate_mps * dt)
         targets = foot_phase_offsets(c[_TH1], c[_TH2], c[_TH3])
         max_step = p.phase_rate_cps * dt
