@@ -10,7 +10,7 @@ gait_controller_node:
     kd_swing: [1.5, 1.5, 1.5]
     damping_kd: 3.0                      # legs in damping (no fresh joint state)
     # gait
-    duty: 0.5                            # stance fraction of a foot's cycle (walk-these-ways default)
+    duty: 0.55                           # stance fraction of a foot's cycle (walk-these-ways: 0.5; 0.55 fell less)
     gravity_feedforward: 1.0             # fraction of m g carried by the stance-leg J^T F feed-forward
     raibert_gain_s: 0.1                  # touchdown += k (v_measured - v_commanded)
     velocity_filter_tau_s: 0.05
@@ -18,9 +18,10 @@ gait_controller_node:
     velocity_integrator_limit_mps: 0.5
     yaw_integrator_gain: 3.0
     yaw_integrator_limit_radps: 0.4
-    max_foot_offset_m: [0.12, 0.05]      # |x|, |y| of a foot target from its nominal point (workspace)
+    max_foot_offset_m: [0.13, 0.05]      # |x|, |y| of a foot target from its nominal point (workspace)
     foot_x_offset_m: 0.0
     min_hip_height_m: 0.12               # pitch limited so that no hip comes lower (crawl height + big phi)
+    min_leg_length_m: 0.10               # swing apex limited so that no swing foot comes closer to its hip
     swing_measured_attitude: true
     # command ramps
     accel_limit_mps2: 2.0

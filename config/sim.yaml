@@ -10,6 +10,7 @@ sim_node:
     status_rate_hz: 1.0       # /task/status also goes out on every phase change
     publish_clock: true
     publish_instruction: true # the task's instruction on /instruction (latched) at each reset
+    publish_privileged: true  # scene state as JSON on /sim/privileged with each frame (for a standalone expert_node)
     damping_kd: 2.0           # N m s/rad, joint damping until the first valid torques
     task: ""                  # "" = flat empty arena; else go_to | go_avoid | go_through | crawl | distinguish | unload
     seed: 0

@@ -14,6 +14,7 @@ COMMAND = "/more/command"
 CMD_VEL = "/cmd_vel"
 JOINT_TORQUES = "/joint_torques"
 TASK_STATUS = "/task/status"
+PRIVILEGED = "/sim/privileged"  # std_msgs/String JSON of the scene state scripted experts read (sim only)
 RESET = "/sim/reset"  # std_srvs-free reset: std_msgs/String JSON {"task": ..., "seed": ...}
 
 # What a recorded run holds, with each topic's message type (rosbag2 names).

@@ -47,6 +47,7 @@ PARAMETERS = {
     "joint_states_topic": topics.JOINT_STATES, "imu_topic": topics.IMU, "odom_topic": topics.ODOM,
     "clock_topic": topics.CLOCK, "torques_topic": topics.JOINT_TORQUES, "status_topic": topics.TASK_STATUS,
     "reset_topic": topics.RESET, "instruction_topic": topics.INSTRUCTION,
+    "publish_privileged": True, "privileged_topic": topics.PRIVILEGED,
 }
 # Lockstep: until the first torques of an episode arrive, the tick-0 state is re-sent at this wall
 # period (a controller that subscribed after the first publication would otherwise never start).
@@ -86,6 +87,8 @@ class SimNode(Node):
         self.pub_clock = pub(Clock, p["clock_topic"], RELIABLE) if p["publish_clock"] else None
         self.pub_status = pub(String, p["status_topic"], RELIABLE)
         self.pub_instruction = pub(String, p["instruction_topic"], LATCHED) if p["publish_instruction"] else None
+        # for a standalone expert_node: the scene state, with each camera frame
+        self.pub_privileged = pub(String, p["privileged_topic"], RELIABLE) if p["publish_privileged"] else None
         for msg_type, topic, callback in ((JointState, p["torques_topic"], self.on_torques),
                                           (String, p["reset_topic"], self.on_reset)):
             self.create_subscription(msg_type, topic, callback, RELIABLE,
@@ -153,6 +156,8 @@ class SimNode(Node):
         if due.image:  # rendered before this tick's joint state goes out
             self.pub_image.publish(msgs.array_to_image(self.sim.render_camera(), stamp, self.p["camera_frame"]))
             self.pub_info.publish(self.camera_info(stamp))
+            if self.pub_privileged is not None:
+                self.pub_privileged.publish(String(data=json.dumps(self.sim.privileged())))
         imu = self.sim.imu()
         m = Imu()
         m.header.stamp, m.header.frame_id = stamp, self.p["base_frame"]

@@ -1,7 +1,6 @@
 """GaitController on the real MuJoCo Go2 (Go2Sim, flat arena), no ROS."""
 import math
 
-import numpy as np
 import pytest
 
 from more_ros import command as cmd

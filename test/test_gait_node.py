@@ -12,7 +12,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32MultiArray
 
 from more_ros import command as cmd
-from more_ros import go2, msgs, topics
+from more_ros import go2, topics
 from more_ros.config import config_path, load_params
 from more_ros.control.bench import GaitGraph
 from more_ros.control.controller import NODE_NAME
@@ -112,12 +112,14 @@ def spin_until(executor, predicate, wall_s=10.0):
 
 
 def test_bad_or_missing_joint_states_put_the_legs_in_damping(ros_context):
-    gait = GaitControllerNode(context=ros_context, parameter_overrides=[Parameter("joint_state_timeout_s", value=0.1)])
+    gait = GaitControllerNode(context=ros_context,
+                              parameter_overrides=[Parameter("joint_state_timeout_s", value=0.1)])
     prober = Prober(ros_context)
     executor = SingleThreadedExecutor(context=ros_context)
     executor.add_node(gait)
     executor.add_node(prober)
-    assert spin_until(executor, lambda: prober.pub.get_subscription_count() > 0 and gait.pub.get_subscription_count() > 0)
+    assert spin_until(executor, lambda: prober.pub.get_subscription_count() > 0
+                      and gait.pub.get_subscription_count() > 0)
     # a good state is answered with the state's stamp and the joint names
     prober.state(1, go2.HOME_POSE, np.zeros(12))
     assert spin_until(executor, lambda: len(prober.torques) >= 1)

@@ -2,7 +2,8 @@
 
 Prints ONE JSON object on stdout (progress goes to stderr):
 
-* ``tick_us``: mean wall time of one GaitController.step in closed loop (trot, vx 0.5);
+* ``tick_us``: median wall time of one GaitController.step in closed loop (trot, vx 0.5;
+  mean and p99 in ``tick_us_stats``: on a shared machine the mean carries preemptions);
 * ``tracking``: rows {command, measured, rel_error, fell} over vx in {-0.5, 0.3, 0.6, 1.0},
   vy in {-0.3, 0.3}, wz in {-0.8, 0.8} (trot, nominal height), each measured over the last
   ``--window`` seconds of a ``--seconds`` run from a stand;
@@ -57,10 +58,12 @@ def _run(params: GaitParams, command, seconds: float, **kwargs):
     return simulate(_new_sim(), GaitController(params), command, seconds, **kwargs)
 
 
-def tick_time_us(params: GaitParams) -> float:
-    run = _run(params, cmd.make_command(vx=0.5), 3.0, time_controller=True)
-    walking = np.array(run.controller_s[int(1.0 / 0.002):])  # after the stand-up
-    return float(walking.mean() * 1e6)
+def tick_time_us(params: GaitParams) -> dict:
+    """Wall time of GaitController.step per tick in closed loop (trot at vx 0.5, after the stand-up)."""
+    run = _run(params, cmd.make_command(vx=0.5), 4.0, time_controller=True)
+    walking = np.array(run.controller_s[int(1.0 / 0.002):]) * 1e6
+    return {"median": float(np.median(walking)), "mean": float(walking.mean()),
+            "p99": float(np.percentile(walking, 99)), "ticks": int(walking.size)}
 
 
 def tracking_rows(params: GaitParams, seconds: float, window: float, progress) -> list[dict]:
@@ -252,7 +255,8 @@ def run(args) -> int:
 
     params = GaitParams.from_config(args.config) if args.config else GaitParams.from_config()
     progress = tqdm(total=len(TRACKING_GRID) + 4 + 5 + args.soak_runs + 2, file=sys.stderr, desc="bench gait")
-    result = {"tick_us": round(tick_time_us(params), 2)}
+    tick = tick_time_us(params)
+    result = {"tick_us": round(tick["median"], 2), "tick_us_stats": {k: round(v, 2) for k, v in tick.items()}}
     progress.update()
     result["tracking"] = tracking_rows(params, args.seconds, args.window, progress)
     result["gaits"] = gait_rows(params, 5.0, progress)

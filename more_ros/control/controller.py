@@ -21,6 +21,20 @@ width ``sy`` is the foot-to-foot lateral distance; the command's velocities
 ramp at ``accel_limit_mps2`` and a small integrator on the velocity error
 removes the steady-state lag (FACTS §7 describes the same recipe).
 
+Feasibility limits on the command (the command space holds combinations the
+legs cannot do):
+
+* foot targets stay within ``max_foot_offset_m`` of their nominal points (the
+  legs' workspace: a long stride at a low step frequency slows the robot
+  instead of over-stretching the legs). Measured on 150 random constant
+  commands from a stand: 13 % fell with a 0.18 / 0.10 m box, 5 % with 0.12 / 0.05 m;
+* the pitch is limited so that no hip comes below ``min_hip_height_m``;
+* the swing apex is limited so that no swing foot comes within
+  ``min_leg_length_m`` of its hip (a low body cannot lift its feet far).
+
+The stance fraction is 0.55 rather than walk-these-ways' 0.5: it cut the falls
+of eight 60 s random-command soaks from 7 to 5.
+
 Velocity feedback uses ``lin_vel_body``: in simulation the true base velocity
 (odometry). A real Go2 has no such sensor; it would estimate the body velocity
 by leg odometry (stance-foot velocities from joint encoders via the Jacobian,
@@ -59,7 +73,7 @@ class GaitParams:
     kp_swing: tuple[float, float, float] = (40.0, 40.0, 40.0)
     kd_swing: tuple[float, float, float] = (1.5, 1.5, 1.5)
     damping_kd: float = 3.0  # legs-in-damping mode (no valid state / command)
-    duty: float = 0.5  # stance fraction of each foot's cycle
+    duty: float = 0.55  # stance fraction of each foot's cycle (walk-these-ways: 0.5)
     gravity_feedforward: float = 1.0  # fraction of m g carried by stance-leg feed-forward
     raibert_gain_s: float = 0.1  # k in p_td = ... + k (v_meas - v_cmd)
     velocity_filter_tau_s: float = 0.05
@@ -76,8 +90,9 @@ class GaitParams:
     foot_x_offset_m: float = 0.0  # nominal foot x relative to the hip x
     stand_ramp_s: float = 0.6  # stand-up interpolation after reset
     stop_speed_mps: float = 0.05  # below this a stopping gait plants its feet
-    max_foot_offset_m: tuple[float, float] = (0.12, 0.05)  # |x|, |y| of a foot target from its nominal point
+    max_foot_offset_m: tuple[float, float] = (0.13, 0.05)  # |x|, |y| of a foot target from its nominal point
     min_hip_height_m: float = 0.12  # pitch is limited so that no hip comes lower (low body + big pitch)
+    min_leg_length_m: float = 0.10  # swing apex is limited so that no swing foot comes closer to its hip
     swing_measured_attitude: bool = True  # swing feet placed with the measured (not commanded) tilt
 
     @classmethod
@@ -162,8 +177,7 @@ class GaitController:
         p = params
         self.kp = {True: np.array(p.kp_stance), False: np.array(p.kp_swing)}
         self.kd = {True: np.array(p.kd_stance), False: np.array(p.kd_swing)}
-        self._kp12 = np.zeros(12)
-        self._kd12 = np.zeros(12)
+        self._gain_cache: dict[tuple[bool, ...], tuple[np.ndarray, np.ndarray]] = {}
         self.torque_limits = go2.TORQUE_LIMITS_NM.copy()
         self.sign_x = [go2.LEG_SIGN_X[leg] for leg in go2.LEGS]
         self.sign_y = [go2.LEG_SIGN_Y[leg] for leg in go2.LEGS]
@@ -202,10 +216,6 @@ class GaitController:
         """Validate (CommandError on wrong length / non-finite) and clamp to the spec."""
         self.command = cmd.clamp(cmd.validate(command12))
         return self.command
-
-    def feet_heading(self) -> np.ndarray:
-        """Current foot targets (4, 3) in the heading frame (for logs and tests)."""
-        return np.array(self.feet_h if self.feet_h is not None else np.zeros((4, 3)))
 
     # ------------------------------------------------------------ geometry
     def nominal_foot(self, leg: int) -> tuple[float, float, float]:
@@ -332,7 +342,8 @@ class GaitController:
         vy = self.v_xy[1] + self.v_integral[1]
         wz = self.wz + self.wz_integral
         frequency = float(c[_F])
-        apex = float(c[_HZF])
+        # a low body cannot lift its feet far: keep min_leg_length_m between hip and swing foot
+        apex = min(float(c[_HZF]), max(0.0, self.height_m - go2.FOOT_RADIUS_M - p.min_leg_length_m))
         sched = self.scheduler
         sched.offsets = self.offsets
         sched.advance(dt, frequency)
@@ -389,6 +400,14 @@ class GaitController:
             self.v_integral = [decay * v for v in self.v_integral]
             self.wz_integral *= decay
 
+    def _gains(self, stance: tuple[bool, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """(kp, kd) (12,) for a stance pattern (16 patterns, built once each)."""
+        gains = self._gain_cache.get(stance)
+        if gains is None:
+            gains = (np.concatenate([self.kp[st] for st in stance]), np.concatenate([self.kd[st] for st in stance]))
+            self._gain_cache[stance] = gains
+        return gains
+
     def _joint_torques(self, q: np.ndarray, q_list: list, dq: np.ndarray, rot_hb: np.ndarray,
                        dt: float) -> np.ndarray:
         """IK of the foot targets, joint PD, stance-leg gravity feed-forward, motor limits."""
@@ -403,7 +422,7 @@ class GaitController:
         down = (-fz * r[2][0], -fz * r[2][1], -fz * r[2][2])  # world -z in base coordinates
         q_des = [0.0] * 12
         ff = [0.0] * 12
-        kp, kd = self._kp12, self._kd12
+        kp, kd = self._gains(tuple(self.stance))
         for leg in range(4):
             hx, hy, hz = self.hips[leg]
             x, y, z = self.feet_h[leg]
@@ -421,8 +440,6 @@ class GaitController:
             q_des[i:i + 3] = kinematics.leg_inverse(bx - hx, by - hy, bz - hz, ly)
             if stance:
                 ff[i:i + 3] = kinematics.leg_force_torque(q_list[i], q_list[i + 1], q_list[i + 2], ly, *down)
-            kp[i:i + 3] = self.kp[stance]
-            kd[i:i + 3] = self.kd[stance]
         q_des = np.array(q_des)
         dq_des = (q_des - (q_des if self.q_des_prev is None else self.q_des_prev)) * (1.0 / dt)
         self.q_des_prev = q_des

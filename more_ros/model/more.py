@@ -46,7 +46,7 @@ class ModelConfig:
 
     variant: str = "more"
     hidden_size: int = 256
-    num_layers: int = 4
+    num_layers: int = 2
     num_heads: int = 4
     intermediate_size: int = 1024
     image_size: int = 120

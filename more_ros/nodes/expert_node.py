@@ -27,7 +27,7 @@ PARAMETERS = {
     "image_topic": topics.CAMERA_IMAGE,
     "command_topic": topics.COMMAND,
     "status_topic": topics.TASK_STATUS,
-    "privileged_topic": "/sim/privileged",
+    "privileged_topic": topics.PRIVILEGED,
 }
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 

@@ -68,12 +68,15 @@ class GaitControllerNode(Node):
         p = {k: self.declare_parameter(k, v).value for k, v in PARAMETERS.items()}
         self.p = p
         self.ctl = GaitController(GaitParams.from_mapping({k: p[k] for k in GaitParams().as_dict()}))
-        self.command = cmd.STAND_COMMAND.copy()
-        self.command_time = None  # node-clock time of the last valid command
-        self.quat, self.gyro = np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3)
-        self.lin_vel, self.odom_time = None, None
+        self.command = cmd.STAND_COMMAND.copy()  # the last valid command
+        self.command_ns = None  # node-clock time of its arrival
+        self.stale = True  # no fresh command: the controller gets it with T = 1
+        self.quat, self.gyro = (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+        self.lin_vel, self.odom_ns = None, None
         self.last_state_wall = None
         self.last_stamp_ns = -1
+        self.torque_msg = JointState()  # reused: rclpy serialises at publish
+        self.torque_msg.name = list(go2.JOINT_NAMES)
         self.dropped_commands = 0
         # no QoS-event handlers: each is one more entity every executor wait scans, 500 times a second
         self.pub = self.create_publisher(JointState, p["torques_topic"], RELIABLE,
@@ -90,30 +93,42 @@ class GaitControllerNode(Node):
     # ------------------------------------------------------------ inputs
     def on_command(self, msg: Float32MultiArray) -> None:
         try:
-            self.command = self.ctl.set_command(msgs.multiarray_to_command(msg))
-            self.command_time = self.get_clock().now()
+            self.command = cmd.clamp(msgs.multiarray_to_command(msg))
         except cmd.CommandError as exc:
             self.dropped_commands += 1
             self.get_logger().warning(f"dropped command: {exc}", throttle_duration_sec=1.0)
+            return
+        self.command_ns = self.get_clock().now().nanoseconds
+        self.stale = False
+        self.apply_command()
+
+    def apply_command(self) -> None:
+        """Hand the controller the last valid command, with T = 1 while it is stale."""
+        command = self.command
+        if self.stale:
+            command = command.copy()
+            command[cmd.INDEX["T"]] = 1.0
+        self.ctl.set_command(command)
 
     def on_imu(self, msg: Imu) -> None:
         o, w = msg.orientation, msg.angular_velocity
-        quat, gyro = np.array([o.w, o.x, o.y, o.z]), np.array([w.x, w.y, w.z])
-        if np.all(np.isfinite(quat)) and np.all(np.isfinite(gyro)) and quat @ quat > 0.5:
+        quat, gyro = (o.w, o.x, o.y, o.z), (w.x, w.y, w.z)
+        if all(math.isfinite(v) for v in quat + gyro) and sum(v * v for v in quat) > 0.5:
             self.quat, self.gyro = quat, gyro
 
     def on_odom(self, msg: Odometry) -> None:
         v = msg.twist.twist.linear  # child (base) frame
-        lin = np.array([v.x, v.y, v.z])
-        if np.all(np.isfinite(lin)):
-            self.lin_vel, self.odom_time = lin, self.get_clock().now()
+        lin = (v.x, v.y, v.z)
+        if all(math.isfinite(x) for x in lin):
+            self.lin_vel, self.odom_ns = lin, self.get_clock().now().nanoseconds
 
     def on_joint_state(self, msg: JointState) -> None:
-        now = self.get_clock().now()
+        now_ns = self.get_clock().now().nanoseconds
         self.last_state_wall = self.wall.now()
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if stamp < self.last_stamp_ns:
             self.ctl.reset()  # the sim was reset: stand up again from wherever the legs are
+            self.apply_command()
         self.last_stamp_ns = stamp
         try:
             q, dq = joint_state_arrays(msg)
@@ -122,15 +137,15 @@ class GaitControllerNode(Node):
             self.publish(self.ctl.damping_torques(np.asarray(msg.velocity) if len(msg.velocity) == 12 else
                                                   np.zeros(12)), msg.header.stamp)
             return
-        command = self.command
-        if self.command_time is None or age_s(now, self.command_time) > self.p["command_timeout_s"]:
-            if not cmd.is_terminal(command):
-                self.get_logger().warning("command stale: stopping", throttle_duration_sec=2.0)
-            command = command.copy()
-            command[cmd.INDEX["T"]] = 1.0
-        odom_fresh = self.odom_time is not None and age_s(now, self.odom_time) <= self.p["odom_timeout_s"]
+        stale = self.command_ns is None or (now_ns - self.command_ns) * 1e-9 > self.p["command_timeout_s"]
+        if stale != self.stale:
+            self.stale = stale
+            self.apply_command()
+            if stale:
+                self.get_logger().warning("command stale: ramping to a stand")
+        odom_fresh = self.odom_ns is not None and (now_ns - self.odom_ns) * 1e-9 <= self.p["odom_timeout_s"]
         try:
-            tau = self.ctl.step(command, q, dq, self.quat, self.gyro, self.lin_vel if odom_fresh else None)
+            tau = self.ctl.step(None, q, dq, self.quat, self.gyro, self.lin_vel if odom_fresh else None)
         except Exception as exc:  # never let a controller error take the node (and the robot) down
             self.get_logger().error(f"controller error, legs in damping: {exc}", throttle_duration_sec=1.0)
             tau = self.ctl.damping_torques(dq)
@@ -139,21 +154,16 @@ class GaitControllerNode(Node):
     def on_watchdog(self) -> None:
         if self.last_state_wall is None:
             return
-        if age_s(self.wall.now(), self.last_state_wall) > self.p["joint_state_timeout_s"]:
+        if (self.wall.now() - self.last_state_wall).nanoseconds * 1e-9 > self.p["joint_state_timeout_s"]:
             self.get_logger().warning("no joint states: legs in damping", throttle_duration_sec=2.0)
             self.publish(np.zeros(go2.NUM_JOINTS), self.get_clock().now().to_msg())
 
     # ------------------------------------------------------------ output
     def publish(self, tau: np.ndarray, stamp) -> None:
-        out = JointState()
+        out = self.torque_msg
         out.header.stamp = stamp
-        out.name = list(go2.JOINT_NAMES)
         out.effort = [float(t) if math.isfinite(t) else 0.0 for t in tau]
         self.pub.publish(out)
-
-
-def age_s(now, then) -> float:
-    return (now - then).nanoseconds * 1e-9
 
 
 def main(args=None) -> None:
