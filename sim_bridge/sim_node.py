@@ -22,11 +22,9 @@ import json
 import math
 import time
 
-import rclpy
 from builtin_interfaces.msg import Time
 from nav_msgs.msg import Odometry
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -37,6 +35,7 @@ from more_ros import go2, msgs, topics
 from sim_bridge import go2_model
 from sim_bridge.bridge import Due, SimLoop, TorqueError, split_ns, stamp_ns, torques_by_name
 from sim_bridge.sim import Go2Sim
+from more_ros.nodes import spin
 
 PARAMETERS = {
     "mode": "lockstep", "image_rate_hz": 5.0, "image_width": 224, "image_height": 224,
@@ -206,15 +205,4 @@ class SimNode(Node):
 
 
 def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = SimNode()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok():  # a real error, not a publish racing the shutdown
-            raise
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    spin(SimNode, args)

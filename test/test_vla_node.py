@@ -110,6 +110,7 @@ def test_bad_images_and_inference_errors_do_not_stop_the_node(graph):
     _stream_images(executor, pubs["image"], 1.0)  # good images again: it acts
     assert got["command"]
     vla.session.policy.fail = True
+    spin_for(executor, 0.3)  # let commands already in flight arrive
     before = len(got["command"])
     _stream_images(executor, pubs["image"], 0.6)
     assert len(got["command"]) == before  # errors logged, no command, node alive

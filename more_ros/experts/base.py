@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from more_ros import command as cmd
+from more_ros.geometry import to_local, unit, wrap_angle  # noqa: F401 (re-exported)
 
 DECISION_HZ = 5.0
 TOP_SPEED_MPS = 1.0  # "quickly"; the suite's speed words scale it (1/3, 2/3, 1 in QUARD)
@@ -20,21 +21,6 @@ MIN_SPEED_MPS = 0.2  # below this the Go2 shuffles more than it walks
 TURN_GAIN = 2.0  # yaw rate per rad of heading error (1/s)
 MAX_YAW_RATE = cmd.HIGH[cmd.INDEX["wz"]]
 TURN_IN_PLACE_RAD = 0.9  # beyond this heading error, turn before walking
-
-
-def wrap_angle(angle_rad: float) -> float:
-    return (angle_rad + math.pi) % (2 * math.pi) - math.pi
-
-
-def unit(angle_rad: float) -> np.ndarray:
-    return np.array([math.cos(angle_rad), math.sin(angle_rad)])
-
-
-def to_local(xy, origin_xy, yaw_rad: float) -> np.ndarray:
-    """World xy -> (along, lateral) in a frame at ``origin_xy`` rotated by ``yaw_rad``."""
-    d = np.asarray(xy, dtype=float)[:2] - np.asarray(origin_xy, dtype=float)[:2]
-    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
-    return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
 
 
 class Policy:

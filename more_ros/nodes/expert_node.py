@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 
-import rclpy
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import Image
@@ -21,6 +20,7 @@ from std_msgs.msg import Float32MultiArray, String
 
 from more_ros import msgs, topics
 from more_ros.experts.session import ExpertSession
+from more_ros.nodes import spin
 
 PARAMETERS = {
     "policy": "expert",  # or a more_ros.experts.suboptimal name
@@ -76,13 +76,5 @@ class ExpertNode(Node):
             self.pub.publish(msgs.command_to_multiarray(command))
 
 
-def main(args=None):
-    rclpy.init(args=args)
-    node = ExpertNode()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+def main(args=None) -> None:
+    spin(ExpertNode, args)

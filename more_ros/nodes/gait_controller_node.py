@@ -23,7 +23,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import rclpy
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
@@ -35,6 +34,7 @@ from std_msgs.msg import Float32MultiArray
 from more_ros import command as cmd
 from more_ros import go2, msgs, topics
 from more_ros.control.controller import NODE_NAME, GaitController, GaitParams
+from more_ros.nodes import spin
 
 NODE_PARAMETERS = {
     "command_timeout_s": 0.5, "joint_state_timeout_s": 0.1, "odom_timeout_s": 0.2, "watchdog_rate_hz": 50.0,
@@ -167,12 +167,4 @@ class GaitControllerNode(Node):
 
 
 def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = GaitControllerNode()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    spin(GaitControllerNode, args)

@@ -12,13 +12,13 @@ from __future__ import annotations
 
 import importlib
 
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from more_ros import topics
 from more_ros.data.recorder import Recorder, resolve_topics
+from more_ros.nodes import spin
 
 PARAMETERS = {
     "bag_path": "bags/recording",
@@ -77,13 +77,5 @@ class RecorderNode(Node):
         return super().destroy_node()
 
 
-def main(args=None):
-    rclpy.init(args=args)
-    node = RecorderNode()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+def main(args=None) -> None:
+    spin(RecorderNode, args)

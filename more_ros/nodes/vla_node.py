@@ -5,7 +5,6 @@
 """
 from __future__ import annotations
 
-import rclpy
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from geometry_msgs.msg import Twist
@@ -14,6 +13,7 @@ from std_msgs.msg import Float32MultiArray, String
 
 from more_ros import msgs, topics
 from more_ros.vla_session import VlaSession
+from more_ros.nodes import spin
 
 PARAMETERS = {
     "checkpoint": "",  # empty: the shipped default checkpoint
@@ -79,13 +79,5 @@ class VlaNode(Node):
             self.get_logger().info(f"episode ended by the policy (T = 1) after {self.session.steps} steps")
 
 
-def main(args=None):
-    rclpy.init(args=args)
-    node = VlaNode()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+def main(args=None) -> None:
+    spin(VlaNode, args)

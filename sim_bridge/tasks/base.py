@@ -20,26 +20,13 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from more_ros.geometry import to_local, unit, wrap_angle  # noqa: F401 (re-exported)
+
 from sim_bridge import go2_model
 from sim_bridge.scene_objects import Placer
 from sim_bridge.suite import COLOURS, TASK_NAMES, Suite, TaskConfig
 
 ROBOT_CLEARANCE_M = 0.6  # no prop closer than this to the start position
-
-
-def unit(angle_rad: float) -> np.ndarray:
-    return np.array([math.cos(angle_rad), math.sin(angle_rad)])
-
-
-def wrap_angle(angle_rad: float) -> float:
-    return (angle_rad + math.pi) % (2 * math.pi) - math.pi
-
-
-def to_local(xy, origin_xy, yaw_rad: float) -> np.ndarray:
-    """World xy -> (along, lateral) in a frame at origin_xy rotated by yaw_rad."""
-    d = np.asarray(xy, dtype=float)[:2] - np.asarray(origin_xy, dtype=float)[:2]
-    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
-    return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
 
 
 class Task:

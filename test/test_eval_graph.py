@@ -1,0 +1,57 @@
+"""The shipped checkpoint through the real node graph (sim + gait + vla), and --direct agreeing with it."""
+import argparse
+
+import numpy as np
+import pytest
+
+from more_ros.config import config_path
+from more_ros.eval import runner
+from more_ros.eval.graph import run_graph_episode
+from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
+
+SUITE = str(config_path("suite_train.yaml"))
+# Scenes (eval seeds) on which the two paths are compared.
+AGREEMENT_EPISODES = [("go_to", 100_000), ("go_to", 100_001)]
+
+
+@pytest.fixture(scope="module")
+def policy():
+    import torch
+
+    torch.set_num_threads(1)
+    return MorePolicy.from_checkpoint(DEFAULT_CHECKPOINT)
+
+
+def _direct(policy, task, seed):
+    args = argparse.Namespace(image_size=120, suite=SUITE, videos=False)
+    direct = runner._DirectRunner(policy, args)
+    try:
+        return direct.run(task, seed)
+    finally:
+        direct.close()
+
+
+def test_shipped_checkpoint_moves_the_robot_through_the_graph(ros_context, policy):
+    outcome = run_graph_episode(ros_context, policy, "go_to", 100_000, suite=SUITE, record=True)
+    xy = np.array([p[1:] for p in outcome.trajectory])
+    assert len(xy) > 10 and outcome.time_s > 0.5
+    assert np.linalg.norm(xy[-1] - xy[0]) > 0.5, "the VLA-driven robot did not walk"
+    assert outcome.frames and outcome.frames[0].shape == (120, 120, 3)
+
+
+def test_graph_and_direct_agree(ros_context, policy):
+    for task, seed in AGREEMENT_EPISODES:
+        graph = run_graph_episode(ros_context, policy, task, seed, suite=SUITE)
+        direct = _direct(policy, task, seed)
+        assert graph.instruction == direct.instruction
+        assert graph.success == direct.success, (task, seed, graph.reason, direct.reason)
+        assert graph.time_s == pytest.approx(direct.time_s, abs=1.0)
+
+
+def test_summary_and_table():
+    rows = [{"task": "go_to", "success": True, "time_s": 3.0}, {"task": "go_to", "success": False, "time_s": 20.0},
+            {"task": "crawl", "success": True, "time_s": 8.0}]
+    result = runner.summarise(rows, "train", "ckpt", "direct", 2)
+    assert result["tasks"]["go_to"]["success_rate"] == 0.5 and result["tasks"]["crawl"]["success_rate"] == 1.0
+    assert result["average"] == pytest.approx(0.75)
+    assert "| go_to | crawl | average |" in runner.markdown_table(result)
