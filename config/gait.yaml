@@ -10,7 +10,7 @@ gait_controller_node:
     kd_swing: [1.5, 1.5, 1.5]
     damping_kd: 3.0                      # legs in damping (no fresh joint state)
     # gait
-    duty: 0.55                           # stance fraction of a foot's cycle (walk-these-ways: 0.5; 0.55 fell less)
+    duty: 0.6                            # stance fraction of a foot's cycle (walk-these-ways: 0.5; 0.6 fell less)
     gravity_feedforward: 1.0             # fraction of m g carried by the stance-leg J^T F feed-forward
     raibert_gain_s: 0.1                  # touchdown += k (v_measured - v_commanded)
     velocity_filter_tau_s: 0.05
@@ -19,6 +19,11 @@ gait_controller_node:
     yaw_integrator_gain: 3.0
     yaw_integrator_limit_radps: 0.4
     max_foot_offset_m: [0.13, 0.05]      # |x|, |y| of a foot target from its nominal point (workspace)
+    # stride governor: the commanded twist (vx, vy, wz), and the stepping twist incl. the velocity
+    # integrator, are scaled by one factor until each foot's half-stride (v + wz x p) duty / (2 f)
+    # fits in max_foot_offset_m - stride_margin_m; while it cuts, the integrator holds (anti-windup).
+    # Tracking is still reported against the command as sent.
+    stride_margin_m: [0.0, 0.015]
     foot_x_offset_m: 0.0
     min_hip_height_m: 0.12               # pitch limited so that no hip comes lower (crawl height + big phi)
     min_leg_length_m: 0.10               # swing apex limited so that no swing foot comes closer to its hip
@@ -29,7 +34,7 @@ gait_controller_node:
     height_rate_mps: 0.3
     pitch_rate_radps: 1.0
     width_rate_mps: 0.3
-    phase_rate_cps: 1.0
+    phase_rate_cps: 0.5                  # theta1..3 blend through the phase clock (0.5 fell less than 1.0)
     stand_ramp_s: 0.6
     stop_speed_mps: 0.05
     # node

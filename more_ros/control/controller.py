@@ -73,7 +73,7 @@ class GaitParams:
     kp_swing: tuple[float, float, float] = (40.0, 40.0, 40.0)
     kd_swing: tuple[float, float, float] = (1.5, 1.5, 1.5)
     damping_kd: float = 3.0  # legs-in-damping mode (no valid state / command)
-    duty: float = 0.55  # stance fraction of each foot's cycle (walk-these-ways: 0.5)
+    duty: float = 0.6  # stance fraction of each foot's cycle (walk-these-ways: 0.5)
     gravity_feedforward: float = 1.0  # fraction of m g carried by stance-leg feed-forward
     raibert_gain_s: float = 0.1  # k in p_td = ... + k (v_meas - v_cmd)
     velocity_filter_tau_s: float = 0.05
@@ -86,7 +86,7 @@ class GaitParams:
     height_rate_mps: float = 0.3
     pitch_rate_radps: float = 1.0
     width_rate_mps: float = 0.3
-    phase_rate_cps: float = 1.0  # theta change, cycles per second
+    phase_rate_cps: float = 0.5  # theta change, cycles per second
     foot_x_offset_m: float = 0.0  # nominal foot x relative to the hip x
     stand_ramp_s: float = 0.6  # stand-up interpolation after reset
     stop_speed_mps: float = 0.05  # below this a stopping gait plants its feet
@@ -94,6 +94,7 @@ class GaitParams:
     min_hip_height_m: float = 0.12  # pitch is limited so that no hip comes lower (low body + big pitch)
     min_leg_length_m: float = 0.10  # swing apex is limited so that no swing foot comes closer to its hip
     swing_measured_attitude: bool = True  # swing feet placed with the measured (not commanded) tilt
+    stride_margin_m: tuple[float, float] = (0.0, 0.015)  # governor: reach kept free for feedback, |x|, |y|
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any] | None) -> "GaitParams":
@@ -194,6 +195,7 @@ class GaitController:
         self.command = cmd.STAND_COMMAND.copy()
         self.v_xy = [0.0, 0.0]  # rate-limited commanded planar velocity (heading frame)
         self.wz = 0.0
+        self.twist_target = (0.0, 0.0, 0.0)  # the governed (vx, vy, wz) the ramps move towards
         self.height_m = cmd.NOMINAL_BODY_HEIGHT_M
         self.pitch_rad = 0.0
         self.width_m = cmd.NOMINAL_STANCE_WIDTH_M
@@ -305,9 +307,13 @@ class GaitController:
         standing_wanted = c[_T] >= 0.5
         moving = self.mode == "walk" and not standing_wanted  # velocity ramps only once stepping
         dv = p.accel_limit_mps2 * dt
-        self.v_xy[0] = _rate_limit(self.v_xy[0], c[_VX] if moving else 0.0, dv)
-        self.v_xy[1] = _rate_limit(self.v_xy[1], c[_VY] if moving else 0.0, dv)
-        self.wz = _rate_limit(self.wz, c[_WZ] if moving else 0.0, p.yaw_accel_limit_radps2 * dt)
+        if moving:
+            self.twist_target = self._stride_governor(c[_VX], c[_VY], c[_WZ], c[_F], p.stride_margin_m)
+        else:
+            self.twist_target = (0.0, 0.0, 0.0)
+        self.v_xy[0] = _rate_limit(self.v_xy[0], self.twist_target[0], dv)
+        self.v_xy[1] = _rate_limit(self.v_xy[1], self.twist_target[1], dv)
+        self.wz = _rate_limit(self.wz, self.twist_target[2], p.yaw_accel_limit_radps2 * dt)
         self.height_m = _rate_limit(self.height_m, cmd.NOMINAL_BODY_HEIGHT_M + c[_HZ], p.height_rate_mps * dt)
         # a low body cannot pitch far: keep both hip pairs min_hip_height_m above the ground
         room = max(0.0, min(1.0, (self.height_m - p.min_hip_height_m) / go2.HIP_OFFSET_X_M))
@@ -324,6 +330,21 @@ class GaitController:
                 off[i] = (off[i] + min(max(delta, -max_step), max_step)) % 1.0
         return standing_wanted
 
+    def _stride_governor(self, vx: float, vy: float, wz: float, frequency: float,
+                         margin: tuple[float, float] = (0.0, 0.0)) -> tuple[float, float, float]:
+        """The twist scaled down (one factor for all three) until every stance foot's half-stride
+        (v + wz x p_nominal) T_stance / 2 fits in ``max_foot_offset_m - margin``."""
+        p = self.params
+        half_t = 0.5 * self.scheduler.stance_duration_s(frequency)
+        gx = max(1e-3, p.max_foot_offset_m[0] - margin[0])
+        gy = max(1e-3, p.max_foot_offset_m[1] - margin[1])
+        ny = 0.5 * self.width_m
+        nx = go2.HIP_OFFSET_X_M
+        dx = (abs(vx) + abs(wz) * ny) * half_t
+        dy = (abs(vy) + abs(wz) * nx) * half_t
+        scale = min(1.0, gx / max(dx, 1e-9), gy / max(dy, 1e-9))
+        return vx * scale, vy * scale, wz * scale
+
     def _enter(self, mode: str) -> None:
         self.mode = mode
         self.mode_time_s = 0.0
@@ -337,11 +358,15 @@ class GaitController:
         elif not standing_wanted and self.mode == "stop":
             self._enter("walk")
             self.frozen = [False] * 4
-        self._integrate_velocity_error(dt)
-        vx = self.v_xy[0] + self.v_integral[0]
-        vy = self.v_xy[1] + self.v_integral[1]
-        wz = self.wz + self.wz_integral
         frequency = float(c[_F])
+        # the stepping twist (ramped command + integrator) is governed too; while the governor
+        # cuts it the integrator holds (anti-windup: a wound-up integrator overstrides at the
+        # next, slower command)
+        vx, vy, wz = self._stride_governor(self.v_xy[0] + self.v_integral[0], self.v_xy[1] + self.v_integral[1],
+                                           self.wz + self.wz_integral, frequency, p.stride_margin_m)
+        self._integrate_velocity_error(dt, hold=abs(vx - self.v_xy[0] - self.v_integral[0])
+                                       + abs(vy - self.v_xy[1] - self.v_integral[1])
+                                       + abs(wz - self.wz - self.wz_integral) > 1e-9)
         # a low body cannot lift its feet far: keep min_leg_length_m between hip and swing foot
         apex = min(float(c[_HZF]), max(0.0, self.height_m - go2.FOOT_RADIUS_M - p.min_leg_length_m))
         sched = self.scheduler
@@ -378,7 +403,7 @@ class GaitController:
         if self.mode == "stop" and all(self.frozen):
             self._enter("stand")
 
-    def _integrate_velocity_error(self, dt: float) -> None:
+    def _integrate_velocity_error(self, dt: float, hold: bool = False) -> None:
         """The small velocity integrator: steps at v_cmd + I, dI/dt = k (v_cmd - v_meas).
 
         It runs only while walking with velocity feedback and once the command
@@ -386,7 +411,10 @@ class GaitController:
         while stopping.
         """
         p, c = self.params, self.command
-        settled = abs(self.v_xy[0] - c[_VX]) + abs(self.v_xy[1] - c[_VY]) < 1e-9
+        target = self.twist_target
+        settled = abs(self.v_xy[0] - target[0]) + abs(self.v_xy[1] - target[1]) < 1e-9
+        if hold:  # the governor cuts the stepping twist: the integrators hold (anti-windup)
+            return
         if self.have_velocity and self.mode == "walk" and settled:
             lim = p.velocity_integrator_limit_mps
             for i in (0, 1):
