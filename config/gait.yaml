@@ -10,7 +10,7 @@ gait_controller_node:
     kd_swing: [1.5, 1.5, 1.5]
     damping_kd: 3.0                      # legs in damping (no fresh joint state)
     # gait
-    duty: 0.6                            # stance fraction of a foot's cycle (walk-these-ways: 0.5; 0.6 fell less)
+    duty: 0.55                           # stance fraction of a foot's cycle (walk-these-ways: 0.5; 0.55 fell less)
     gravity_feedforward: 1.0             # fraction of m g carried by the stance-leg J^T F feed-forward
     raibert_gain_s: 0.1                  # touchdown += k (v_measured - v_commanded)
     velocity_filter_tau_s: 0.05
@@ -24,9 +24,10 @@ gait_controller_node:
     # fits in max_foot_offset_m - stride_margin_m; while it cuts, the integrator holds (anti-windup).
     # Tracking is still reported against the command as sent.
     stride_margin_m: [0.0, 0.015]
+    max_swing_s: 0.15                    # low f: duty rises to 1 - f max_swing_s (0.5/s), swing at most this long
     foot_x_offset_m: 0.0
     min_hip_height_m: 0.12               # pitch limited so that no hip comes lower (crawl height + big phi)
-    min_leg_length_m: 0.10               # swing apex limited so that no swing foot comes closer to its hip
+    min_leg_length_m: 0.12               # swing apex limited so that no swing foot comes closer to its hip (0.10 fell more)
     swing_measured_attitude: true
     # command ramps
     accel_limit_mps2: 2.0

@@ -177,3 +177,20 @@ def test_torques_stay_within_the_motor_limits_for_any_state():
         tau = ctl.step(None, q, dq, quat, rng.normal(size=3), rng.normal(size=3))
         assert np.all(np.abs(tau) <= go2.TORQUE_LIMITS_NM + 1e-12)
     assert np.all(np.abs(ctl.damping_torques([float("nan")] * 12)) == 0.0)
+
+
+def test_stride_governor_scales_infeasible_twists_and_leaves_feasible_ones():
+    ctl = GaitController(GaitParams())
+    p = ctl.params
+    # trot at f = 3 Hz, vx 0.6: the stride fits, the command passes unchanged
+    assert ctl._stride_governor(0.6, 0.0, 0.0, 3.0, p.stride_margin_m) == pytest.approx((0.6, 0.0, 0.0))
+    # f = 2 Hz with a large lateral + yaw command: one factor scales all three, and the
+    # governed lateral half-stride sits on the governor's limit
+    vx, vy, wz = ctl._stride_governor(0.5, 0.6, 0.8, 2.0, p.stride_margin_m)
+    scale = vx / 0.5
+    assert 0.0 < scale < 1.0 and vy == pytest.approx(0.6 * scale) and wz == pytest.approx(0.8 * scale)
+    half_t = 0.5 * p.duty / 2.0
+    dy = (abs(vy) + abs(wz) * go2.HIP_OFFSET_X_M) * half_t
+    dx = (abs(vx) + abs(wz) * 0.5 * ctl.width_m) * half_t
+    assert max(dy / (p.max_foot_offset_m[1] - p.stride_margin_m[1]),
+               dx / (p.max_foot_offset_m[0] - p.stride_margin_m[0])) == pytest.approx(1.0)

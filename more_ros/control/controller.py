@@ -30,7 +30,22 @@ legs cannot do):
   commands from a stand: 13 % fell with a 0.18 / 0.10 m box, 5 % with 0.12 / 0.05 m;
 * the pitch is limited so that no hip comes below ``min_hip_height_m``;
 * the swing apex is limited so that no swing foot comes within
-  ``min_leg_length_m`` of its hip (a low body cannot lift its feet far).
+  ``min_leg_length_m`` of its hip (a low body cannot lift its feet far);
+* stride governor: the commanded twist (vx, vy, wz) is scaled by one factor
+  until every foot's half-stride (v + wz x p_nominal) T_stance / 2 fits in
+  ``max_foot_offset_m - stride_margin_m`` (T_stance = duty / f: a low step
+  frequency allows a slower walk), and the stepping twist (ramped command plus
+  velocity integrator) is governed the same way; while it cuts, the integrators
+  hold (anti-windup: a wound-up integrator overstrode at the next, slower
+  command). The benchmark's tracking rows are measured against the command as
+  sent, not the governed one;
+* at a low step frequency the stance fraction rises from ``duty`` to
+  1 - f ``max_swing_s`` (rate-limited), so no swing lasts longer than
+  ``max_swing_s`` (at f >= 3 Hz the duty stays 0.55; the step frequency is f
+  as commanded). 20 random-command soaks (60 s, seeds 0..19): 13 falls before
+  these limits, 2 with the governor and ``phase_rate_cps`` 0.5 (theta1..3
+  blend more slowly through the phase clock; 1.0 before), 1 with max_swing_s too,
+  0 with ``min_leg_length_m`` 0.12 (0.10 before: a lower swing apex at a low body).
 
 The stance fraction is 0.55 rather than walk-these-ways' 0.5: it cut the falls
 of eight 60 s random-command soaks from 7 to 5.
@@ -73,7 +88,7 @@ class GaitParams:
     kp_swing: tuple[float, float, float] = (40.0, 40.0, 40.0)
     kd_swing: tuple[float, float, float] = (1.5, 1.5, 1.5)
     damping_kd: float = 3.0  # legs-in-damping mode (no valid state / command)
-    duty: float = 0.6  # stance fraction of each foot's cycle (walk-these-ways: 0.5)
+    duty: float = 0.55  # stance fraction of each foot's cycle (walk-these-ways: 0.5)
     gravity_feedforward: float = 1.0  # fraction of m g carried by stance-leg feed-forward
     raibert_gain_s: float = 0.1  # k in p_td = ... + k (v_meas - v_cmd)
     velocity_filter_tau_s: float = 0.05
@@ -92,8 +107,9 @@ class GaitParams:
     stop_speed_mps: float = 0.05  # below this a stopping gait plants its feet
     max_foot_offset_m: tuple[float, float] = (0.13, 0.05)  # |x|, |y| of a foot target from its nominal point
     min_hip_height_m: float = 0.12  # pitch is limited so that no hip comes lower (low body + big pitch)
-    min_leg_length_m: float = 0.10  # swing apex is limited so that no swing foot comes closer to its hip
+    min_leg_length_m: float = 0.12  # swing apex is limited so that no swing foot comes closer to its hip
     swing_measured_attitude: bool = True  # swing feet placed with the measured (not commanded) tilt
+    max_swing_s: float = 0.15  # > 0: at low f the duty rises (0.5 / s) so a swing lasts at most this long
     stride_margin_m: tuple[float, float] = (0.0, 0.015)  # governor: reach kept free for feedback, |x|, |y|
 
     @classmethod
@@ -212,6 +228,7 @@ class GaitController:
         self.frozen = [False] * 4
         self.q_des = np.zeros(12)
         self.q_des_prev: np.ndarray | None = None
+        self.scheduler.duty = self.params.duty
         self.scheduler.reset(0.0)
 
     def set_command(self, command12) -> np.ndarray:
@@ -370,6 +387,9 @@ class GaitController:
         # a low body cannot lift its feet far: keep min_leg_length_m between hip and swing foot
         apex = min(float(c[_HZF]), max(0.0, self.height_m - go2.FOOT_RADIUS_M - p.min_leg_length_m))
         sched = self.scheduler
+        if p.max_swing_s > 0.0:
+            duty_target = max(p.duty, 1.0 - frequency * p.max_swing_s)
+            sched.duty = _rate_limit(sched.duty, duty_target, 0.5 * dt)
         sched.offsets = self.offsets
         sched.advance(dt, frequency)
         planting = (self.mode == "stop" and math.hypot(self.v_xy[0], self.v_xy[1]) < p.stop_speed_mps
@@ -445,7 +465,7 @@ class GaitController:
         # gravity feed-forward: each stance foot pushes m g / (4 duty) down while stepping
         # (on average 4 duty feet are planted), m g / n when all n are planted
         n_planted = sum(self.stance)
-        n_support = 4.0 * p.duty if self.mode == "walk" else max(1.0, float(n_planted))
+        n_support = 4.0 * self.scheduler.duty if self.mode == "walk" else max(1.0, float(n_planted))
         fz = p.gravity_feedforward * go2.TOTAL_MASS_KG * GRAVITY_MPS2 / n_support
         down = (-fz * r[2][0], -fz * r[2][1], -fz * r[2][2])  # world -z in base coordinates
         q_des = [0.0] * 12
