@@ -30,9 +30,9 @@ bench: $(STAMP)
 
 # The shipped default checkpoint, from scratch: collect expert + sub-optimal runs, convert, train MoRE.
 # Measured on 2 CPU cores: collect 720 episodes 14.5 min, convert 25 s, training CHECKPOINT_STEPS steps
-# at ~1.3 steps/s when the machine is quiet (see more_ros/assets/MODEL_CARD.md).
+# at ~0.8 steps/s on one thread (see more_ros/assets/MODEL_CARD.md).
 CHECKPOINT_EPISODES ?= 720
-CHECKPOINT_STEPS ?= 1000
+CHECKPOINT_STEPS ?= 1750
 checkpoint: $(STAMP)
 	$(VENV)/bin/more-ros collect --suite config/suite_train.yaml --episodes $(CHECKPOINT_EPISODES) \
 		--suboptimal-fraction 0.3 --out runs/data/train_bags

@@ -57,6 +57,11 @@ CAMERA_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
+def privileged_json(sim) -> str:
+    """The scene state as JSON; numpy scalars and arrays (tasks keep some) become plain values."""
+    return json.dumps(sim.privileged(), default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
+
+
 class SimNode(Node):
     def __init__(self, context=None, parameter_overrides=None, **kwargs):
         super().__init__("sim_node", context=context, parameter_overrides=parameter_overrides or [], **kwargs)
@@ -156,7 +161,7 @@ class SimNode(Node):
             self.pub_image.publish(msgs.array_to_image(self.sim.render_camera(), stamp, self.p["camera_frame"]))
             self.pub_info.publish(self.camera_info(stamp))
             if self.pub_privileged is not None:
-                self.pub_privileged.publish(String(data=json.dumps(self.sim.privileged())))
+                self.pub_privileged.publish(String(data=privileged_json(self.sim)))
         imu = self.sim.imu()
         m = Imu()
         m.header.stamp, m.header.frame_id = stamp, self.p["base_frame"]

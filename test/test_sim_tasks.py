@@ -246,3 +246,17 @@ def test_unknown_task_is_refused_and_the_episode_goes_on(sim):
     assert sim.info.task == "go_to" and sim.task_status()["task"] == "go_to"
     step_standing(sim, 5)
     assert sim.task_status()["phase"] == "running"
+
+
+@pytest.mark.parametrize("task", ["go_to", "go_avoid", "go_through", "crawl", "distinguish", "unload"])
+def test_privileged_state_serialises_for_sim_node(task):
+    import json
+
+    from sim_bridge.sim import Go2Sim
+    from sim_bridge.sim_node import privileged_json
+
+    sim = Go2Sim(32, 32)
+    sim.reset(task, 3)
+    decoded = json.loads(privileged_json(sim))
+    assert decoded["task"] == task and len(decoded["robot_xy"]) == 2
+    sim.close()
