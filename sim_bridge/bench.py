@@ -7,13 +7,13 @@ cost a lockstep episode pays per tick, ROS transport excluded).
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import time
 
 import numpy as np
 
 from more_ros import go2
+from more_ros.benchmark import report
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -89,9 +89,4 @@ def measure(task: str = "go_to", seconds: float = 4.0, frames: int = 100, image_
 
 def run(args) -> int:
     result = measure(args.task, args.seconds, args.frames, args.image_rate_hz)
-    if args.json:
-        print(json.dumps(result))
-    else:
-        for k, v in result.items():
-            print(f"{k:>30}: {v}")
-    return 0
+    return report(result, args.json)

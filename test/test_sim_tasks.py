@@ -248,15 +248,18 @@ def test_unknown_task_is_refused_and_the_episode_goes_on(sim):
     assert sim.task_status()["phase"] == "running"
 
 
-@pytest.mark.parametrize("task", ["go_to", "go_avoid", "go_through", "crawl", "distinguish", "unload"])
-def test_privileged_state_serialises_for_sim_node(task):
+
+def test_privileged_json_takes_numpy_values():
+    """Tasks report e.g. ``passed`` as numpy bools once the robot is through (it crashed sim_node)."""
     import json
 
-    from sim_bridge.sim import Go2Sim
+    import numpy as np
+
     from sim_bridge.sim_node import privileged_json
 
-    sim = Go2Sim(32, 32)
-    sim.reset(task, 3)
-    decoded = json.loads(privileged_json(sim))
-    assert decoded["task"] == task and len(decoded["robot_xy"]) == 2
-    sim.close()
+    class SceneAfterTheBar:
+        def privileged(self):
+            return {"task": "crawl", "passed": np.bool_(True), "along_m": np.float32(2.5), "xy": np.zeros(2)}
+
+    assert json.loads(privileged_json(SceneAfterTheBar())) == {"task": "crawl", "passed": True, "along_m": 2.5,
+                                                                "xy": [0.0, 0.0]}

@@ -11,11 +11,12 @@ it, else a synthetic bag (more_ros.data.synthetic) of the collector's rates.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import tempfile
 import time
 from pathlib import Path
+
+from more_ros.benchmark import report
 
 SAMPLE_BAG = Path(__file__).resolve().parents[2] / "bags" / "sample"
 
@@ -80,9 +81,4 @@ def run(args) -> int:
         "frames_per_s": round(frames / conv_s, 1), "raw_read_frames_per_s": round(frames / raw_s, 1),
         "ratio": round(raw_s / conv_s, 3), "workers": args.workers, "repeats": len(raws),
     }
-    if args.json:
-        print(json.dumps(result))
-    else:
-        for key, value in result.items():
-            print(f"{key:>24}: {value}")
-    return 0
+    return report(result, args.json)

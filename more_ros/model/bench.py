@@ -13,7 +13,6 @@ shared, so the 1-minute load average is reported with them.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import tempfile
@@ -21,6 +20,8 @@ import time
 
 import numpy as np
 import torch
+
+from more_ros.benchmark import report
 
 INSTRUCTION = "go to the red cube and avoid the obstacle"
 
@@ -128,9 +129,4 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args) -> int:
     result = measure(args.threads, args.repeats, args.checkpoint, args.train_steps)
-    if args.json:
-        print(json.dumps(result))
-    else:
-        for key, value in result.items():
-            print(f"{key:>22}: {value}")
-    return 0
+    return report(result, args.json)
