@@ -35,6 +35,12 @@ class GoToTask(Task):
         self.object_word = self.pick(self.config.objects)
         self.target_xy = self.placer.sample(self.start_xy, yaw0, p["target_distance_m"], p["target_bearing_rad"], 0.5)
         self.world.append(so.shape_xml("target", self.object_word, self.rgba(self.colour_word), *self.target_xy))
+        self.place_distractors(yaw0)
+        self.landmarks = [self.target_xy] + [np.array(d["xy"]) for d in self.distractors]
+
+    def place_distractors(self, yaw0: float) -> None:
+        """Objects of other (colour, shape) pairs than the target's, around the start."""
+        p = self.p
         self.distractors = []
         used = {(self.colour_word, self.object_word)}
         pairs = [(c, o) for c in self.config.colours for o in self.config.objects]
@@ -44,7 +50,6 @@ class GoToTask(Task):
             xy = self.placer.sample(self.start_xy, yaw0, p["distractor_distance_m"], p["distractor_bearing_rad"], 0.5)
             self.world.append(so.shape_xml(f"distractor{i}", shape, self.rgba(colour), *xy))
             self.distractors.append({"colour": colour, "object": shape, "xy": xy.tolist()})
-        self.landmarks = [self.target_xy] + [np.array(d["xy"]) for d in self.distractors]
 
     def distance_to_target(self, sim) -> float:
         q = sim.data.qpos
@@ -91,15 +96,7 @@ class GoAvoidTask(GoToTask):
         self.world.append(so.shape_xml("target", self.object_word, self.rgba(self.colour_word), *self.target_xy))
         self.world.append(so.obstacle_xml("obstacle", OBSTACLE_RGBA, *self.obstacle_xy, self.obstacle_yaw,
                                           self.obstacle_half_size))
-        self.distractors = []
-        used = {(self.colour_word, self.object_word)}
-        pairs = [(c, o) for c in self.config.colours for o in self.config.objects]
-        for i in range(self.distractor_count()):
-            colour, shape = self.pick(pairs, exclude=used)
-            used.add((colour, shape))
-            xy = self.placer.sample(self.start_xy, yaw0, p["distractor_distance_m"], p["distractor_bearing_rad"], 0.5)
-            self.world.append(so.shape_xml(f"distractor{i}", shape, self.rgba(colour), *xy))
-            self.distractors.append({"colour": colour, "object": shape, "xy": xy.tolist()})
+        self.place_distractors(yaw0)
         self.landmarks = [self.target_xy, self.obstacle_xy] + [np.array(d["xy"]) for d in self.distractors]
 
     def check(self, sim):
