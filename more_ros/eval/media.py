@@ -44,10 +44,7 @@ def plot_trajectory(topdown: np.ndarray, extent: tuple[float, float, float, floa
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_success(tasks: dict[str, dict], path: str | Path, title: str) -> Path:
@@ -68,7 +65,13 @@ def plot_success(tasks: dict[str, dict], path: str | Path, title: str) -> Path:
     ax.set_ylim(0, 1.1)
     ax.set_ylabel("success rate")
     ax.set_title(title, fontsize=9)
+    return _save(fig, path)
+
+
+def _save(fig, path) -> Path:
+    import matplotlib.pyplot as plt
+
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
-    return path
+    return Path(path)

@@ -95,6 +95,18 @@ class Task:
         lo, hi = self.config.distractors
         return int(self.rng.integers(lo, hi + 1))
 
+    def distractor_pairs(self):
+        """(index, (colour, shape)) for each distractor: pairs other than the target's, no repeats.
+
+        A generator, so each pair is drawn just before its distractor is placed (seeded order).
+        """
+        used = {(self.colour_word, self.object_word)}
+        pairs = [(c, o) for c in self.config.colours for o in self.config.objects]
+        for i in range(self.distractor_count()):
+            pair = self.pick(pairs, exclude=used)
+            used.add(pair)
+            yield i, pair
+
     def heading_to(self, xy) -> float:
         d = np.asarray(xy) - self.start_xy
         return math.atan2(d[1], d[0])

@@ -42,11 +42,7 @@ class GoToTask(Task):
         """Objects of other (colour, shape) pairs than the target's, around the start."""
         p = self.p
         self.distractors = []
-        used = {(self.colour_word, self.object_word)}
-        pairs = [(c, o) for c in self.config.colours for o in self.config.objects]
-        for i in range(self.distractor_count()):
-            colour, shape = self.pick(pairs, exclude=used)
-            used.add((colour, shape))
+        for i, (colour, shape) in self.distractor_pairs():
             xy = self.placer.sample(self.start_xy, yaw0, p["distractor_distance_m"], p["distractor_bearing_rad"], 0.5)
             self.world.append(so.shape_xml(f"distractor{i}", shape, self.rgba(colour), *xy))
             self.distractors.append({"colour": colour, "object": shape, "xy": xy.tolist()})
@@ -180,11 +176,7 @@ class GoThroughTask(_PassTask):
         self.placer.reserve(self.goal_xy, 0.5)
         self.world.append(so.tunnel_xml("tunnel", self.object_word, self.rgba(self.colour_word), *xy, yaw))
         self.distractors = []
-        used = {(self.colour_word, self.object_word)}
-        pairs = [(c, o) for c in self.config.colours for o in self.config.objects]
-        for i in range(self.distractor_count()):
-            colour, shape = self.pick(pairs, exclude=used)
-            used.add((colour, shape))
+        for i, (colour, shape) in self.distractor_pairs():
             dxy, dyaw = self._place_prop("distractor_distance_m", "distractor_bearing_rad",
                                          "tunnel_yaw_jitter_rad", 0.9)
             self.world.append(so.tunnel_xml(f"distractor{i}", shape, self.rgba(colour), *dxy, dyaw))
