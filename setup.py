@@ -17,7 +17,7 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(include=["more_ros", "more_ros.*", "sim_bridge", "sim_bridge.*"]),
-    package_data={"more_ros": ["assets/*", "assets/**/*"], "sim_bridge": ["assets/*"]},
+    package_data={"more_ros": ["assets/*", "assets/**/*", "model/vocab.txt"], "sim_bridge": ["assets/*"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),

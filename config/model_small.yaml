@@ -9,7 +9,7 @@ more_model:
     intermediate_size: 1024
     image_size: 120          # 120x120 -> 64 patches of 15x15 (paper: 240 / 30)
     patch_size: 15
-    max_text_tokens: 96      # byte tokens (suite instructions reach ~90); longer ones are truncated with a warning
+    max_text_tokens: 24      # word tokens (suite instructions are 8-16); longer ones are truncated with a warning
     rope_theta: 25000.0
     init_std: 0.02
     backbone_seed: 0

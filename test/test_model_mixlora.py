@@ -5,7 +5,7 @@ import torch
 from more_ros import command
 from more_ros.model.lora import MixLoRAFFN
 from more_ros.model.more import ModelConfig, MoreModel
-from more_ros.model.tokens import NUM_ACTION_TOKENS, patchify
+from more_ros.model.tokens import NUM_ACTION_TOKENS, WordTokenizer, patchify
 
 TINY = dict(hidden_size=64, num_layers=2, num_heads=2, intermediate_size=256, max_text_tokens=24)
 
@@ -107,9 +107,31 @@ def test_moe_output_is_gate_weighted_sum_of_experts():
                 w_down = ffn.down_base.weight + s * ffn.down_b[rows].T @ ffn.down_a[rows]
                 hidden = ffn.act(x[t] @ w_up.T + ffn.up_base.bias)
                 expected[t] += g * (hidden @ w_down.T + ffn.down_base.bias)
-        for few_max in (0, 100):  # dense in rank, every expert with sparse gates
-            ffn.few_tokens_max = few_max
-            assert torch.allclose(ffn(x), expected, atol=1e-5)
+        for fused in (False, True):  # training weights, merged inference copies
+            ffn.fuse(fused)
+            for few_max in (0, 100):  # dense in rank, every expert with sparse gates
+                ffn.few_tokens_max = few_max
+                assert torch.allclose(ffn(x), expected, atol=1e-5)
+
+
+@pytest.mark.parametrize("variant", ["more", "dense"])
+def test_fused_inference_matches_training_weights_and_is_dropped_on_change(variant):
+    model = MoreModel(ModelConfig(variant=variant, **TINY)).eval()
+    _randomise_lora_b(model)
+    patches, prefix, bins = _inputs(model, batch=3)
+    with torch.no_grad():
+        logits = model(patches, prefix, model.layout.action_ids(bins))
+    decoded = model.decode(patches, prefix)
+    model.fuse_adapters()
+    with torch.no_grad():
+        assert torch.allclose(model(patches, prefix, model.layout.action_ids(bins)), logits, atol=1e-5)
+    assert torch.equal(model.decode(patches, prefix), decoded)
+    # with autograd on, the trainable weights are used (the merged copies carry no gradient)
+    model(patches, prefix, model.layout.action_ids(bins)).sum().backward()
+    assert all(p.grad is not None for p in model.trainable_state().values())
+    model.train()
+    assert all(getattr(m, "fused", None) is None and getattr(m, "merged_weight", None) is None
+               for m in model.modules())
 
 
 def test_decoding_emits_only_valid_bins_and_cache_matches_no_cache():
@@ -150,6 +172,19 @@ def test_fuyu_8b_shape_on_meta_device_has_expected_parameter_count():
     r, n = cfg.lora_rank, cfg.num_experts
     adapters = layers * (r * (d + 3 * d) + r * (d + d) + n * d + n * 2 * r * (d + inner))
     assert sum(p.numel() for p in model.parameters() if p.requires_grad) == adapters
+
+
+def test_word_tokenizer_words_bytes_and_truncation():
+    tok = WordTokenizer()
+    ids = tok.encode("Go to the RED ball, quickly!")
+    assert len(ids) == 8 and all(i >= tok.WORD_OFFSET for i in ids)  # every word and mark is known
+    assert tok.decode(ids) == "go to the red ball , quickly !"
+    unknown = tok.encode("zebra")  # not in the vocabulary: spelled in bytes
+    assert unknown == [tok.BYTE_OFFSET + b for b in b"zebra"] and tok.decode(unknown) == "zebra"
+    layout = MoreModel(ModelConfig(**TINY)).layout
+    assert layout.text_ids("")[-1] == layout.pad_id and len(layout.text_ids("")) == TINY["max_text_tokens"]
+    with pytest.warns(UserWarning, match="truncated"):
+        assert len(layout.text_ids("go " * 40)) == TINY["max_text_tokens"]
 
 
 def test_action_token_ids_are_reserved_and_distinct_per_dimension():

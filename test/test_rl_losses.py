@@ -5,13 +5,13 @@ import pytest
 import torch
 
 from more_ros import command
-from more_ros.model.tokens import NUM_ACTION_TOKENS, ByteTokenizer, PromptLayout
+from more_ros.model.tokens import NUM_ACTION_TOKENS, PromptLayout, WordTokenizer
 from more_ros.rl.losses import bellman_targets, conservative_q_loss, imitation_loss, switch_load_balancing_loss
 
-TOK = ByteTokenizer()
-LAYOUT = PromptLayout(TOK, num_patches=64, max_text_tokens=8, vocab_size=TOK.VOCAB_SIZE + NUM_ACTION_TOKENS,
+TOK = WordTokenizer()
+LAYOUT = PromptLayout(TOK, num_patches=64, max_text_tokens=8, vocab_size=TOK.vocab_size + NUM_ACTION_TOKENS,
                       pad_id=TOK.PAD, bos_id=TOK.BOS, image_id=TOK.IMAGE, boa_id=TOK.BOA,
-                      action_offset=TOK.VOCAB_SIZE)
+                      action_offset=TOK.vocab_size)
 V = LAYOUT.vocab_size
 sig = lambda x: 1.0 / (1.0 + math.exp(-x))  # noqa: E731
 

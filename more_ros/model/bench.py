@@ -7,7 +7,8 @@ else the default config with fresh adapters: same compute), one 120x120 image
 and an instruction -> the full 12-D command through MorePolicy.act, on
 ``--threads`` CPU threads. kv_cache_speedup: decode without the KV cache over
 with it. moe_overhead_ratio: "more" over "dense" (single LoRA), same backbone,
-timed interleaved. Every figure is a median over repeats; the machine may be
+timed interleaved, both with their adapters fused for inference (lora.py);
+fusion_speedup: the same MoRE policy unfused over fused. Every figure is a median over repeats; the machine may be
 shared, so the 1-minute load average is reported with them.
 """
 from __future__ import annotations
@@ -75,7 +76,7 @@ def train_samples_per_s(steps: int, batch_size: int) -> float:
 
 def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, train_steps: int = 5,
             train_batch: int = 8) -> dict:
-    from more_ros.model.more import ModelConfig
+    from more_ros.model.more import ModelConfig, MoreModel
     from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
     from more_ros.model.tokens import patchify
 
@@ -98,18 +99,25 @@ def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, 
     same_base = {k: v for k, v in vars(cfg).items() if k != "variant"}
     more = policy if cfg.variant == "more" else MorePolicy.from_config(ModelConfig(**{**same_base, "variant": "more"}))
     dense = MorePolicy.from_config(ModelConfig(**{**same_base, "variant": "dense"}))
+    unfused_model = MoreModel(more.model.cfg)
+    unfused_model.load_state_dict(more.model.state_dict())
+    unfused = MorePolicy(unfused_model)
+    unfused.model.fuse_adapters(False)  # the training weights as they are: the fusion's baseline
     variants = _interleaved_ms({"more": lambda: more.act(image, INSTRUCTION),
-                                "dense": lambda: dense.act(image, INSTRUCTION)}, repeats)
+                                "dense": lambda: dense.act(image, INSTRUCTION),
+                                "more_unfused": lambda: unfused.act(image, INSTRUCTION)}, repeats)
     result = {
         "ms_per_action": round(ms, 2),
         "action_hz": round(1000.0 / ms, 1),
         "kv_cache_speedup": round(cache["no_cache"] / cache["cache"], 2),
         "moe_overhead_ratio": round(variants["more"] / variants["dense"], 3),
+        "fusion_speedup": round(variants["more_unfused"] / variants["more"], 2),
         "train_samples_per_s": round(train_samples_per_s(train_steps, train_batch), 2),
         "params": model.param_counts(),
         "params_fuyu8b_more": fuyu8b_params(),
         "detail_ms": {"decode_cache": round(cache["cache"], 2), "decode_no_cache": round(cache["no_cache"], 2),
-                      "act_more": round(variants["more"], 2), "act_dense": round(variants["dense"], 2)},
+                      "act_more": round(variants["more"], 2), "act_dense": round(variants["dense"], 2),
+                      "act_more_unfused": round(variants["more_unfused"], 2)},
         "model": {"checkpoint": str(path) if path else None, "variant": cfg.variant, "hidden_size": cfg.hidden_size,
                   "num_layers": cfg.num_layers, "prefix_tokens": model.layout.prefix_len},
         "threads": threads, "repeats": repeats, "train_batch": train_batch,

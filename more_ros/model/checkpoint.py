@@ -105,7 +105,7 @@ def load_weights(model, tensors: dict[str, torch.Tensor], meta: dict[str, str], 
     """Check backbone identity, names and shapes, then copy ``tensors`` into ``model``."""
     stored = json.loads(meta["backbone"])
     mine = model.backbone_identity
-    for key in ("kind", "config_hash", "seed", "fingerprint"):
+    for key in ("kind", "config_hash", "seed", "vocab_hash", "fingerprint"):
         if stored.get(key) != mine.get(key):
             raise CheckpointError(f"{where}: backbone mismatch in {key}: checkpoint {stored.get(key)!r}, "
                                   f"this model {mine.get(key)!r}")
@@ -117,6 +117,7 @@ def load_weights(model, tensors: dict[str, torch.Tensor], meta: dict[str, str], 
         if tuple(tensors[name].shape) != tuple(p.shape):
             raise CheckpointError(f"{where}: architecture mismatch in {name}: shape "
                                   f"{tuple(tensors[name].shape)} vs {tuple(p.shape)}")
+    model.fuse_adapters(False)  # merged inference copies of the old weights would go stale
     with torch.no_grad():
         for name, p in target.items():
             p.copy_(tensors[name])

@@ -4,6 +4,14 @@ All three wrap frozen base weights of a Fuyu (Persimmon) decoder layer in place:
 the base ``nn.Linear`` objects are kept (and stay frozen), the adapters add
 ``scale * B A x`` with ``scale = alpha / rank`` and ``B`` initialised to zero, so a
 freshly adapted model computes exactly what the base model computes.
+
+Inference fusion (``fuse(True)``, set by MorePolicy through MoreModel.fuse_adapters):
+decoding a command is 12 one-token steps whose cost is the number of ops and
+the weight bytes read, not FLOPs. A fused module keeps merged copies of its
+weights (LoRA: W + scale B A; MixLoRA: one matrix for the up projection, every
+expert's A and the router, one for the down projection and every expert's B) and
+uses them whenever autograd is off. Any change of the weights must refuse the
+copies: ``train(True)`` and MoreModel's weight loading call ``fuse(False)``.
 """
 from __future__ import annotations
 
@@ -28,8 +36,20 @@ class LoRALinear(nn.Module):
         self.lora_a = nn.Parameter(torch.empty(rank, base.in_features))
         self.lora_b = nn.Parameter(torch.zeros(base.out_features, rank))
         _init_lora_a(self.lora_a)
+        self.merged_weight = None
+
+    def fuse(self, on: bool) -> None:
+        with torch.no_grad():
+            self.merged_weight = torch.addmm(self.base.weight, self.lora_b, self.lora_a, alpha=self.scale) if on else None
+
+    def train(self, mode: bool = True):
+        if mode:
+            self.fuse(False)
+        return super().train(mode)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.merged_weight is not None and not torch.is_grad_enabled():
+            return F.linear(x, self.merged_weight, self.base.bias)
         return torch.add(self.base(x), F.linear(F.linear(x, self.lora_a), self.lora_b), alpha=self.scale)
 
 
@@ -51,7 +71,11 @@ class TopKRouter(nn.Module):
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """x (T, d) -> gates (T, K), expert ids (T, K), router probabilities (T, N)."""
-        probs = F.softmax(F.linear(x, self.weight), dim=-1, dtype=torch.float32).to(x.dtype)
+        return self.route(F.linear(x, self.weight))
+
+    def route(self, logits: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Router logits W_g x (T, N) -> gates, expert ids, probabilities (as ``forward``)."""
+        probs = F.softmax(logits, dim=-1, dtype=torch.float32).to(logits.dtype)
         gates, experts = probs.topk(self.top_k, dim=-1)
         return gates / gates.sum(-1, keepdim=True), experts, probs
 
@@ -109,32 +133,71 @@ class MixLoRAFFN(nn.Module):
                 _init_lora_a(a.data[k * rank:(k + 1) * rank])
         self.register_buffer("row_expert", torch.arange(num_experts * rank) // rank, persistent=False)
         self.last_router_probs = None
+        self.fused = None  # (up weight, up bias, down weight) while fused for inference
+
+    def fuse(self, on: bool) -> None:
+        if not on:
+            self.fused = None
+            return
+        with torch.no_grad():
+            n_r = self.num_experts * self.rank
+            up_w = torch.cat([self.up_base.weight, self.up_a, self.router.weight])     # [W_up; A_1..A_N; W_g]
+            up_bias = torch.cat([self.up_base.bias, up_w.new_zeros(n_r + self.num_experts)])
+            down_w = torch.cat([self.down_base.weight, self.scale * self.down_b.T], 1)  # [W_down, s B_1..B_N]
+            self.fused = (up_w, up_bias, down_w)
+
+    def train(self, mode: bool = True):
+        if mode:
+            self.fuse(False)
+        return super().train(mode)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         shape = x.shape
         x = x.reshape(-1, shape[-1])                                  # (T, d)
-        gates, experts, self.last_router_probs = self.router(x)       # (T, K)
-        if x.shape[0] <= self.few_tokens_max:
-            y = self._every_expert(x, gates, experts)
+        base, z, logits = self._up_projections(x)
+        if self._fused_now():
+            # Inference: the renormalised top-K softmax is the softmax of the top-K logits, and
+            # only training needs the full softmax (load balancing): two ops instead of four.
+            top, experts = logits.topk(self.router.top_k, dim=-1)
+            gates, self.last_router_probs = F.softmax(top, dim=-1), None
         else:
-            y = self._dense_in_rank(x, gates, experts)
-        return y.reshape(shape)
+            gates, experts, self.last_router_probs = self.router.route(logits)  # (T, K)
+        if x.shape[0] <= self.few_tokens_max:
+            mixed, za = self._every_expert(base, z, gates, experts)
+        else:
+            mixed, za = self._dense_in_rank(base, z, gates, experts)
+        return self._down_projection(mixed, za).reshape(shape)
 
-    def _every_expert(self, x, gates, experts):
-        t, n, r = x.shape[0], self.num_experts, self.rank
-        g = torch.zeros_like(self.last_router_probs).scatter_(1, experts, gates)     # G(x): (T, N), K non-zero
-        z = F.linear(x, self.up_a).view(t, n, r).transpose(0, 1)                      # A_k x: (N, T, r)
-        h = torch.add(self.up_base(x), z @ self.up_b.view(n, r, -1), alpha=self.scale)  # (N, T, 4d)
-        a = self.act(h)                                                               # f(h_k)
-        mixed = (g.T.unsqueeze(-1) * a).sum(0)                                        # sum_k G_k f(h_k)
-        za = (a @ self.down_a.view(n, r, -1).transpose(1, 2)) * g.T.unsqueeze(-1)     # G_k A_k f(h_k)
-        delta = za.transpose(0, 1).reshape(t, n * r) @ self.down_b
-        return torch.add(self.down_base(mixed), delta, alpha=self.scale)
+    def _fused_now(self) -> bool:
+        return self.fused is not None and not torch.is_grad_enabled()
 
-    def _dense_in_rank(self, x, gates, experts):
-        pick = (experts.unsqueeze(-1) == self.row_expert).to(x.dtype)                # (T, K, N*r)
-        up = (F.linear(x, self.up_a).unsqueeze(1) * pick) @ self.up_b                # B_k A_k x per slot
-        a = self.act(torch.add(self.up_base(x).unsqueeze(1), up, alpha=self.scale))  # (T, K, 4d)
+    def _up_projections(self, x):
+        """-> W_up x + b (T, 4d), every expert's A_k x (T, N*r), router logits W_g x (T, N)."""
+        if self._fused_now():
+            inner, n_r = self.up_base.out_features, self.num_experts * self.rank
+            out = F.linear(x, self.fused[0], self.fused[1])
+            return out[:, :inner], out[:, inner:inner + n_r], out[:, inner + n_r:]
+        return self.up_base(x), F.linear(x, self.up_a), F.linear(x, self.router.weight)
+
+    def _down_projection(self, mixed, za):
+        """W_down (sum_k G_k f(h_k)) + b + scale * sum_k B_k (G_k A_k f(h_k)); za is (T, N*r)."""
+        if self._fused_now():
+            return F.linear(torch.cat([mixed, za], dim=1), self.fused[2], self.down_base.bias)
+        return torch.add(self.down_base(mixed), za @ self.down_b, alpha=self.scale)
+
+    def _every_expert(self, base, z, gates, experts):
+        t, n, r = base.shape[0], self.num_experts, self.rank
+        g = base.new_zeros(t, n).scatter_(1, experts, gates)                          # G(x): (T, N), K non-zero
+        h = torch.baddbmm(base.unsqueeze(0), z.view(t, n, r).transpose(0, 1), self.up_b.view(n, r, -1),
+                          alpha=self.scale)                                            # h_k: (N, T, 4d)
+        weighted = self.act(h) * g.T.unsqueeze(-1)                                     # G_k f(h_k)
+        za = weighted @ self.down_a.view(n, r, -1).transpose(1, 2)                    # A_k G_k f(h_k): (N, T, r)
+        return weighted.sum(0), za.transpose(0, 1).reshape(t, n * r)
+
+    def _dense_in_rank(self, base, z, gates, experts):
+        pick = (experts.unsqueeze(-1) == self.row_expert).to(base.dtype)             # (T, K, N*r)
+        up = (z.unsqueeze(1) * pick) @ self.up_b                                     # B_k A_k x per slot
+        a = self.act(torch.add(base.unsqueeze(1), up, alpha=self.scale))             # f(h_k): (T, K, 4d)
         mixed = (gates.unsqueeze(1) @ a).squeeze(1)                                  # sum_k G_k f(h_k)
-        delta = ((a @ self.down_a.T) * pick * gates.unsqueeze(-1)).sum(1) @ self.down_b
-        return torch.add(self.down_base(mixed), delta, alpha=self.scale)
+        za = ((a @ self.down_a.T) * pick * gates.unsqueeze(-1)).sum(1)               # sum_k G_k A_k f(h_k)
+        return mixed, za

@@ -1,7 +1,7 @@
 """The MoRE model: a Fuyu decoder (transformers' FuyuForCausalLM) with MixLoRA adapters.
 
     image (120x120) -> 64 patches of 15x15 -> linear projection --+
-    instruction -> byte tokens -> embeddings ----------------------+-> decoder x L -> action logits
+    instruction -> word tokens -> embeddings ----------------------+-> decoder x L -> action logits
     a^1 .. a^11 (teacher forcing / decoding) -> embeddings --------+
 
 The weights live in a stock ``FuyuForCausalLM`` (so fuyu-8b loads with
@@ -30,7 +30,7 @@ from torch import nn
 
 from more_ros import command
 from more_ros.model.lora import DenseLoRAFFN, LoRALinear, MixLoRAFFN
-from more_ros.model.tokens import NUM_ACTION_TOKENS, ByteTokenizer, PromptLayout
+from more_ros.model.tokens import NUM_ACTION_TOKENS, PromptLayout, WordTokenizer
 
 VARIANTS = ("more", "dense", "full")
 
@@ -51,7 +51,7 @@ class ModelConfig:
     intermediate_size: int = 1024
     image_size: int = 120
     patch_size: int = 15
-    max_text_tokens: int = 96       # byte tokens: the suites' longest instructions are ~90 bytes
+    max_text_tokens: int = 24       # word tokens: the suites' instructions are 8-16
     rope_theta: float = 25000.0
     init_std: float = 0.02
     backbone_seed: int = 0          # the small backbone's weights are regenerated from it
@@ -92,19 +92,19 @@ class ModelConfig:
         return (self.image_size // self.patch_size) ** 2
 
 
-def _small_fuyu_config(cfg: ModelConfig):
+def _small_fuyu_config(cfg: ModelConfig, tok: WordTokenizer):
     from transformers import FuyuConfig
 
-    vocab = ByteTokenizer.VOCAB_SIZE + NUM_ACTION_TOKENS
+    vocab = tok.vocab_size + NUM_ACTION_TOKENS
     return FuyuConfig(
-        image_size=cfg.image_size, patch_size=cfg.patch_size, image_token_id=ByteTokenizer.IMAGE,
+        image_size=cfg.image_size, patch_size=cfg.patch_size, image_token_id=tok.IMAGE,
         text_config=dict(
             model_type="persimmon", vocab_size=vocab, hidden_size=cfg.hidden_size,
             intermediate_size=cfg.intermediate_size, num_hidden_layers=cfg.num_layers,
             num_attention_heads=cfg.num_heads, hidden_act="relu2", qk_layernorm=True,
             max_position_embeddings=512, layer_norm_eps=1e-5, initializer_range=cfg.init_std,
             rope_parameters={"rope_type": "default", "rope_theta": cfg.rope_theta, "partial_rotary_factor": 0.5},
-            pad_token_id=ByteTokenizer.PAD, bos_token_id=ByteTokenizer.BOS, eos_token_id=ByteTokenizer.EOS,
+            pad_token_id=tok.PAD, bos_token_id=tok.BOS, eos_token_id=tok.EOS,
         ),
     )
 
@@ -137,14 +137,14 @@ def build_backbone(cfg: ModelConfig):
     from transformers import FuyuForCausalLM
 
     if not cfg.backbone_dir:
-        fuyu_cfg = _small_fuyu_config(cfg)
+        tok = WordTokenizer()
+        fuyu_cfg = _small_fuyu_config(cfg, tok)
         model = FuyuForCausalLM(fuyu_cfg)
         _seeded_init(model, cfg.backbone_seed, cfg.init_std)
-        tok = ByteTokenizer()
         layout = PromptLayout(tok, num_patches=cfg.num_patches, max_text_tokens=cfg.max_text_tokens,
                               vocab_size=fuyu_cfg.text_config.vocab_size, pad_id=tok.PAD, bos_id=tok.BOS,
-                              image_id=tok.IMAGE, boa_id=tok.BOA, action_offset=tok.VOCAB_SIZE)
-        identity = {"kind": "random", "seed": cfg.backbone_seed,
+                              image_id=tok.IMAGE, boa_id=tok.BOA, action_offset=tok.vocab_size)
+        identity = {"kind": "random", "seed": cfg.backbone_seed, "vocab_hash": tok.vocab_hash,
                     "config_hash": hashlib.sha256(fuyu_cfg.to_json_string().encode()).hexdigest()[:16],
                     "fingerprint": weights_fingerprint(dict(model.state_dict()))}
         return model, layout, identity
@@ -343,6 +343,15 @@ class MoreModel(nn.Module):
         return bins
 
     # -- bookkeeping ---------------------------------------------------------------
+    def fuse_adapters(self, on: bool = True) -> None:
+        """Merged inference copies of the adapter weights on or off (lora.py): same outputs, fewer ops.
+
+        Used only with autograd off; switching to train mode or loading weights turns it off.
+        """
+        for module in self.modules():
+            if module is not self and hasattr(module, "fuse"):
+                module.fuse(on)
+
     def trainable_state(self) -> dict[str, torch.Tensor]:
         return {n: p for n, p in self.named_parameters() if p.requires_grad}
 

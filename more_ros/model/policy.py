@@ -25,6 +25,7 @@ DEFAULT_CHECKPOINT = Path(__file__).resolve().parent.parent / "assets" / "more_d
 class MorePolicy:
     def __init__(self, model: MoreModel, metadata: dict | None = None):
         self.model = model.eval()
+        self.model.fuse_adapters()  # the policy never changes weights: merged copies are safe
         self.metadata = metadata or {}
 
     @classmethod

@@ -2,21 +2,24 @@
 
 One step's sequence (paper eq. 4, one factor per action dimension):
 
-    [64 image placeholders] [text, left-padded to max_text_tokens] [BOA] a^1 ... a^12
+    [64 image placeholders] [bos] [text, left-padded to max_text_tokens] [BOA] a^1 ... a^12
 
 The logits at BOA predict a^1; the logits at a^i predict a^(i+1). Every action
 dimension i owns ``NUM_BINS`` reserved token ids ``action_offset + i * NUM_BINS + bin``,
 so "the valid bins of dimension i" is one contiguous id range and every other id
 is invalid at that position. Bins come from more_ros.command (encode / decode).
 
-The small model's vocabulary is byte level (no files, no downloads):
+The small model's vocabulary (WordTokenizer; shipped, never downloaded):
 0 pad, 1 bos, 2 eos, 3 image placeholder, 4 BOA (begin of action), 5..260 bytes,
-then 12 x 256 action ids. The fuyu-8b vocabulary is its own tokenizer's; its
+then the words of vocab.txt, then 12 x 256 action ids. The fuyu-8b vocabulary is its own tokenizer's; its
 action ids are the last 12 x 256 ids of the vocabulary.
 """
 from __future__ import annotations
 
+import hashlib
+import re
 import warnings
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -26,19 +29,61 @@ from more_ros import command
 NUM_ACTION_TOKENS = command.NUM_DIMS * command.NUM_BINS
 
 
-class ByteTokenizer:
-    """Offline byte-level tokenizer of the small model: one id per UTF-8 byte."""
+VOCAB_FILE = Path(__file__).with_name("vocab.txt")
+
+
+def read_vocabulary(path: Path = VOCAB_FILE) -> list[str]:
+    """The shipped word list: one word per line, '#' lines are comments."""
+    words = [line.strip() for line in path.read_text(encoding="utf-8").splitlines()]
+    words = [w for w in words if w and not w.startswith("#")]
+    if len(set(words)) != len(words):
+        raise ValueError(f"{path}: duplicate words")
+    return words
+
+
+class WordTokenizer:
+    """Offline tokenizer of the small model: one id per known word, UTF-8 bytes for the rest.
+
+    Text is lower-cased and split into words and single punctuation marks. A
+    word of the shipped vocabulary (``vocab.txt``) is one token; any other word
+    is spelled out byte by byte, so every string has an encoding and nothing is
+    ever downloaded. Suite instructions are 8-14 words: 8-16 tokens, where
+    bytes took 50-90.
+    """
 
     PAD, BOS, EOS, IMAGE, BOA = 0, 1, 2, 3, 4
     BYTE_OFFSET = 5
-    VOCAB_SIZE = BYTE_OFFSET + 256  # action ids follow
+    WORD_OFFSET = BYTE_OFFSET + 256
+    _SPLIT = re.compile(r"[^\W_]+|[^\w\s]|_", re.UNICODE)
+
+    def __init__(self, words: list[str] | None = None):
+        self.words = read_vocabulary() if words is None else list(words)
+        self.word_ids = {w: self.WORD_OFFSET + i for i, w in enumerate(self.words)}
+        self.vocab_size = self.WORD_OFFSET + len(self.words)  # action ids follow
+        self.vocab_hash = hashlib.sha256("\n".join(self.words).encode()).hexdigest()[:16]
 
     def encode(self, text: str) -> list[int]:
-        return [self.BYTE_OFFSET + b for b in text.encode("utf-8")]
+        ids = []
+        for word in self._SPLIT.findall(text.lower()):
+            known = self.word_ids.get(word)
+            ids.extend([known] if known is not None else [self.BYTE_OFFSET + b for b in word.encode("utf-8")])
+        return ids
 
     def decode(self, ids: list[int]) -> str:
-        data = bytes(i - self.BYTE_OFFSET for i in ids if self.BYTE_OFFSET <= i < self.VOCAB_SIZE)
-        return data.decode("utf-8", errors="replace")
+        """Known words joined by spaces; byte runs are joined into their word."""
+        pieces, run = [], bytearray()
+        for i in ids:
+            if self.BYTE_OFFSET <= i < self.WORD_OFFSET:
+                run.append(i - self.BYTE_OFFSET)
+                continue
+            if run:
+                pieces.append(run.decode("utf-8", errors="replace"))
+                run = bytearray()
+            if self.WORD_OFFSET <= i < self.vocab_size:
+                pieces.append(self.words[i - self.WORD_OFFSET])
+        if run:
+            pieces.append(run.decode("utf-8", errors="replace"))
+        return " ".join(pieces)
 
 
 class PromptLayout:
