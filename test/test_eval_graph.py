@@ -55,3 +55,20 @@ def test_summary_and_table():
     assert result["tasks"]["go_to"]["success_rate"] == 0.5 and result["tasks"]["crawl"]["success_rate"] == 1.0
     assert result["average"] == pytest.approx(0.75)
     assert "| go_to | crawl | average |" in runner.markdown_table(result)
+
+
+def test_workers_split_the_episodes_and_merge_them_in_order(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    out = tmp_path / "eval"
+    proc = subprocess.run([sys.executable, "-m", "more_ros.cli", "eval", "--direct", "--workers", "2",
+                           "--episodes", "1", "--tasks", "go_through", "go_to", "--threads", "1",
+                           "--out", str(out), "--json"], capture_output=True, text=True, timeout=240)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert [(r["task"], r["seed"]) for r in result["episodes"]] == [("go_to", 100_000), ("go_through", 100_000)]
+    assert set(result["tasks"]) == {"go_to", "go_through"} and result["episodes_per_task"] == 1
+    assert json.loads((out / "eval.json").read_text())["episodes"] == result["episodes"]
+    assert not (out / "shards").exists()  # merged, nothing half-written left behind

@@ -4,6 +4,7 @@ import pytest
 
 from more_ros import command as cmd
 from more_ros.data.collect import plan_episodes
+from more_ros.experts.base import VELOCITY_GRID
 from more_ros.experts.session import ExpertSession
 from more_ros.experts.suboptimal import SUBOPTIMAL, make_policy
 
@@ -41,11 +42,11 @@ def test_wrong_target_fails_by_the_sims_rule(sim_and_controller):
     assert "went to letter" in result.reason or "time limit" in result.reason
 
 
-def test_suboptimal_commands_are_valid_and_seeded():
+def test_policy_commands_are_valid_seeded_and_on_the_velocity_grid():
     priv = {"task": "go_to", "seed": 1, "robot_xy": [0.0, 0.0], "robot_yaw": 0.0, "speed_scale": 0.67,
             "gait_preset": "trot", "target_xy": [2.0, 0.5], "distance_to_target_m": 2.06, "success_radius_m": 1.0,
             "distractors": [{"xy": [1.5, -1.0]}]}
-    for name in SUBOPTIMAL:
+    for name in ("expert", *SUBOPTIMAL):
         runs = []
         for _ in range(2):
             policy = make_policy(name, "go_to")
@@ -53,6 +54,9 @@ def test_suboptimal_commands_are_valid_and_seeded():
             runs.append(np.stack([policy.act(priv) for _ in range(40)]))
         assert np.array_equal(runs[0], runs[1]), name
         assert np.all(runs[0] >= cmd.LOW - 1e-9) and np.all(runs[0] <= cmd.HIGH + 1e-9), name
+        for dim, step in VELOCITY_GRID.items():  # every policy's velocities lie on the grid
+            levels = runs[0][:, cmd.INDEX[dim]] / step
+            assert np.allclose(levels, np.round(levels)), (name, dim)
     with pytest.raises(ValueError, match="unknown policy"):
         make_policy("lazy", "go_to")
 

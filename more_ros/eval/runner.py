@@ -5,11 +5,19 @@ lockstep + gait_controller_node + vla_node, one in-process executor);
 ``--direct`` runs the same sim, controller and policy in one Python loop.
 Episodes use seeds ``seed_base + i`` of the suite's scene distribution, so
 they are scenes the training data (seeds from 0) never showed.
+
+``--workers N`` splits the episodes over N child processes (``--shard k/N``),
+each with its own ROS_DOMAIN_ID so that their node graphs never hear each
+other; every child appends one JSON line per finished episode to
+``<out>/shards/<k>/episodes.jsonl`` and the parent merges them.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import shutil
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -34,7 +42,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="", help="output folder (default runs/eval/<suite>-<graph|direct>)")
     parser.add_argument("--seed-base", type=int, default=100_000, help="first scene seed of each task")
     parser.add_argument("--image-size", type=int, default=120, help="camera resolution fed to the policy")
-    parser.add_argument("--threads", type=int, default=2, help="torch threads for inference")
+    parser.add_argument("--threads", type=int, default=2, help="torch threads for inference (per worker)")
+    parser.add_argument("--workers", type=int, default=1,
+                        help="parallel episode processes (each gets its own ROS_DOMAIN_ID); about one per core")
+    parser.add_argument("--shard", default="", help=argparse.SUPPRESS)  # "k/N": a worker's share (internal)
+
+
+def _episode_row(outcome) -> dict:
+    return {"task": outcome.task, "seed": outcome.seed, "instruction": outcome.instruction,
+            "success": outcome.success, "reason": outcome.reason,
+            "time_s": round(outcome.time_s, 3), "wall_s": round(outcome.wall_s, 3)}
 
 
 def run(args) -> int:
@@ -57,20 +74,12 @@ def run(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
 
     episodes = [(t, args.seed_base + i) for t in tasks for i in range(args.episodes)]
-    runner = _DirectRunner(policy, args) if args.direct else _GraphRunner(policy, args)
-    rows = []
-    try:
-        for task, seed in tqdm(episodes, desc=f"eval ({mode})", unit="ep", file=sys.stderr):
-            outcome = runner.run(task, seed)
-            rows.append({"task": task, "seed": seed, "instruction": outcome.instruction,
-                         "success": outcome.success, "reason": outcome.reason,
-                         "time_s": round(outcome.time_s, 3), "wall_s": round(outcome.wall_s, 3)})
-            if args.videos and outcome.frames:
-                from more_ros.eval.media import write_video
-
-                write_video(outcome.frames, out / "videos" / f"{task}-{seed}.mp4")
-    finally:
-        runner.close()
+    if args.shard:
+        return _run_shard(args, policy, episodes, out)
+    if args.workers > 1:
+        rows = _run_workers(args, len(episodes), out)
+    else:
+        rows = _run_episodes(args, policy, episodes, out, progress=True)
 
     result = summarise(rows, suite.name, checkpoint, mode, args.episodes)
     (out / "eval.json").write_text(json.dumps(result, indent=2))
@@ -84,6 +93,76 @@ def run(args) -> int:
     if args.json:
         print(json.dumps(result))
     return 0
+
+
+def _run_episodes(args, policy, episodes, out: Path, progress: bool, log=None) -> list[dict]:
+    runner = _DirectRunner(policy, args) if args.direct else _GraphRunner(policy, args)
+    rows = []
+    try:
+        for task, seed in tqdm(episodes, desc=f"eval ({'direct' if args.direct else 'graph'})", unit="ep",
+                               file=sys.stderr, disable=not progress):
+            outcome = runner.run(task, seed)
+            rows.append(_episode_row(outcome))
+            if log is not None:
+                log.write(json.dumps(rows[-1]) + "\n")
+                log.flush()
+            if args.videos and outcome.frames:
+                from more_ros.eval.media import write_video
+
+                write_video(outcome.frames, out / "videos" / f"{task}-{seed}.mp4")
+    finally:
+        runner.close()
+    return rows
+
+
+def _run_shard(args, policy, episodes, out: Path) -> int:
+    """A worker: every N-th episode from the k-th, rows appended to <out>/shards/<k>/episodes.jsonl."""
+    k, n = (int(v) for v in args.shard.split("/"))
+    log_path = out / "shards" / str(k) / "episodes.jsonl"
+    log_path.parent.mkdir(parents=True, exist_ok=True)
+    with log_path.open("w") as log:
+        _run_episodes(args, policy, episodes[k::n], out, progress=False, log=log)
+    return 0
+
+
+def _read_rows(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.endswith("}")]
+
+
+def _run_workers(args, total: int, out: Path) -> list[dict]:
+    """Run ``args.workers`` shard processes, show their progress, merge their rows in episode order."""
+    n = args.workers
+    base_domain = int(os.environ.get("ROS_DOMAIN_ID", "0"))
+    shards = out / "shards"
+    shutil.rmtree(shards, ignore_errors=True)
+    argv = ["eval", "--suite", args.suite, "--episodes", str(args.episodes), "--seed-base", str(args.seed_base),
+            "--image-size", str(args.image_size), "--threads", str(args.threads), "--out", str(out)]
+    argv += ["--checkpoint", args.checkpoint] if args.checkpoint else []
+    argv += ["--tasks", *args.tasks] if args.tasks else []
+    argv += ["--direct"] if args.direct else []
+    argv += ["--videos"] if args.videos else []
+    procs = []
+    for k in range(n):
+        env = {**os.environ, "ROS_DOMAIN_ID": str((base_domain + 1 + k) % 230)}
+        cmd = [sys.executable, "-m", "more_ros.cli", *argv, "--shard", f"{k}/{n}"]
+        log = (shards / f"worker-{k}.log")
+        log.parent.mkdir(parents=True, exist_ok=True)
+        procs.append(subprocess.Popen(cmd, env=env, stdout=log.open("w"), stderr=subprocess.STDOUT))
+    logs = [shards / str(k) / "episodes.jsonl" for k in range(n)]
+    with tqdm(total=total, desc=f"eval ({n} workers)", unit="ep", file=sys.stderr) as bar:
+        while any(p.poll() is None for p in procs):
+            time.sleep(1.0)
+            bar.update(sum(len(_read_rows(path)) for path in logs) - bar.n)
+        bar.update(sum(len(_read_rows(path)) for path in logs) - bar.n)
+    failed = [k for k, p in enumerate(procs) if p.returncode != 0]
+    if failed:
+        raise RuntimeError(f"eval workers {failed} failed; see {shards}/worker-<k>.log")
+    rows = [row for path in logs for row in _read_rows(path)]
+    shutil.rmtree(shards)  # merged into eval.json (kept above when a worker failed)
+    order = {t: i for i, t in enumerate(TASK_ORDER)}
+    return sorted(rows, key=lambda r: (order.get(r["task"], len(order)), r["task"], r["seed"]))
 
 
 def summarise(rows: list[dict], suite: str, checkpoint: str, mode: str, episodes_per_task: int) -> dict:

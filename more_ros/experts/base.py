@@ -21,6 +21,20 @@ MIN_SPEED_MPS = 0.2  # below this the Go2 shuffles more than it walks
 TURN_GAIN = 2.0  # yaw rate per rad of heading error (1/s)
 MAX_YAW_RATE = cmd.HIGH[cmd.INDEX["wz"]]
 TURN_IN_PLACE_RAD = 0.9  # beyond this heading error, turn before walking
+# Velocity grid of every scripted command (m/s, m/s, rad/s). A continuous controller would
+# spread its commands over all 256 bins of each dimension, so each bin a learner must pick
+# would be seen a few dozen times in a dataset; on this grid vx has 13 levels (the speed
+# words' 1/3 and 2/3 among them), vy 13 and wz 9, each seen thousands of times.
+VELOCITY_GRID = {"vx": 1.0 / 6.0, "vy": 0.1, "wz": 0.25}
+
+
+def on_velocity_grid(command: np.ndarray) -> np.ndarray:
+    """``command`` with vx, vy, wz rounded to :data:`VELOCITY_GRID` (a new array)."""
+    out = np.array(command, dtype=np.float64)
+    for name, step in VELOCITY_GRID.items():
+        i = cmd.INDEX[name]
+        out[i] = float(np.clip(np.round(out[i] / step) * step, cmd.LOW[i], cmd.HIGH[i]))
+    return out
 
 
 class Policy:
@@ -48,7 +62,7 @@ class Expert(Policy):
         self.done = False
 
     def style(self, **values) -> np.ndarray:
-        return cmd.make_command(self.gait, **values)
+        return on_velocity_grid(cmd.make_command(self.gait, **values))
 
     def stand(self, **values) -> np.ndarray:
         """The final command: T = 1 (the gait controller stands)."""

@@ -20,7 +20,7 @@ from collections import deque
 import numpy as np
 
 from more_ros import command as cmd
-from more_ros.experts.base import Policy, to_local, unit, wrap_angle
+from more_ros.experts.base import Policy, on_velocity_grid, to_local, unit, wrap_angle
 from more_ros.experts.scripted import make_expert
 
 _I = cmd.INDEX
@@ -63,7 +63,7 @@ class NoisyPolicy(_Wrapped):
         c[_I["hz"]] += self.rng.normal(0, 0.03 * s)
         c[_I["phi"]] += self.rng.normal(0, 0.05 * s)
         c[_I["T"]] = 1.0 if self.rng.random() < 0.01 else c[_I["T"]]
-        return cmd.clamp(c)
+        return on_velocity_grid(cmd.clamp(c))
 
 
 class DelayedPolicy(_Wrapped):
@@ -145,7 +145,7 @@ class WanderPolicy(_Wrapped):
             c[_I["vy"]] = self.v[1]
             c[_I["wz"]] = self.v[2]
             c[_I["T"]] = 0.0
-        return cmd.clamp(c)
+        return on_velocity_grid(cmd.clamp(c))
 
 
 SUBOPTIMAL = {cls.name: cls for cls in (NoisyPolicy, DelayedPolicy, WrongTargetPolicy, EarlyStopPolicy, WanderPolicy)}

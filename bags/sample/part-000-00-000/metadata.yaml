@@ -12,10 +12,10 @@ rosbag2_bagfile_information:
       "delayed", "quality": "suboptimal"}, "unload:0": {"policy": "wrong_target",
       "quality": "suboptimal"}, "unload:1": {"policy": "delayed", "quality": "suboptimal"}}'
   duration:
-    nanoseconds: 115468000000
+    nanoseconds: 115414000000
   files:
   - duration:
-      nanoseconds: 3908000000
+      nanoseconds: 3912000000
     message_count: 439
     path: part-000-00-000_0.mcap
     starting_time:
@@ -25,68 +25,68 @@ rosbag2_bagfile_information:
     message_count: 2211
     path: part-000-00-000_1.mcap
     starting_time:
-      nanoseconds_since_epoch: 4908000000
+      nanoseconds_since_epoch: 4912000000
   - duration:
-      nanoseconds: 9320000000
-    message_count: 1033
+      nanoseconds: 8618000000
+    message_count: 957
     path: part-000-00-000_2.mcap
     starting_time:
-      nanoseconds_since_epoch: 25910000000
+      nanoseconds_since_epoch: 25914000000
   - duration:
-      nanoseconds: 6380000000
-    message_count: 709
+      nanoseconds: 6360000000
+    message_count: 707
     path: part-000-00-000_3.mcap
     starting_time:
-      nanoseconds_since_epoch: 36230000000
+      nanoseconds_since_epoch: 35532000000
   - duration:
-      nanoseconds: 4132000000
-    message_count: 463
+      nanoseconds: 4116000000
+    message_count: 461
     path: part-000-00-000_4.mcap
     starting_time:
-      nanoseconds_since_epoch: 43610000000
+      nanoseconds_since_epoch: 42892000000
   - duration:
-      nanoseconds: 6428000000
-    message_count: 717
+      nanoseconds: 6462000000
+    message_count: 721
     path: part-000-00-000_5.mcap
     starting_time:
-      nanoseconds_since_epoch: 48742000000
+      nanoseconds_since_epoch: 48008000000
   - duration:
-      nanoseconds: 6140000000
-    message_count: 683
+      nanoseconds: 5700000000
+    message_count: 635
     path: part-000-00-000_6.mcap
     starting_time:
-      nanoseconds_since_epoch: 56170000000
+      nanoseconds_since_epoch: 55470000000
   - duration:
       nanoseconds: 20002000000
     message_count: 2211
     path: part-000-00-000_7.mcap
     starting_time:
-      nanoseconds_since_epoch: 63310000000
+      nanoseconds_since_epoch: 62170000000
   - duration:
-      nanoseconds: 6088000000
-    message_count: 679
+      nanoseconds: 6108000000
+    message_count: 681
     path: part-000-00-000_8.mcap
     starting_time:
-      nanoseconds_since_epoch: 84312000000
+      nanoseconds_since_epoch: 83172000000
   - duration:
-      nanoseconds: 10582000000
-    message_count: 1173
+      nanoseconds: 10464000000
+    message_count: 1161
     path: part-000-00-000_9.mcap
     starting_time:
-      nanoseconds_since_epoch: 91400000000
+      nanoseconds_since_epoch: 90280000000
   - duration:
-      nanoseconds: 6204000000
-    message_count: 693
+      nanoseconds: 5958000000
+    message_count: 663
     path: part-000-00-000_10.mcap
     starting_time:
-      nanoseconds_since_epoch: 102982000000
+      nanoseconds_since_epoch: 101744000000
   - duration:
-      nanoseconds: 5282000000
-    message_count: 591
+      nanoseconds: 6712000000
+    message_count: 747
     path: part-000-00-000_11.mcap
     starting_time:
-      nanoseconds_since_epoch: 110186000000
-  message_count: 11602
+      nanoseconds_since_epoch: 108702000000
+  message_count: 11594
   relative_file_paths:
   - part-000-00-000_0.mcap
   - part-000-00-000_1.mcap
@@ -129,7 +129,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/Float32MultiArray
       type_description_hash: 
         RIHS01_0599f6f85b4bfca379873a0b4375a0aca022156bd2d7021275d116ed1fa8bfe0
-  - message_count: 5242
+  - message_count: 5238
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: []
@@ -137,7 +137,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 5242
+  - message_count: 5238
     topic_metadata:
       name: /odom
       offered_qos_profiles: []
