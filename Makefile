@@ -28,16 +28,18 @@ demo: $(STAMP)
 bench: $(STAMP)
 	for b in sim gait vla convert; do $(VENV)/bin/more-ros bench $$b --json; done
 
-# The shipped default checkpoint, from scratch: collect expert + sub-optimal runs, convert, train MoRE.
-# Measured on 2 CPU cores: collect 720 episodes 14.5 min, convert 25 s, training CHECKPOINT_STEPS steps
-# at ~0.8 steps/s on one thread (see more_ros/assets/MODEL_CARD.md).
+# The shipped default checkpoint, from scratch: collect expert + sub-optimal runs, convert, train.
+# The default trains MoRE with CHECKPOINT_CONFIG (see more_ros/assets/MODEL_CARD.md for why it is
+# the imitation objective). Measured on 2 CPU cores: collect 720 episodes 7.8 min (2 workers),
+# convert 25 s, training ~190 steps/min.
 CHECKPOINT_EPISODES ?= 720
-CHECKPOINT_STEPS ?= 1750
+CHECKPOINT_STEPS ?= 7000
+CHECKPOINT_CONFIG ?= config/train_wo_rl.yaml
 checkpoint: $(STAMP)
 	$(VENV)/bin/more-ros collect --suite config/suite_train.yaml --episodes $(CHECKPOINT_EPISODES) \
-		--suboptimal-fraction 0.3 --out runs/data/train_bags
+		--suboptimal-fraction 0.3 --workers 2 --out runs/data/train_bags
 	$(VENV)/bin/more-ros bag2dataset runs/data/train_bags --out runs/data/train_ds --overwrite
-	$(VENV)/bin/more-ros train --config config/train_more.yaml --data runs/data/train_ds \
+	$(VENV)/bin/more-ros train --config $(CHECKPOINT_CONFIG) --data runs/data/train_ds \
 		--out runs/train/more_default --steps $(CHECKPOINT_STEPS) --threads 2
 	cp runs/train/more_default/model.safetensors more_ros/assets/more_default.safetensors
 

@@ -10,7 +10,7 @@ decoding a command is 12 one-token steps whose cost is the number of ops and
 the weight bytes read, not FLOPs. A fused module keeps merged copies of its
 weights (LoRA: W + scale B A; MixLoRA: one matrix for the up projection, every
 expert's A and the router, one for the down projection and every expert's B) and
-uses them whenever autograd is off. Any change of the weights must refuse the
+uses them whenever autograd is off. A change of the weights must drop the
 copies: ``train(True)`` and MoreModel's weight loading call ``fuse(False)``.
 """
 from __future__ import annotations
@@ -105,13 +105,13 @@ class MixLoRAFFN(nn.Module):
 
     Two exact evaluations, picked by size. Few tokens (decoding): every expert
     runs, weighted by the sparse gate vector G(x) (zero outside the top K),
-    literally eq. 2 — N small rank-r matmuls cost less than gathering the K
-    experts' matrices. Many tokens (prefix, training): all experts' A and B are
+    literally eq. 2 — N small rank-r matmuls cost no more than gathering the K
+    experts' matrices (measured). Many tokens (prefix, training): all experts' A and B are
     one stacked matmul masked to each token's K experts ("dense in rank"), so
     f runs K times per token, not N.
 
     The router's full softmax of the last call is kept in ``last_router_probs``
-    (T, N) for the load-balancing loss (eq. 9).
+    (T, N) for the load-balancing loss (eq. 9); fused inference skips it (None).
     """
 
     few_tokens_max = 8  # at most this many tokens: run every expert with sparse gates

@@ -171,4 +171,5 @@ def prepare_images(images, image_size: int) -> torch.Tensor:
 
         arr = np.stack([np.asarray(Image.fromarray(a).resize((image_size, image_size), Image.BILINEAR))
                         for a in arr])
-    return torch.from_numpy(np.ascontiguousarray(arr))
+    arr = np.ascontiguousarray(arr)
+    return torch.from_numpy(arr if arr.flags.writeable else arr.copy())  # e.g. a read-only ROS image buffer
