@@ -143,19 +143,21 @@ def _run_workers(args, total: int, out: Path) -> list[dict]:
     argv += ["--tasks", *args.tasks] if args.tasks else []
     argv += ["--direct"] if args.direct else []
     argv += ["--videos"] if args.videos else []
-    procs = []
+    shards.mkdir(parents=True)
+    procs, outputs = [], []
     for k in range(n):
         env = {**os.environ, "ROS_DOMAIN_ID": str((base_domain + 1 + k) % 230)}
         cmd = [sys.executable, "-m", "more_ros.cli", *argv, "--shard", f"{k}/{n}"]
-        log = (shards / f"worker-{k}.log")
-        log.parent.mkdir(parents=True, exist_ok=True)
-        procs.append(subprocess.Popen(cmd, env=env, stdout=log.open("w"), stderr=subprocess.STDOUT))
+        outputs.append((shards / f"worker-{k}.log").open("w"))
+        procs.append(subprocess.Popen(cmd, env=env, stdout=outputs[-1], stderr=subprocess.STDOUT))
     logs = [shards / str(k) / "episodes.jsonl" for k in range(n)]
     with tqdm(total=total, desc=f"eval ({n} workers)", unit="ep", file=sys.stderr) as bar:
         while any(p.poll() is None for p in procs):
             time.sleep(1.0)
             bar.update(sum(len(_read_rows(path)) for path in logs) - bar.n)
         bar.update(sum(len(_read_rows(path)) for path in logs) - bar.n)
+    for output in outputs:
+        output.close()
     failed = [k for k, p in enumerate(procs) if p.returncode != 0]
     if failed:
         raise RuntimeError(f"eval workers {failed} failed; see {shards}/worker-<k>.log")
