@@ -33,7 +33,7 @@ bench: $(STAMP)
 # the imitation objective). Measured on 2 CPU cores: collect 720 episodes 7.8 min (2 workers),
 # convert 25 s, training ~190 steps/min.
 CHECKPOINT_EPISODES ?= 720
-CHECKPOINT_STEPS ?= 7000
+CHECKPOINT_STEPS ?= 8750
 CHECKPOINT_CONFIG ?= config/train_wo_rl.yaml
 checkpoint: $(STAMP)
 	$(VENV)/bin/more-ros collect --suite config/suite_train.yaml --episodes $(CHECKPOINT_EPISODES) \
