@@ -136,13 +136,13 @@ def _run_workers(args, total: int, out: Path) -> list[dict]:
     n = args.workers
     base_domain = int(os.environ.get("ROS_DOMAIN_ID", "0"))
     shards = out / "shards"
-    shutil.rmtree(shards, ignore_errors=True)
     argv = ["eval", "--suite", args.suite, "--episodes", str(args.episodes), "--seed-base", str(args.seed_base),
             "--image-size", str(args.image_size), "--threads", str(args.threads), "--out", str(out)]
     argv += ["--checkpoint", args.checkpoint] if args.checkpoint else []
     argv += ["--tasks", *args.tasks] if args.tasks else []
     argv += ["--direct"] if args.direct else []
     argv += ["--videos"] if args.videos else []
+    shutil.rmtree(shards, ignore_errors=True)  # a killed earlier run's partial rows
     shards.mkdir(parents=True)
     procs, outputs = [], []
     for k in range(n):

@@ -8,12 +8,14 @@ and an instruction -> the full 12-D command through MorePolicy.act, on
 ``--threads`` CPU threads. kv_cache_speedup: decode without the KV cache over
 with it. moe_overhead_ratio: "more" over "dense" (single LoRA), same backbone,
 timed interleaved, both with their adapters fused for inference (lora.py);
-fusion_speedup: the same MoRE policy unfused over fused. Every figure is a median over repeats; the machine may be
-shared, so the 1-minute load average is reported with them.
+fusion_speedup: the same MoRE policy unfused over fused. Every figure is a
+median over repeats; the machine may be shared, so the 1-minute load average is
+reported with them.
 """
 from __future__ import annotations
 
 import argparse
+import copy
 import os
 import statistics
 import tempfile
@@ -76,7 +78,7 @@ def train_samples_per_s(steps: int, batch_size: int) -> float:
 
 def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, train_steps: int = 5,
             train_batch: int = 8) -> dict:
-    from more_ros.model.more import ModelConfig, MoreModel
+    from more_ros.model.more import ModelConfig
     from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
     from more_ros.model.tokens import patchify
 
@@ -99,9 +101,7 @@ def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, 
     same_base = {k: v for k, v in vars(cfg).items() if k != "variant"}
     more = policy if cfg.variant == "more" else MorePolicy.from_config(ModelConfig(**{**same_base, "variant": "more"}))
     dense = MorePolicy.from_config(ModelConfig(**{**same_base, "variant": "dense"}))
-    unfused_model = MoreModel(more.model.cfg)
-    unfused_model.load_state_dict(more.model.state_dict())
-    unfused = MorePolicy(unfused_model)
+    unfused = copy.deepcopy(more)
     unfused.model.fuse_adapters(False)  # the training weights as they are: the fusion's baseline
     variants = _interleaved_ms({"more": lambda: more.act(image, INSTRUCTION),
                                 "dense": lambda: dense.act(image, INSTRUCTION),

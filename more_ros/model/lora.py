@@ -11,7 +11,7 @@ the weight bytes read, not FLOPs. A fused module keeps merged copies of its
 weights (LoRA: W + scale B A; MixLoRA: one matrix for the up projection, every
 expert's A and the router, one for the down projection and every expert's B) and
 uses them whenever autograd is off. A change of the weights must drop the
-copies: ``train(True)`` and MoreModel's weight loading call ``fuse(False)``.
+copies: MoreModel's ``train(True)`` and weight loading call ``fuse(False)``.
 """
 from __future__ import annotations
 
@@ -39,13 +39,10 @@ class LoRALinear(nn.Module):
         self.merged_weight = None
 
     def fuse(self, on: bool) -> None:
-        with torch.no_grad():
-            self.merged_weight = torch.addmm(self.base.weight, self.lora_b, self.lora_a, alpha=self.scale) if on else None
-
-    def train(self, mode: bool = True):
-        if mode:
-            self.fuse(False)
-        return super().train(mode)
+        self.merged_weight = None
+        if on:
+            with torch.no_grad():
+                self.merged_weight = torch.addmm(self.base.weight, self.lora_b, self.lora_a, alpha=self.scale)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if self.merged_weight is not None and not torch.is_grad_enabled():
@@ -145,11 +142,6 @@ class MixLoRAFFN(nn.Module):
             up_bias = torch.cat([self.up_base.bias, up_w.new_zeros(n_r + self.num_experts)])
             down_w = torch.cat([self.down_base.weight, self.scale * self.down_b.T], 1)  # [W_down, s B_1..B_N]
             self.fused = (up_w, up_bias, down_w)
-
-    def train(self, mode: bool = True):
-        if mode:
-            self.fuse(False)
-        return super().train(mode)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         shape = x.shape

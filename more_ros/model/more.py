@@ -352,6 +352,11 @@ class MoreModel(nn.Module):
             if module is not self and hasattr(module, "fuse"):
                 module.fuse(on)
 
+    def train(self, mode: bool = True):
+        if mode:
+            self.fuse_adapters(False)  # training changes the weights the merged copies came from
+        return super().train(mode)
+
     def trainable_state(self) -> dict[str, torch.Tensor]:
         return {n: p for n, p in self.named_parameters() if p.requires_grad}
 
