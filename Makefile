@@ -28,19 +28,27 @@ demo: $(STAMP)
 bench: $(STAMP)
 	for b in sim gait vla convert; do $(VENV)/bin/more-ros bench $$b --json; done
 
-# The shipped default checkpoint, from scratch: collect expert + sub-optimal runs, convert, train.
-# The default trains MoRE with CHECKPOINT_CONFIG (see more_ros/assets/MODEL_CARD.md for why it is
-# the imitation objective). Measured on 2 CPU cores: collect 720 episodes 7.8 min (2 workers),
-# convert 25 s, training ~190 steps/min.
+# The shipped default checkpoint, from scratch, in two stages (see more_ros/assets/MODEL_CARD.md,
+# also for why the objective is imitation): stage 1 trains MoRE on 720 episodes with a constant
+# learning rate; stage 2 fine-tunes it on 1,440 episodes (a superset: episode i is the same in
+# both) with a cosine decay. Measured on 2 CPU cores: collecting 720 episodes takes 7.8 min
+# (2 workers), converting 25 s, training about 190 steps/min.
 CHECKPOINT_EPISODES ?= 720
 CHECKPOINT_STEPS ?= 8750
 CHECKPOINT_CONFIG ?= config/train_wo_rl.yaml
+FINETUNE_EPISODES ?= 1440
+FINETUNE_CONFIG ?= config/train_wo_rl_finetune.yaml
 checkpoint: $(STAMP)
 	$(VENV)/bin/more-ros collect --suite config/suite_train.yaml --episodes $(CHECKPOINT_EPISODES) \
 		--suboptimal-fraction 0.3 --workers 2 --out runs/data/train_bags
 	$(VENV)/bin/more-ros bag2dataset runs/data/train_bags --out runs/data/train_ds --overwrite
 	$(VENV)/bin/more-ros train --config $(CHECKPOINT_CONFIG) --data runs/data/train_ds \
-		--out runs/train/more_default --steps $(CHECKPOINT_STEPS) --threads 2
+		--out runs/train/more_stage1 --steps $(CHECKPOINT_STEPS) --threads 2
+	$(VENV)/bin/more-ros collect --suite config/suite_train.yaml --episodes $(FINETUNE_EPISODES) \
+		--suboptimal-fraction 0.3 --workers 2 --out runs/data/finetune_bags
+	$(VENV)/bin/more-ros bag2dataset runs/data/finetune_bags --out runs/data/finetune_ds --overwrite
+	$(VENV)/bin/more-ros train --config $(FINETUNE_CONFIG) --data runs/data/finetune_ds \
+		--init-from runs/train/more_stage1/model.safetensors --out runs/train/more_default --threads 2
 	cp runs/train/more_default/model.safetensors more_ros/assets/more_default.safetensors
 
 clean:

@@ -8,6 +8,10 @@ more_train:
     steps: 3000
     batch_size: 16           # per process
     lr: 0.0003
+    lr_schedule: constant   # constant | cosine (warm-up, then cosine to min_lr)
+    warmup_steps: 0
+    min_lr: 0.0
+    init_from: ""           # a policy checkpoint to start from (--init-from)
     weight_decay: 0.0
     grad_clip: 1.0
     target_tau: 0.01         # Polyak rate of the EMA target network

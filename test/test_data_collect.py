@@ -43,3 +43,59 @@ def test_in_process_and_through_ros_give_the_same_schema(tmp_path):
     assert schemas[0].equals(schemas[1])
     meta = json.loads((tmp_path / "ds_ros/meta/info.json").read_text())
     assert meta["features"]["observation.images.front"]["shape"] == [32, 32, 3]
+
+
+class _StandStill:
+    """A learner that never walks (vx = vy = wz = 0, T = 0)."""
+
+    def act(self, image, instruction):
+        from more_ros import command as cmd
+
+        return cmd.make_command(T=0.0)
+
+
+def test_dagger_driver_moves_the_robot_while_the_expert_labels(tmp_path):
+    import numpy as np
+
+    from more_ros import command as cmd
+    from more_ros.control.controller import GaitController
+    from more_ros.data.bagwriter import RunWriter, SplitBagWriter
+    from more_ros.data.rollout import run_episode
+    from more_ros.experts.scripted import make_expert
+    from more_ros.vla_session import VlaSession
+    from sim_bridge.sim import Go2Sim
+    from sim_bridge.suite import Suite
+
+    sim = Go2Sim(image_width=32, image_height=32, suite=Suite.load(SUITE))
+    bag = SplitBagWriter(tmp_path / "bag")
+    try:
+        result = run_episode(sim, GaitController(), make_expert("go_to"), "go_to", 0, np.random.default_rng(0),
+                             RunWriter(bag), driver=VlaSession(_StandStill()))
+    finally:
+        bag.close()
+        sim.close()
+    assert not result.success  # standing still never reaches the target
+    with AnyReader([tmp_path / "bag"]) as reader:
+        def read(topic):
+            conns = [c for c in reader.connections if c.topic == topic]
+            return [reader.deserialize(d, c.msgtype) for c, _, d in reader.messages(connections=conns)]
+        labels = np.array([m.data for m in read("/more/command")])
+        xy = np.array([(m.pose.pose.position.x, m.pose.pose.position.y) for m in read("/odom")])
+    assert np.linalg.norm(xy[-1] - xy[0]) < 0.3  # the driver stood
+    assert len(labels) == result.decisions
+    assert (labels[:, cmd.INDEX["vx"]] > 0.1).mean() > 0.9  # while the expert kept asking to walk
+
+
+def test_dagger_collection_labels_its_episodes_relabelled(tmp_path):
+    from more_ros.model.policy import DEFAULT_CHECKPOINT
+
+    plan = plan_episodes(["go_to"], 0, 20, 0.5, dagger=True)
+    policies = {p["policy"] for p in plan}
+    assert "dagger" in policies and "expert" not in policies and len(policies) > 1  # sub-optimal ones stay
+    plan = [p for p in plan if p["policy"] == "dagger"][:1]
+    results = collect_in_process(plan, tmp_path / "bag", SUITE, image_size=120, dagger=str(DEFAULT_CHECKPOINT))
+    assert (results[0].policy, results[0].quality) == ("dagger", "relabelled")
+    info, errors = convert([tmp_path / "bag"], tmp_path / "ds", progress=False)
+    assert errors == []
+    episode = pq.read_table(tmp_path / "ds/meta/episodes/chunk-000/file-000.parquet").to_pylist()[0]
+    assert (episode["policy"], episode["quality"]) == ("dagger", "relabelled")

@@ -112,6 +112,7 @@ def test_moe_output_is_gate_weighted_sum_of_experts():
             for few_max in (0, 100):  # dense in rank, every expert with sparse gates
                 ffn.few_tokens_max = few_max
                 assert torch.allclose(ffn(x), expected, atol=1e-5)
+                assert torch.allclose(ffn(x[:1]), expected[:1], atol=1e-5)  # one token: a decode step
 
 
 @pytest.mark.parametrize("variant", ["more", "dense"])

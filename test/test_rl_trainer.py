@@ -12,7 +12,7 @@ from more_ros.config import config_path
 from more_ros.model.more import ModelConfig
 from more_ros.model.policy import MorePolicy
 from more_ros.rl.synthetic import SyntheticDataset
-from more_ros.rl.trainer import Trainer, TrainConfig, expert_indices
+from more_ros.rl.trainer import Trainer, TrainConfig, training_indices
 
 TINY = dict(hidden_size=64, num_layers=2, num_heads=2, intermediate_size=256, max_text_tokens=32)
 
@@ -40,7 +40,16 @@ def test_synthetic_items_follow_the_dataset_contract():
     assert bool(item["done"]) and int(item["steps_to_end"]) == 0 and item["quality"] in ("expert", "suboptimal")
     assert float(item["reward"]) == (1.0 if bool(item["success"]) else 0.0)
     assert not bool(ds[0]["done"]) and float(ds[0]["reward"]) == 0.0 and int(ds[0]["steps_to_end"]) == 4
-    assert all(ds.qualities[i] == "expert" for i in expert_indices(ds))
+    assert all(ds.qualities[i] == "expert" for i in training_indices(ds, "expert", "rl"))
+
+
+def test_relabelled_frames_train_imitation_but_never_rl():
+    class Frames:
+        qualities = ["expert", "suboptimal", "relabelled", "expert"]
+    assert training_indices(Frames(), "expert", "il") == [0, 2, 3]
+    assert training_indices(Frames(), "all", "il") == [0, 1, 2, 3]
+    assert training_indices(Frames(), "expert", "rl") == [0, 3]
+    assert training_indices(Frames(), "all", "rl") == [0, 1, 3]
 
 
 @pytest.mark.parametrize("objective,variant,drop", [("rl", "more", 0.8), ("il", "dense", 0.95)])
@@ -92,6 +101,32 @@ def test_refuses_to_resume_a_different_model(tmp_path):
     Trainer(cfg, data, tmp_path, ModelConfig(**TINY), progress=False).fit()
     with pytest.raises(ValueError, match="cannot resume"):
         Trainer(cfg, data, tmp_path, ModelConfig(**{**TINY, "lora_rank": 4}), progress=False)
+
+
+def test_cosine_schedule_warms_up_then_decays_to_min_lr():
+    cfg = _config(steps=110, lr=1e-3, lr_schedule="cosine", warmup_steps=10, min_lr=1e-4)
+    assert cfg.lr_at(0) == pytest.approx(1e-4) and cfg.lr_at(9) == pytest.approx(1e-3)
+    assert cfg.lr_at(10) == pytest.approx(1e-3) and cfg.lr_at(60) == pytest.approx(5.5e-4)
+    assert cfg.lr_at(110) == pytest.approx(1e-4)
+    assert _config(lr=1e-3).lr_at(50) == 1e-3
+    with pytest.raises(ValueError, match="lr_schedule"):
+        _config(lr_schedule="step")
+
+
+def test_init_from_starts_a_fresh_run_at_another_runs_weights(tmp_path):
+    data = SyntheticDataset(40, seed=0)
+    model_cfg = ModelConfig(**TINY)
+    Trainer(_config(steps=3), data, tmp_path / "first", model_cfg, progress=False).fit()
+    first = tmp_path / "first" / "model.safetensors"
+    second = Trainer(_config(steps=2, init_from=str(first)), data, tmp_path / "second", model_cfg, progress=False)
+    assert second.step == 0 and second.initialised_from == first
+    start = MorePolicy.from_checkpoint(first).model.trainable_state()
+    mine = second.model.trainable_state()
+    assert all(torch.equal(start[n], mine[n]) for n in start)
+    assert all(torch.equal(start[n], second.target[n]) for n in start)
+    with pytest.raises(ValueError, match="cannot initialise"):
+        Trainer(_config(init_from=str(first)), data, tmp_path / "third", ModelConfig(**{**TINY, "lora_rank": 4}),
+                progress=False)
 
 
 def test_ablation_configs():

@@ -2,6 +2,7 @@
 
     more-ros collect --suite config/suite_train.yaml --episodes 600 --out bags/train \\
         --suboptimal-fraction 0.5 --workers 2 [--shard-index 0 --num-shards 4] [--through-ros]
+    more-ros collect ... --dagger runs/train/NAME/model.safetensors   (learner drives, expert labels)
 
 Episode ``i`` of a collection is task ``tasks[i % len(tasks)]`` with seed
 ``seeds.base + i // len(tasks)``; its policy is drawn from ``i`` (expert, or
@@ -13,7 +14,13 @@ repeat an episode, and their bags merge in ``bag2dataset``. Within a shard,
 ``OUT/part-SSS-WW-BBB`` of at most ``--episodes-per-bag`` episodes (flushed
 after every episode, so an interrupted collection keeps its finished
 episodes; bounded bags keep ``bag2dataset``'s memory bounded, as it holds one
-bag's raw messages at a time). Both paths write the same schema:
+bag's raw messages at a time).
+
+``--dagger CKPT`` (DAgger, Ross et al. 2011): in the episodes the plan gives the
+expert, the MoRE checkpoint drives from the camera image and the expert labels
+every frame (policy "dagger", quality "relabelled"). Imitation on such frames
+teaches the learner to recover from the states its own mistakes lead to, which
+expert-driven episodes never show it. Both paths write the same schema:
 in-process (sim + GaitController + policy in a Python loop, the fast path)
 and ``--through-ros`` (sim_node, gait_controller_node, expert_node and
 recorder_node in one executor, lockstep).
@@ -32,9 +39,12 @@ import numpy as np
 POLICY_STREAM = 7919  # keeps policy draws apart from the task's own seeded stream
 
 
+DAGGER = "dagger"  # plan policy name: the learner drives, the task's expert labels
+
+
 def plan_episodes(task_names, base_seed: int, episodes: int, suboptimal_fraction: float,
-                  shard_index: int = 0, num_shards: int = 1, policies=None) -> list[dict]:
-    """This shard's episodes: dicts of index, task, seed, policy."""
+                  shard_index: int = 0, num_shards: int = 1, policies=None, dagger: bool = False) -> list[dict]:
+    """This shard's episodes: dicts of index, task, seed, policy (``dagger``: "dagger" for "expert")."""
     from more_ros.experts.suboptimal import SUBOPTIMAL
 
     if not 0 <= shard_index < num_shards:
@@ -49,14 +59,30 @@ def plan_episodes(task_names, base_seed: int, episodes: int, suboptimal_fraction
             continue
         rng = np.random.default_rng([POLICY_STREAM, i])
         policy = "expert" if rng.random() >= suboptimal_fraction else names[int(rng.integers(len(names)))]
+        if dagger and policy == "expert":
+            policy = DAGGER
         plan.append({"index": i, "task": tasks[i % len(tasks)], "seed": base_seed + i // len(tasks),
                      "policy": policy})
     return plan
 
 
+def learner_driver(checkpoint: str):
+    """A MoRE checkpoint as the VLA node runs it (a VlaSession), on one CPU thread."""
+    import torch
+
+    from more_ros.model.policy import MorePolicy
+    from more_ros.vla_session import VlaSession
+
+    torch.set_num_threads(1)  # one per worker process: the workers already fill the cores
+    return VlaSession(MorePolicy.from_checkpoint(checkpoint))
+
+
 def collect_in_process(plan: list[dict], bag_path: Path, suite_path: str, image_size: int, report=None,
-                       compress: bool = True) -> list:
-    """Run ``plan`` in this process, recording to ``bag_path``; returns the EpisodeResults."""
+                       compress: bool = True, dagger: str | None = None) -> list:
+    """Run ``plan`` in this process, recording to ``bag_path``; returns the EpisodeResults.
+
+    ``dagger``: the checkpoint that drives the plan's "dagger" episodes.
+    """
     from more_ros.control.controller import GaitController
     from more_ros.data.bagwriter import RunWriter, SplitBagWriter
     from more_ros.data.episodes import POLICIES_KEY
@@ -70,14 +96,19 @@ def collect_in_process(plan: list[dict], bag_path: Path, suite_path: str, image_
     controller = GaitController()
     bag = SplitBagWriter(bag_path, compress=compress)
     writer = RunWriter(bag)
+    driver = learner_driver(dagger) if any(item["policy"] == DAGGER for item in plan) else None
     labels, results, t0 = {}, [], 0
     try:
         for item in plan:
-            policy = make_policy(item["policy"], item["task"])
+            relabel = item["policy"] == DAGGER
+            policy = make_policy("expert" if relabel else item["policy"], item["task"])
             rng = np.random.default_rng([POLICY_STREAM, item["index"], 1])
-            result = run_episode(sim, controller, policy, item["task"], item["seed"], rng, writer, t0_ns=t0)
+            result = run_episode(sim, controller, policy, item["task"], item["seed"], rng, writer, t0_ns=t0,
+                                 driver=driver if relabel else None)
+            if relabel:
+                result.policy, result.quality = DAGGER, "relabelled"
             t0 = result.end_ns + 1_000_000_000
-            labels[f"{item['task']}:{item['seed']}"] = {"policy": policy.name, "quality": policy.quality}
+            labels[f"{item['task']}:{item['seed']}"] = {"policy": result.policy, "quality": result.quality}
             bag.custom_data[POLICIES_KEY] = json.dumps(labels, sort_keys=True)
             bag.flush()
             results.append(result)
@@ -89,16 +120,18 @@ def collect_in_process(plan: list[dict], bag_path: Path, suite_path: str, image_
     return results
 
 
-def _worker(jobs, suite_path, image_size, through_ros, compress, queue):
+def _worker(jobs, suite_path, image_size, through_ros, compress, queue, dagger=None):
     """One worker process: each job is (plan chunk, bag path)."""
     import os
 
     os.environ.setdefault("MUJOCO_GL", "egl")
     try:
+        from functools import partial
+
         if through_ros:
             from more_ros.data.collect_ros import collect_through_ros as run
         else:
-            run = collect_in_process
+            run = partial(collect_in_process, dagger=dagger)
         for plan, bag_path in jobs:
             run(plan, Path(bag_path), suite_path, image_size,
                 report=lambda r: queue.put(("episode", r.__dict__)), compress=compress)
@@ -164,6 +197,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--image-size", type=int, default=int(d.get("image_size", 120)),
                         help="camera image side in px (default 120)")
     parser.add_argument("--through-ros", action="store_true", help="run the real node graph (lockstep)")
+    parser.add_argument("--dagger", metavar="CKPT",
+                        help="DAgger: this MoRE checkpoint drives the expert's episodes, the expert labels "
+                             "every frame (quality 'relabelled')")
     parser.add_argument("--compression", choices=("zstd", "none"), default=d.get("compression", "zstd"),
                         help="MCAP chunk compression (default zstd, about 10x smaller)")
     parser.add_argument("--episodes-per-bag", type=int, default=int(d.get("episodes_per_bag", 100)),
@@ -182,9 +218,16 @@ def run(args) -> int:
     if unknown:
         print(f"error: {args.suite}: no task(s) {', '.join(unknown)}", file=sys.stderr)
         return 2
+    if args.dagger and args.through_ros:
+        print("error: --dagger runs in-process only (drop --through-ros)", file=sys.stderr)
+        return 2
+    if args.dagger and not Path(args.dagger).is_file():
+        print(f"error: --dagger {args.dagger}: no such checkpoint", file=sys.stderr)
+        return 2
     try:
         plan = plan_episodes(tasks, suite.base_seed, args.episodes, args.suboptimal_fraction, args.shard_index,
-                             args.num_shards, args.policies.split(",") if args.policies else None)
+                             args.num_shards, args.policies.split(",") if args.policies else None,
+                             dagger=bool(args.dagger))
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -200,7 +243,7 @@ def run(args) -> int:
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
     procs = [ctx.Process(target=_worker, args=(j, args.suite, args.image_size, args.through_ros,
-                                               args.compression == "zstd", queue)) for j in jobs]
+                                               args.compression == "zstd", queue, args.dagger)) for j in jobs]
     start = time.monotonic()
     for p in procs:
         p.start()

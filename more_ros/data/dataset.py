@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from more_ros import command as cmd
+from more_ros.data.episodes import QUALITIES
 from more_ros.data.lerobot import IMAGE_KEY, decode_png
 
 try:
@@ -62,7 +63,7 @@ class MoreDataset(_TorchDataset):
     - ``done``: bool scalar, the episode's last frame; ``success``: bool scalar, the episode's
     - ``steps_to_end``: int64 scalar, frames until the episode's last frame
     - ``episode_index``, ``frame_index``: int64 scalars
-    - ``quality``: "expert" | "suboptimal"
+    - ``quality``: "expert" | "suboptimal" | "relabelled" (learner-driven, expert-labelled)
     - ``state``: float32 (37,) observation.state (more_ros.data.schema.STATE_NAMES)
 
     ``image_size`` (int or (H, W)) resizes images on load (bilinear); None keeps them.
@@ -162,7 +163,7 @@ def summary(root: str | Path) -> dict:
         "episodes": len(eps), "frames": info["total_frames"], "instructions": info["total_tasks"],
         "success_fraction": split(eps)["success_fraction"],
         "tasks": {f: split([r for r in eps if r["task_name"] == f]) for f in families},
-        "quality": {q: split([r for r in eps if r["quality"] == q]) for q in ("expert", "suboptimal")},
+        "quality": {q: split([r for r in eps if r["quality"] == q]) for q in QUALITIES},
         "policies": {p: split([r for r in eps if r["policy"] == p]) for p in sorted({r["policy"] for r in eps})},
     }
 

@@ -36,7 +36,8 @@ from more_ros.data import schema
 
 REQUIRED_TOPICS = dict(schema.RECORDED_TOPICS)
 POLICIES_KEY = "more_ros.policies"  # bag custom_data: JSON {"task:seed": {"policy", "quality"}}
-QUALITIES = ("expert", "suboptimal")
+# "relabelled": a learner drove, the scripted expert labelled every frame (more-ros collect --dagger)
+QUALITIES = ("expert", "suboptimal", "relabelled")
 
 
 class BagError(ValueError):

@@ -8,6 +8,11 @@ the camera renders; joint states and odometry are recorded at
 decides the episode, a last frame (image + the policy's final command, T = 1
 for an expert that reached its goal) is recorded at the deciding tick.
 
+With a ``driver`` (DAgger): the driver, a VlaSession over a learned policy (as
+the VLA node runs it), chooses from the camera image the command the robot
+executes, while ``policy`` (the expert) labels every frame: the recorded
+command is the expert's, in the states the driver leads to.
+
 Bag stamps are sim time plus ``t0_ns``, so episodes of one bag follow each other.
 """
 from __future__ import annotations
@@ -16,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from more_ros import command as cmd
 from more_ros import go2
 from more_ros.experts.base import DECISION_HZ
 
@@ -37,8 +43,12 @@ class EpisodeResult:
 
 
 def run_episode(sim, controller, policy, task: str, seed: int, rng: np.random.Generator, writer=None,
-                t0_ns: int = 0) -> EpisodeResult:
-    """Run ``policy`` on ``task``/``seed`` until the sim decides; record to ``writer`` (a RunWriter)."""
+                t0_ns: int = 0, driver=None) -> EpisodeResult:
+    """Run ``policy`` on ``task``/``seed`` until the sim decides; record to ``writer`` (a RunWriter).
+
+    ``driver`` (a more_ros.vla_session.VlaSession), if given, drives instead of ``policy``,
+    which then only labels the frames (see the module docstring).
+    """
     info = sim.reset(task, seed)
     controller.reset()
     priv = sim.privileged()
@@ -51,6 +61,8 @@ def run_episode(sim, controller, policy, task: str, seed: int, rng: np.random.Ge
     if writer is not None:
         writer.status(stamp(), status)
         writer.instruction(stamp(), info.instruction)
+    if driver is not None:
+        driver.set_instruction(info.instruction)
     command = None
     decisions = 0
     tick = 0
@@ -58,11 +70,13 @@ def run_episode(sim, controller, policy, task: str, seed: int, rng: np.random.Ge
         if tick % state_every == 0 and writer is not None:
             _record_state(sim, writer, stamp())
         if tick % decide_every == 0:
-            command = np.asarray(policy.act(sim.privileged()), dtype=np.float64)
+            label = np.asarray(policy.act(sim.privileged()), dtype=np.float64)
             decisions += 1
+            image = sim.render_camera() if writer is not None or driver is not None else None
             if writer is not None:
-                writer.image(stamp(), sim.render_camera())
-                writer.command(stamp(), command)
+                writer.image(stamp(), image)
+                writer.command(stamp(), label)
+            command = label if driver is None else _driven(driver, image)
         imu = sim.imu()
         torques = controller.step(command, sim.joint_positions(), sim.joint_velocities(), sim.base_quaternion(),
                                   imu["gyro"], sim.base_linear_velocity_body())
@@ -80,6 +94,11 @@ def run_episode(sim, controller, policy, task: str, seed: int, rng: np.random.Ge
         writer.status(t, status)
     return EpisodeResult(task, int(seed), info.instruction, policy.name, policy.quality, bool(status["success"]),
                          str(status["reason"]), float(sim.time_s), decisions + 1, stamp())
+
+
+def _driven(driver, image: np.ndarray) -> np.ndarray:
+    command = driver.step(image)  # None once the driver's T = 1 ended its episode: it stands
+    return np.asarray(cmd.STAND_COMMAND if command is None else command, dtype=np.float64)
 
 
 def _record_state(sim, writer, t_ns: int) -> None:

@@ -20,6 +20,7 @@ import math
 import torch
 import torch.nn.functional as F
 from torch import nn
+from transformers.activations import ReLUSquaredActivation
 
 
 def _init_lora_a(a: torch.Tensor) -> None:
@@ -100,12 +101,12 @@ class MixLoRAFFN(nn.Module):
     W_down (sum_k G_k f(h_k)): the base down projection runs once per token, not
     K times; only f and the rank-r deltas run per selected expert.
 
-    Two exact evaluations, picked by size. Few tokens (decoding): every expert
-    runs, weighted by the sparse gate vector G(x) (zero outside the top K),
-    literally eq. 2 — N small rank-r matmuls cost no more than gathering the K
-    experts' matrices (measured). Many tokens (prefix, training): all experts' A and B are
-    one stacked matmul masked to each token's K experts ("dense in rank"), so
-    f runs K times per token, not N.
+    Training (autograd on) has two exact evaluations, picked by size. Few
+    tokens: every expert runs, weighted by the sparse gate vector G(x) (zero
+    outside the top K), literally eq. 2. Many tokens: all experts' A and B are
+    one stacked matmul masked to each token's K experts ("dense in rank"), so f
+    runs K times per token, not N. Fused inference (``_fused_forward``) is the
+    dense-in-rank sum laid out slot-major and computed in place, for any T.
 
     The router's full softmax of the last call is kept in ``last_router_probs``
     (T, N) for the load-balancing loss (eq. 9); fused inference skips it (None).
@@ -130,7 +131,7 @@ class MixLoRAFFN(nn.Module):
                 _init_lora_a(a.data[k * rank:(k + 1) * rank])
         self.register_buffer("row_expert", torch.arange(num_experts * rank) // rank, persistent=False)
         self.last_router_probs = None
-        self.fused = None  # (up weight, up bias, down weight) while fused for inference
+        self.fused = None  # (up weight, up bias, s B_up, A_down^T, down weight) while fused for inference
 
     def fuse(self, on: bool) -> None:
         if not on:
@@ -141,41 +142,46 @@ class MixLoRAFFN(nn.Module):
             up_w = torch.cat([self.up_base.weight, self.up_a, self.router.weight])     # [W_up; A_1..A_N; W_g]
             up_bias = torch.cat([self.up_base.bias, up_w.new_zeros(n_r + self.num_experts)])
             down_w = torch.cat([self.down_base.weight, self.scale * self.down_b.T], 1)  # [W_down, s B_1..B_N]
-            self.fused = (up_w, up_bias, down_w)
+            self.fused = (up_w, up_bias, (self.scale * self.up_b).contiguous(), self.down_a.T.contiguous(), down_w)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         shape = x.shape
         x = x.reshape(-1, shape[-1])                                  # (T, d)
-        base, z, logits = self._up_projections(x)
-        if self._fused_now():
-            # Inference: the renormalised top-K softmax is the softmax of the top-K logits, and
-            # only training needs the full softmax (load balancing): two ops instead of four.
-            top, experts = logits.topk(self.router.top_k, dim=-1)
-            gates, self.last_router_probs = F.softmax(top, dim=-1), None
-        else:
-            gates, experts, self.last_router_probs = self.router.route(logits)  # (T, K)
+        if self.fused is not None and not torch.is_grad_enabled():
+            return self._fused_forward(x).reshape(shape)
+        base, z, logits = self.up_base(x), F.linear(x, self.up_a), F.linear(x, self.router.weight)
+        gates, experts, self.last_router_probs = self.router.route(logits)  # (T, K)
         if x.shape[0] <= self.few_tokens_max:
             mixed, za = self._every_expert(base, z, gates, experts)
         else:
             mixed, za = self._dense_in_rank(base, z, gates, experts)
-        return self._down_projection(mixed, za).reshape(shape)
+        return torch.add(self.down_base(mixed), za @ self.down_b, alpha=self.scale).reshape(shape)
 
-    def _fused_now(self) -> bool:
-        return self.fused is not None and not torch.is_grad_enabled()
+    def _fused_forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Inference with the fused copies: the dense-in-rank sum, slot-major and in place.
 
-    def _up_projections(self, x):
-        """-> W_up x + b (T, 4d), every expert's A_k x (T, N*r), router logits W_g x (T, N)."""
-        if self._fused_now():
-            inner, n_r = self.up_base.out_features, self.num_experts * self.rank
-            out = F.linear(x, self.fused[0], self.fused[1])
-            return out[:, :inner], out[:, inner:inner + n_r], out[:, inner + n_r:]
-        return self.up_base(x), F.linear(x, self.up_a), F.linear(x, self.router.weight)
+        The renormalised top-K softmax is the softmax of the top-K logits (only
+        the load-balancing loss needs the full softmax), and slot-major (K, T, .)
+        tensors turn the base add and the gate products into contiguous broadcasts.
+        """
+        up_w, up_bias, up_b, down_a_t, down_w = self.fused
+        inner, n_r, k, t = self.up_base.out_features, self.num_experts * self.rank, self.router.top_k, x.shape[0]
+        out = F.linear(x, up_w, up_bias)
+        base, z, logits = out[:, :inner], out[:, inner:inner + n_r], out[:, inner + n_r:]
+        top, experts = logits.topk(k, dim=-1)
+        gates, self.last_router_probs = F.softmax(top, dim=-1), None
+        pick = (experts.T.unsqueeze(-1) == self.row_expert).to(x.dtype)                    # (K, T, N*r)
+        h = ((z * pick).reshape(k * t, n_r) @ up_b).view(k, t, inner).add_(base)            # h_k
+        weighted = self._act_(h).mul_(gates.T.unsqueeze(-1))                               # G_k f(h_k)
+        za = ((weighted.view(k * t, inner) @ down_a_t).view(k, t, n_r) * pick).sum(0)     # sum_k G_k A_k f(h_k)
+        return F.linear(torch.cat([weighted.sum(0), za], dim=1), down_w, self.down_base.bias)
 
-    def _down_projection(self, mixed, za):
-        """W_down (sum_k G_k f(h_k)) + b + scale * sum_k B_k (G_k A_k f(h_k)); za is (T, N*r)."""
-        if self._fused_now():
-            return F.linear(torch.cat([mixed, za], dim=1), self.fused[2], self.down_base.bias)
-        return torch.add(self.down_base(mixed), za @ self.down_b, alpha=self.scale)
+    def _act_(self, h: torch.Tensor) -> torch.Tensor:
+        """f(h), in place for Persimmon's relu^2 (one fewer (K, T, 4d) temporary)."""
+        if isinstance(self.act, ReLUSquaredActivation):
+            h = h.relu_()
+            return h.mul_(h)
+        return self.act(h)
 
     def _every_expert(self, base, z, gates, experts):
         t, n, r = base.shape[0], self.num_experts, self.rank

@@ -10,7 +10,10 @@ Writes under --out: metrics.csv, tensorboard/, checkpoints/step_NNNNNNN.safetens
 end model.safetensors (the policy file). A run whose --out already holds
 checkpoints resumes from the newest complete one. Batches are drawn with
 replacement from a generator seeded by (seed, step), so a resumed run sees
-exactly the batches the uninterrupted run would have.
+exactly the batches the uninterrupted run would have. The learning rate is a
+function of the step (constant, or linear warm-up then cosine decay), so a
+resumed run follows the same schedule. ``--init-from CKPT`` starts a fresh run
+from another run's policy weights (fine-tuning; resuming takes precedence).
 
 One step (objective "rl", paper eqs. 7-10):
     logits   = model(s_t, a_t)               online, teacher forced
@@ -24,6 +27,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 import os
 import re
 import sys
@@ -55,6 +59,10 @@ class TrainConfig:
     steps: int = 3000
     batch_size: int = 16                    # per process
     lr: float = 3e-4
+    lr_schedule: str = "constant"           # "constant" | "cosine" (linear warm-up, then cosine to min_lr)
+    warmup_steps: int = 0
+    min_lr: float = 0.0
+    init_from: str = ""                     # policy checkpoint whose weights start a fresh run (fine-tuning)
     weight_decay: float = 0.0
     grad_clip: float = 1.0
     target_tau: float = 0.01                # Polyak rate of the EMA target network
@@ -75,6 +83,18 @@ class TrainConfig:
             raise ValueError(f"objective {self.objective!r} must be 'rl' or 'il'")
         if self.data_filter not in ("all", "expert"):
             raise ValueError(f"data_filter {self.data_filter!r} must be 'all' or 'expert'")
+        if self.lr_schedule not in ("constant", "cosine"):
+            raise ValueError(f"lr_schedule {self.lr_schedule!r} must be 'constant' or 'cosine'")
+
+    def lr_at(self, step: int) -> float:
+        """Learning rate of step ``step`` (0-based): a pure function of the step, so resuming is exact."""
+        if step < self.warmup_steps:
+            return self.lr * (step + 1) / self.warmup_steps
+        if self.lr_schedule == "constant":
+            return self.lr
+        span = max(self.steps - self.warmup_steps, 1)
+        progress = min((step - self.warmup_steps) / span, 1.0)
+        return self.min_lr + 0.5 * (self.lr - self.min_lr) * (1.0 + math.cos(math.pi * progress))
 
     @classmethod
     def from_yaml(cls, path: str | Path, **overrides) -> "TrainConfig":
@@ -96,11 +116,21 @@ class TrainConfig:
                            beta=self.beta, monte_carlo_bound=self.monte_carlo_bound)
 
 
-def expert_indices(dataset) -> list[int]:
+def training_indices(dataset, data_filter: str, objective: str) -> list[int]:
+    """The frames a run trains on.
+
+    data_filter "expert" keeps the frames whose action an expert chose (expert and
+    relabelled episodes); "all" keeps every frame. The RL objective never takes
+    relabelled frames: their recorded action is the expert's label, not the
+    action that produced the next state, so they are not transitions of the MDP.
+    """
     qualities = getattr(dataset, "qualities", None)
     if qualities is None:
         qualities = [dataset[i]["quality"] for i in range(len(dataset))]
-    return [i for i, q in enumerate(qualities) if q == "expert"]
+    keep = {"expert", "relabelled"} if data_filter == "expert" else {"expert", "suboptimal", "relabelled"}
+    if objective == "rl":
+        keep.discard("relabelled")
+    return [i for i, q in enumerate(qualities) if q in keep]
 
 
 def collate(items: list[dict], image_size: int) -> dict:
@@ -134,7 +164,7 @@ class Trainer:
             torch.set_num_threads(cfg.threads)
         torch.manual_seed(cfg.seed)
         self.dataset = dataset
-        self.indices = expert_indices(dataset) if cfg.data_filter == "expert" else list(range(len(dataset)))
+        self.indices = training_indices(dataset, cfg.data_filter, cfg.objective)
         if not self.indices:
             raise ValueError(f"no training frames (data_filter={cfg.data_filter!r}, {len(dataset)} frames)")
         self.model_cfg = model_cfg or cfg.model()
@@ -154,6 +184,7 @@ class Trainer:
         self.step = 0
         self.progress = progress and self.rank == 0
         self.resumed_from = self._resume()
+        self.initialised_from = None if self.resumed_from or not cfg.init_from else self._init_from(cfg.init_from)
 
     # -- data ---------------------------------------------------------------------
     def batch(self, step: int) -> dict:
@@ -192,6 +223,9 @@ class Trainer:
 
     def train_step(self) -> dict[str, float]:
         self.model.train()
+        lr = self.cfg.lr_at(self.step)
+        for group in self.optimizer.param_groups:
+            group["lr"] = lr
         out = self.losses(self.batch(self.step))
         self.optimizer.zero_grad(set_to_none=True)
         out["loss"].backward()
@@ -202,7 +236,7 @@ class Trainer:
             for n, p in zip(self.names, self.params):
                 self.target[n].lerp_(p.detach(), self.cfg.target_tau)
         self.step += 1
-        return {k: float(v.detach()) for k, v in out.items()}
+        return {"lr": lr, **{k: float(v.detach()) for k, v in out.items()}}
 
     # -- the loop ------------------------------------------------------------------
     def fit(self, on_step=None) -> list[dict]:
@@ -278,10 +312,7 @@ class Trainer:
         if not found:
             return None
         step, path = found[-1]
-        tensors, meta, config = ckpt.header(path)
-        if ModelConfig.from_dict(config) != self.model_cfg:
-            raise ckpt.CheckpointError(f"{path}: cannot resume: its model config differs from this run's")
-        ckpt.load_weights(self.model, tensors, meta, str(path))
+        self._load_weights(path, "resume")
         state, _ = ckpt.read(path.with_suffix(".state.safetensors"))
         with torch.no_grad():
             for n, p in zip(self.names, self.params):
@@ -295,6 +326,25 @@ class Trainer:
         self.step = step
         if self.rank == 0:
             print(f"resuming from {path} (step {step})", file=sys.stderr)
+        return path
+
+    def _load_weights(self, path: Path, purpose: str) -> dict:
+        """Load a checkpoint of this run's exact architecture into the model; -> its metadata."""
+        tensors, meta, config = ckpt.header(path)
+        if ModelConfig.from_dict(config) != self.model_cfg:
+            raise ckpt.CheckpointError(f"{path}: cannot {purpose}: its model config differs from this run's")
+        ckpt.load_weights(self.model, tensors, meta, str(path))
+        return meta
+
+    def _init_from(self, path: str) -> Path:
+        """Start from another run's policy weights (same architecture); the target network copies them."""
+        path = Path(path)
+        meta = self._load_weights(path, "initialise from it")
+        with torch.no_grad():
+            for n, p in zip(self.names, self.params):
+                self.target[n].copy_(p)
+        if self.rank == 0:
+            print(f"initialised from {path} (its step {meta.get('step')})", file=sys.stderr)
         return path
 
     # -- logs ----------------------------------------------------------------------
@@ -345,13 +395,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=int, help="override the config's steps")
     parser.add_argument("--batch-size", type=int, help="override the config's batch_size (per process)")
     parser.add_argument("--seed", type=int, help="override the config's seed")
+    parser.add_argument("--init-from", metavar="CKPT",
+                        help="start a fresh run from this policy checkpoint's weights (e.g. the shipped default)")
     parser.add_argument("--threads", type=int, help="torch CPU threads per process")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def run(args) -> int:
     cfg = TrainConfig.from_yaml(args.config, steps=args.steps, batch_size=args.batch_size, seed=args.seed,
-                                threads=args.threads)
+                                threads=args.threads, init_from=args.init_from)
     model_cfg = cfg.model()
     dataset = load_dataset(args, model_cfg.image_size)
     trainer = Trainer(cfg, dataset, args.out, model_cfg, progress=not args.no_progress)
