@@ -29,24 +29,29 @@ bench: $(STAMP)
 	for b in sim gait vla convert; do $(VENV)/bin/more-ros bench $$b --json; done
 
 # The shipped default checkpoint, from scratch, in two stages (see more_ros/assets/MODEL_CARD.md,
-# also for why the objective is imitation): stage 1 trains MoRE on 720 episodes with a constant
-# learning rate; stage 2 fine-tunes it on 1,440 episodes (a superset: episode i is the same in
-# both) with a cosine decay. Measured on 2 CPU cores: collecting 720 episodes takes 7.8 min
-# (2 workers), converting 25 s, training about 190 steps/min.
+# also for why the objective is imitation). Stage 1 trains MoRE on 720 expert and sub-optimal
+# episodes with a constant learning rate. Then stage 1 drives 480 DAgger episodes that the
+# scripted experts label, and stage 2 fine-tunes stage 1 on those plus 1,440 collected episodes
+# (a superset of stage 1's: episode i is the same in both) with a cosine decay. Measured on
+# 2 CPU cores: collecting 720 episodes takes 7.8 min (2 workers), 480 DAgger episodes 11.9 min,
+# converting 1,920 episodes 1 min, training about 250 steps/min.
 CHECKPOINT_EPISODES ?= 720
 CHECKPOINT_STEPS ?= 8750
 CHECKPOINT_CONFIG ?= config/train_wo_rl.yaml
+DAGGER_EPISODES ?= 480
 FINETUNE_EPISODES ?= 1440
 FINETUNE_CONFIG ?= config/train_wo_rl_finetune.yaml
+COLLECT := $(VENV)/bin/more-ros collect --suite config/suite_train.yaml --workers 2
 checkpoint: $(STAMP)
-	$(VENV)/bin/more-ros collect --suite config/suite_train.yaml --episodes $(CHECKPOINT_EPISODES) \
-		--suboptimal-fraction 0.3 --workers 2 --out runs/data/train_bags
+	$(COLLECT) --episodes $(CHECKPOINT_EPISODES) --suboptimal-fraction 0.3 --out runs/data/train_bags
 	$(VENV)/bin/more-ros bag2dataset runs/data/train_bags --out runs/data/train_ds --overwrite
 	$(VENV)/bin/more-ros train --config $(CHECKPOINT_CONFIG) --data runs/data/train_ds \
 		--out runs/train/more_stage1 --steps $(CHECKPOINT_STEPS) --threads 2
-	$(VENV)/bin/more-ros collect --suite config/suite_train.yaml --episodes $(FINETUNE_EPISODES) \
-		--suboptimal-fraction 0.3 --workers 2 --out runs/data/finetune_bags
-	$(VENV)/bin/more-ros bag2dataset runs/data/finetune_bags --out runs/data/finetune_ds --overwrite
+	$(COLLECT) --episodes $(DAGGER_EPISODES) --suboptimal-fraction 0 \
+		--dagger runs/train/more_stage1/model.safetensors --out runs/data/dagger_bags
+	$(COLLECT) --episodes $(FINETUNE_EPISODES) --suboptimal-fraction 0.3 --out runs/data/finetune_bags
+	$(VENV)/bin/more-ros bag2dataset runs/data/finetune_bags runs/data/dagger_bags --out runs/data/finetune_ds \
+		--overwrite
 	$(VENV)/bin/more-ros train --config $(FINETUNE_CONFIG) --data runs/data/finetune_ds \
 		--init-from runs/train/more_stage1/model.safetensors --out runs/train/more_default --threads 2
 	cp runs/train/more_default/model.safetensors more_ros/assets/more_default.safetensors

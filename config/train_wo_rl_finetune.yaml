@@ -1,5 +1,6 @@
-# The shipped default's second stage: "w/o RL" (imitation on expert frames) fine-tuned from the first
-# stage's checkpoint (train_wo_rl.yaml, 8,750 steps) on more episodes, with a cosine learning-rate decay.
+# The shipped default's second stage: "w/o RL" (imitation on expert-labelled frames: expert episodes
+# and DAgger-relabelled ones) fine-tuned from the first stage's checkpoint (train_wo_rl.yaml,
+# 8,750 steps) on more episodes, with a cosine learning-rate decay. See `make checkpoint`.
 more_train:
   ros__parameters:
     model_config: model_small.yaml

@@ -16,6 +16,7 @@ copies: MoreModel's ``train(True)`` and weight loading call ``fuse(False)``.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import torch
 import torch.nn.functional as F
@@ -92,6 +93,18 @@ class DenseLoRAFFN(nn.Module):
         return self.down(self.act(self.up(x)))
 
 
+class _FusedWeights(NamedTuple):
+    """MixLoRAFFN's inference copies (N experts of rank r, scale s, hidden d, inner 4d)."""
+
+    up_w: torch.Tensor      # [W_up; A_1..A_N; W_g]: (4d + N r + N, d)
+    up_bias: torch.Tensor   # [b_up; 0]
+    up_b: torch.Tensor      # s B_up, expert-major: (N r, 4d)
+    down_a_t: torch.Tensor  # A_down^T: (4d, N r)
+    down_a: torch.Tensor    # A_down per expert: (N, r, 4d)
+    down_w: torch.Tensor    # [W_down, s B_down^T]: (d, 4d + N r)
+    down_b: torch.Tensor    # s B_down per expert: (N, r, d)
+
+
 class MixLoRAFFN(nn.Module):
     """y = sum_k G(x)_k E_k(x),  E_k(x) = (W_down + dW_down^k) f((W_up + dW_up^k) x)   (eqs. 2, 6).
 
@@ -106,7 +119,8 @@ class MixLoRAFFN(nn.Module):
     outside the top K), literally eq. 2. Many tokens: all experts' A and B are
     one stacked matmul masked to each token's K experts ("dense in rank"), so f
     runs K times per token, not N. Fused inference (``_fused_forward``) is the
-    dense-in-rank sum laid out slot-major and computed in place, for any T.
+    dense-in-rank sum laid out slot-major and computed in place, or for one
+    token (a decode step) batched matmuls over the K chosen experts' factors.
 
     The router's full softmax of the last call is kept in ``last_router_probs``
     (T, N) for the load-balancing loss (eq. 9); fused inference skips it (None).
@@ -131,18 +145,19 @@ class MixLoRAFFN(nn.Module):
                 _init_lora_a(a.data[k * rank:(k + 1) * rank])
         self.register_buffer("row_expert", torch.arange(num_experts * rank) // rank, persistent=False)
         self.last_router_probs = None
-        self.fused = None  # (up weight, up bias, s B_up, A_down^T, down weight) while fused for inference
+        self.fused: _FusedWeights | None = None
 
     def fuse(self, on: bool) -> None:
         if not on:
             self.fused = None
             return
+        n, r, s = self.num_experts, self.rank, self.scale
         with torch.no_grad():
-            n_r = self.num_experts * self.rank
-            up_w = torch.cat([self.up_base.weight, self.up_a, self.router.weight])     # [W_up; A_1..A_N; W_g]
-            up_bias = torch.cat([self.up_base.bias, up_w.new_zeros(n_r + self.num_experts)])
-            down_w = torch.cat([self.down_base.weight, self.scale * self.down_b.T], 1)  # [W_down, s B_1..B_N]
-            self.fused = (up_w, up_bias, (self.scale * self.up_b).contiguous(), self.down_a.T.contiguous(), down_w)
+            up_w = torch.cat([self.up_base.weight, self.up_a, self.router.weight])
+            self.fused = _FusedWeights(
+                up_w=up_w, up_bias=torch.cat([self.up_base.bias, up_w.new_zeros(n * r + n)]),
+                up_b=s * self.up_b, down_a_t=self.down_a.T.contiguous(), down_a=self.down_a.detach().view(n, r, -1),
+                down_w=torch.cat([self.down_base.weight, s * self.down_b.T], 1), down_b=(s * self.down_b).view(n, r, -1))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         shape = x.shape
@@ -158,23 +173,34 @@ class MixLoRAFFN(nn.Module):
         return torch.add(self.down_base(mixed), za @ self.down_b, alpha=self.scale).reshape(shape)
 
     def _fused_forward(self, x: torch.Tensor) -> torch.Tensor:
-        """Inference with the fused copies: the dense-in-rank sum, slot-major and in place.
-
-        The renormalised top-K softmax is the softmax of the top-K logits (only
-        the load-balancing loss needs the full softmax), and slot-major (K, T, .)
-        tensors turn the base add and the gate products into contiguous broadcasts.
-        """
-        up_w, up_bias, up_b, down_a_t, down_w = self.fused
+        """Inference with the fused copies; the renormalised top-K softmax is the softmax of
+        the top-K logits (only the load-balancing loss needs the full softmax)."""
+        fw = self.fused
         inner, n_r, k, t = self.up_base.out_features, self.num_experts * self.rank, self.router.top_k, x.shape[0]
-        out = F.linear(x, up_w, up_bias)
+        out = F.linear(x, fw.up_w, fw.up_bias)
         base, z, logits = out[:, :inner], out[:, inner:inner + n_r], out[:, inner + n_r:]
         top, experts = logits.topk(k, dim=-1)
         gates, self.last_router_probs = F.softmax(top, dim=-1), None
+        if t == 1:
+            return self._one_token(base, z, gates, experts)
+        # Slot-major (K, T, .) dense in rank: the base add and gate products are contiguous broadcasts.
         pick = (experts.T.unsqueeze(-1) == self.row_expert).to(x.dtype)                    # (K, T, N*r)
-        h = ((z * pick).reshape(k * t, n_r) @ up_b).view(k, t, inner).add_(base)            # h_k
+        h = ((z * pick).reshape(k * t, n_r) @ fw.up_b).view(k, t, inner).add_(base)         # h_k
         weighted = self._act_(h).mul_(gates.T.unsqueeze(-1))                               # G_k f(h_k)
-        za = ((weighted.view(k * t, inner) @ down_a_t).view(k, t, n_r) * pick).sum(0)     # sum_k G_k A_k f(h_k)
-        return F.linear(torch.cat([weighted.sum(0), za], dim=1), down_w, self.down_base.bias)
+        za = ((weighted.view(k * t, inner) @ fw.down_a_t).view(k, t, n_r) * pick).sum(0)  # sum_k G_k A_k f(h_k)
+        return F.linear(torch.cat([weighted.sum(0), za], dim=1), fw.down_w, self.down_base.bias)
+
+    def _one_token(self, base, z, gates, experts) -> torch.Tensor:
+        """A decode step: gather the K chosen experts' LoRA factors (a few KB) and run them as
+        batched matmuls, instead of masking all N experts' ranks."""
+        fw = self.fused
+        n, r, inner, k = self.num_experts, self.rank, self.up_base.out_features, gates.shape[1]
+        ids = experts.view(k)
+        f = self._act_(torch.baddbmm(base, z.view(n, 1, r)[ids], fw.up_b.view(n, r, inner)[ids]))  # f(h_k): (K,1,4d)
+        f = f.mul_(gates.view(k, 1, 1))                                                       # G_k f(h_k)
+        y = F.linear(f.sum(0), fw.down_w[:, :inner], self.down_base.bias)                     # W_down sum + b
+        u = torch.bmm(f, fw.down_a[ids].transpose(1, 2)).view(1, k * r)                       # A_k G_k f(h_k)
+        return torch.addmm(y, u, fw.down_b[ids].view(k * r, -1))                              # + s B_k (...)
 
     def _act_(self, h: torch.Tensor) -> torch.Tensor:
         """f(h), in place for Persimmon's relu^2 (one fewer (K, T, 4d) temporary)."""

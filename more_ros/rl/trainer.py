@@ -395,6 +395,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=int, help="override the config's steps")
     parser.add_argument("--batch-size", type=int, help="override the config's batch_size (per process)")
     parser.add_argument("--seed", type=int, help="override the config's seed")
+    parser.add_argument("--lr", type=float, help="override the config's (peak) learning rate")
     parser.add_argument("--init-from", metavar="CKPT",
                         help="start a fresh run from this policy checkpoint's weights (e.g. the shipped default)")
     parser.add_argument("--threads", type=int, help="torch CPU threads per process")
@@ -403,7 +404,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args) -> int:
     cfg = TrainConfig.from_yaml(args.config, steps=args.steps, batch_size=args.batch_size, seed=args.seed,
-                                threads=args.threads, init_from=args.init_from)
+                                threads=args.threads, init_from=args.init_from, lr=args.lr)
     model_cfg = cfg.model()
     dataset = load_dataset(args, model_cfg.image_size)
     trainer = Trainer(cfg, dataset, args.out, model_cfg, progress=not args.no_progress)
