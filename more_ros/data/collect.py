@@ -14,16 +14,16 @@ repeat an episode, and their bags merge in ``bag2dataset``. Within a shard,
 ``OUT/part-SSS-WW-BBB`` of at most ``--episodes-per-bag`` episodes (flushed
 after every episode, so an interrupted collection keeps its finished
 episodes; bounded bags keep ``bag2dataset``'s memory bounded, as it holds one
-bag's raw messages at a time).
-
-``--dagger CKPT`` (DAgger, Ross et al. 2011): in the episodes the plan gives the
-expert, the MoRE checkpoint drives from the camera image and the expert labels
-every frame (policy "dagger", quality "relabelled"). Imitation on such frames
-teaches the learner to recover from the states its own mistakes lead to, which
-expert-driven episodes never show it. Both paths write the same schema:
+bag's raw messages at a time). Both paths write the same schema:
 in-process (sim + GaitController + policy in a Python loop, the fast path)
 and ``--through-ros`` (sim_node, gait_controller_node, expert_node and
 recorder_node in one executor, lockstep).
+
+``--dagger CKPT`` (DAgger, Ross et al. 2011, in-process only): in the episodes
+the plan gives the expert, the MoRE checkpoint drives from the camera image and
+the expert labels every frame (policy "dagger", quality "relabelled").
+Imitation on such frames teaches the learner to recover from the states its
+own mistakes lead to, which expert-driven episodes never show it.
 """
 from __future__ import annotations
 
