@@ -416,6 +416,9 @@ def run(args) -> int:
                           "loss": last.get("loss"), "accuracy": last.get("accuracy"),
                           "params": trainer.model.param_counts()}))
     if dist.is_initialized():
+        # Leave together: rank 0 writes the final files after the others have finished, and a
+        # rank already gone from the store can stall the teardown of the rest (seen once in CI).
+        dist.barrier()
         dist.destroy_process_group()
     return 0
 
