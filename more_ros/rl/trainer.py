@@ -40,6 +40,7 @@ import torch.distributed as dist
 from torch.func import functional_call
 
 from more_ros.config import config_path, load_params
+from more_ros.data.episodes import QUALITIES
 from more_ros.model import checkpoint as ckpt
 from more_ros.model.more import ModelConfig, MoreModel
 from more_ros.model.tokens import patchify, prepare_images
@@ -127,7 +128,7 @@ def training_indices(dataset, data_filter: str, objective: str) -> list[int]:
     qualities = getattr(dataset, "qualities", None)
     if qualities is None:
         qualities = [dataset[i]["quality"] for i in range(len(dataset))]
-    keep = {"expert", "relabelled"} if data_filter == "expert" else {"expert", "suboptimal", "relabelled"}
+    keep = {"expert", "relabelled"} if data_filter == "expert" else set(QUALITIES)
     if objective == "rl":
         keep.discard("relabelled")
     return [i for i, q in enumerate(qualities) if q in keep]
