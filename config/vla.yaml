@@ -7,3 +7,4 @@ vla_node:
     command_topic: /more/command
     cmd_vel_topic: /cmd_vel
     num_threads: 2
+    terminal_confirmations: 3  # consecutive T = 1 steps that end an episode (1: the first one)

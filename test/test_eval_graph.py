@@ -23,7 +23,9 @@ def policy():
 
 
 def _direct(policy, task, seed):
-    args = argparse.Namespace(image_size=120, suite=SUITE, videos=False)
+    parser = argparse.ArgumentParser()
+    runner.add_arguments(parser)
+    args = parser.parse_args(["--suite", SUITE])  # every eval option at its default, as the CLI has them
     direct = runner._DirectRunner(policy, args)
     try:
         return direct.run(task, seed)

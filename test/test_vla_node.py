@@ -12,7 +12,7 @@ from geometry_msgs.msg import Twist
 from more_ros import command as cmd
 from more_ros import msgs, topics
 from more_ros.nodes.vla_node import VlaNode
-from more_ros.vla_session import VlaSession
+from more_ros.vla_session import TERMINAL_CONFIRMATIONS, VlaSession
 
 
 class ScriptedPolicy:
@@ -84,10 +84,13 @@ def test_terminate_ends_episode_until_next_instruction(graph):
     executor, vla, pubs, got = graph(ScriptedPolicy(terminate_after=2))
     pubs["instruction"].publish(String(data="go to the red ball"))
     _stream_images(executor, pubs["image"], 1.5)
-    assert len(got["command"]) == 2 and got["command"][-1].data[cmd.INDEX["T"]] == 1.0
+    # one plain step, then T = 1 on terminal_confirmations steps: only the last one ends the episode
+    n = 1 + vla.session.terminal_confirmations
+    assert vla.session.terminal_confirmations == TERMINAL_CONFIRMATIONS
+    assert [m.data[cmd.INDEX["T"]] for m in got["command"]] == [0.0] * (n - 1) + [1.0]
     pubs["instruction"].publish(String(data="crawl under the bar"))  # a new instruction restarts
     _stream_images(executor, pubs["image"], 1.0)
-    assert len(got["command"]) > 2
+    assert len(got["command"]) > n
 
 
 def test_bad_images_and_inference_errors_do_not_stop_the_node(graph):
@@ -120,9 +123,44 @@ def test_bad_images_and_inference_errors_do_not_stop_the_node(graph):
 
 
 def test_session_replaces_instruction():
-    s = VlaSession(ScriptedPolicy(terminate_after=1))
+    s = VlaSession(ScriptedPolicy(terminate_after=1), terminal_confirmations=1)
     assert s.step(np.zeros((4, 4, 3), np.uint8)) is None
     s.set_instruction("a")
     assert cmd.is_terminal(s.step(np.zeros((4, 4, 3), np.uint8))) and not s.active
     s.set_instruction("b")
     assert s.active
+
+
+class _TerminalAt:
+    """T = 1 on the listed calls (1-based), T = 0 otherwise."""
+
+    def __init__(self, calls):
+        self.calls, self.terminal = 0, set(calls)
+
+    def act(self, image, instruction):
+        self.calls += 1
+        return cmd.make_command(vx=0.5, T=1.0 if self.calls in self.terminal else 0.0)
+
+
+def test_session_ends_only_on_confirmed_terminal():
+    image = np.zeros((4, 4, 3), np.uint8)
+    s = VlaSession(_TerminalAt({2, 4, 5, 6}), terminal_confirmations=3)
+    s.set_instruction("a")
+    flags = [s.step(image)[cmd.INDEX["T"]] for _ in range(6)]
+    # a lone T = 1 (call 2) is passed on as T = 0 and the streak restarts; calls 4, 5, 6 confirm
+    assert flags == [0.0, 0.0, 0.0, 0.0, 0.0, 1.0] and not s.active and s.step(image) is None
+    s.set_instruction("b")  # a new instruction forgets the streak
+    assert s.active and s.terminal_streak == 0
+    with pytest.raises(ValueError, match="terminal_confirmations"):
+        VlaSession(_TerminalAt(()), terminal_confirmations=0)
+
+
+def test_terminal_confirmations_is_a_node_parameter(ros_context):
+    from rclpy.parameter import Parameter
+
+    vla = VlaNode(policy=ScriptedPolicy(), context=ros_context,
+                  parameter_overrides=[Parameter("terminal_confirmations", value=1)])
+    try:
+        assert vla.session.terminal_confirmations == 1
+    finally:
+        vla.destroy_node()

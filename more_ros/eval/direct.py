@@ -6,7 +6,7 @@ import numpy as np
 
 from more_ros import command as cmd
 from more_ros.experts.base import Policy
-from more_ros.vla_session import VlaSession
+from more_ros.vla_session import TERMINAL_CONFIRMATIONS, VlaSession
 
 
 class VlaRolloutPolicy(Policy):
@@ -15,9 +15,9 @@ class VlaRolloutPolicy(Policy):
     name = "vla"
     quality = "eval"
 
-    def __init__(self, sim, policy, record: bool = False):
+    def __init__(self, sim, policy, record: bool = False, terminal_confirmations: int = TERMINAL_CONFIRMATIONS):
         self.sim = sim
-        self.session = VlaSession(policy)
+        self.session = VlaSession(policy, terminal_confirmations)
         self.record = record
         self.frames: list[np.ndarray] = []
         self.trajectory: list[tuple[float, float, float]] = []

@@ -80,8 +80,11 @@ def _wait_until(executor, predicate, timeout_s: float) -> bool:
 
 def run_graph_episode(context, policy, task: str, seed: int, *, suite: str = "", image_size: int = 120,
                       instruction: str | None = None, record: bool = False,
-                      wall_timeout_s: float = 300.0) -> EpisodeOutcome:
-    """Run one episode of ``task``/``seed`` through the node graph; ``instruction`` overrides the task's."""
+                      terminal_confirmations: int | None = None, wall_timeout_s: float = 300.0) -> EpisodeOutcome:
+    """Run one episode of ``task``/``seed`` through the node graph; ``instruction`` overrides the task's.
+
+    ``terminal_confirmations``: the vla_node parameter (None: its default).
+    """
     from more_ros.nodes.gait_controller_node import GaitControllerNode
     from more_ros.nodes.vla_node import VlaNode
     from sim_bridge.sim_node import SimNode
@@ -92,7 +95,9 @@ def run_graph_episode(context, policy, task: str, seed: int, *, suite: str = "",
         Parameter("image_width", value=image_size), Parameter("image_height", value=image_size),
         Parameter("publish_instruction", value=instruction is None)])
     gait = GaitControllerNode(context=context, parameter_overrides=sim_time)
-    vla = VlaNode(policy=policy, context=context, parameter_overrides=sim_time)
+    vla_params = sim_time if terminal_confirmations is None else \
+        sim_time + [Parameter("terminal_confirmations", value=int(terminal_confirmations))]
+    vla = VlaNode(policy=policy, context=context, parameter_overrides=vla_params)
     monitor = EpisodeMonitor(record, context=context)
     nodes = [sim, gait, vla, monitor]
     executor = SingleThreadedExecutor(context=context)

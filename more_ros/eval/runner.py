@@ -26,6 +26,7 @@ import numpy as np
 from tqdm import tqdm
 
 from more_ros.config import config_path
+from more_ros.vla_session import TERMINAL_CONFIRMATIONS
 
 # The paper's column order (Table I).
 TASK_ORDER = ("distinguish", "go_to", "go_avoid", "go_through", "crawl", "unload")
@@ -45,6 +46,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=2, help="torch threads for inference (per worker)")
     parser.add_argument("--workers", type=int, default=1,
                         help="parallel episode processes (each gets its own ROS_DOMAIN_ID); about one per core")
+    parser.add_argument("--terminal-confirmations", type=int, default=TERMINAL_CONFIRMATIONS,
+                        help="consecutive T = 1 steps that end an episode (the vla_node parameter)")
     parser.add_argument("--shard", default="", help=argparse.SUPPRESS)  # "k/N": a worker's share (internal)
 
 
@@ -82,6 +85,7 @@ def run(args) -> int:
         rows = _run_episodes(args, policy, episodes, out, progress=True)
 
     result = summarise(rows, suite.name, checkpoint, mode, args.episodes)
+    result["terminal_confirmations"] = args.terminal_confirmations
     (out / "eval.json").write_text(json.dumps(result, indent=2))
     from more_ros.eval.media import plot_success
 
@@ -137,7 +141,8 @@ def _run_workers(args, total: int, out: Path) -> list[dict]:
     base_domain = int(os.environ.get("ROS_DOMAIN_ID", "0"))
     shards = out / "shards"
     argv = ["eval", "--suite", args.suite, "--episodes", str(args.episodes), "--seed-base", str(args.seed_base),
-            "--image-size", str(args.image_size), "--threads", str(args.threads), "--out", str(out)]
+            "--image-size", str(args.image_size), "--threads", str(args.threads), "--out", str(out),
+            "--terminal-confirmations", str(args.terminal_confirmations)]
     argv += ["--checkpoint", args.checkpoint] if args.checkpoint else []
     argv += ["--tasks", *args.tasks] if args.tasks else []
     argv += ["--direct"] if args.direct else []
@@ -197,7 +202,8 @@ class _DirectRunner:
 
         self.sim = Go2Sim(args.image_size, args.image_size, suite=Suite.load(args.suite))
         self.controller = GaitController()
-        self.policy = VlaRolloutPolicy(self.sim, policy, record=args.videos)
+        self.policy = VlaRolloutPolicy(self.sim, policy, record=args.videos,
+                                       terminal_confirmations=args.terminal_confirmations)
 
     def run(self, task: str, seed: int):
         from more_ros.data.rollout import run_episode
@@ -224,7 +230,8 @@ class _GraphRunner:
         from more_ros.eval.graph import run_graph_episode
 
         return run_graph_episode(self.context, self.policy, task, seed, suite=self.args.suite,
-                                 image_size=self.args.image_size, record=self.args.videos)
+                                 image_size=self.args.image_size, record=self.args.videos,
+                                 terminal_confirmations=self.args.terminal_confirmations)
 
     def close(self) -> None:
         self.context.try_shutdown()

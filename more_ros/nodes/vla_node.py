@@ -12,7 +12,7 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Float32MultiArray, String
 
 from more_ros import msgs, topics
-from more_ros.vla_session import VlaSession
+from more_ros.vla_session import TERMINAL_CONFIRMATIONS, VlaSession
 from more_ros.nodes import spin
 
 PARAMETERS = {
@@ -23,6 +23,7 @@ PARAMETERS = {
     "command_topic": topics.COMMAND,
     "cmd_vel_topic": topics.CMD_VEL,
     "num_threads": 2,
+    "terminal_confirmations": TERMINAL_CONFIRMATIONS,  # consecutive T = 1 steps that end an episode
 }
 
 
@@ -40,7 +41,7 @@ class VlaNode(Node):
         super().__init__("vla_node", **kwargs)
         p = {name: self.declare_parameter(name, default).value for name, default in PARAMETERS.items()}
         policy = policy or load_policy(p["checkpoint"], int(p["num_threads"]))
-        self.session = VlaSession(policy)
+        self.session = VlaSession(policy, int(p["terminal_confirmations"]))
         self.latest_image = None
         self.image_is_new = False
         self.command_pub = self.create_publisher(Float32MultiArray, p["command_topic"], 10)
