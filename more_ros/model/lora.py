@@ -15,8 +15,9 @@ copies: MoreModel's ``train(True)`` and weight loading call ``fuse(False)``.
 """
 from __future__ import annotations
 
+import functools
 import math
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import torch
 import torch.nn.functional as F
@@ -94,7 +95,9 @@ class DenseLoRAFFN(nn.Module):
 
 
 class _FusedWeights(NamedTuple):
-    """MixLoRAFFN's inference copies (N experts of rank r, scale s, hidden d, inner 4d)."""
+    """MixLoRAFFN's inference copies (N experts of rank r, scale s, hidden d, inner 4d) and what
+    the fused forward reads per call, held here because a submodule or buffer attribute of an
+    nn.Module costs a microsecond per access, which a decode step pays dozens of times."""
 
     up_w: torch.Tensor      # [W_up; A_1..A_N; W_g]: (4d + N r + N, d)
     up_bias: torch.Tensor   # [b_up; 0]
@@ -103,6 +106,24 @@ class _FusedWeights(NamedTuple):
     down_a: torch.Tensor    # A_down per expert: (N, r, 4d)
     down_w: torch.Tensor    # [W_down, s B_down^T]: (d, 4d + N r)
     down_b: torch.Tensor    # s B_down per expert: (N, r, d)
+    down_base_w: torch.Tensor  # W_down (the frozen weight itself)
+    down_bias: torch.Tensor    # b_down
+    row_expert: torch.Tensor   # the expert of each of the N r rank rows
+    split: tuple[int, int, int]  # (4d, N r, N): base, A x and router logits in the up output
+    top_k: int
+    act_: Callable[[torch.Tensor], torch.Tensor]  # f, in place where it can be
+
+
+def _sum_slots(t: torch.Tensor) -> torch.Tensor:
+    """t.sum(0) over the K expert slots: K - 1 adds beat the reduction kernel at these sizes
+    (measured 9 against 29 us on (2, 90, 1024))."""
+    return functools.reduce(torch.add, t.unbind(0))
+
+
+def _relu_squared_(h: torch.Tensor) -> torch.Tensor:
+    """Persimmon's relu^2 in place (one fewer (K, T, 4d) temporary)."""
+    h = h.relu_()
+    return h.mul_(h)
 
 
 class MixLoRAFFN(nn.Module):
@@ -152,12 +173,17 @@ class MixLoRAFFN(nn.Module):
             self.fused = None
             return
         n, r, s = self.num_experts, self.rank, self.scale
+        inner = self.up_base.out_features
         with torch.no_grad():
             up_w = torch.cat([self.up_base.weight, self.up_a, self.router.weight])
             self.fused = _FusedWeights(
                 up_w=up_w, up_bias=torch.cat([self.up_base.bias, up_w.new_zeros(n * r + n)]),
                 up_b=s * self.up_b, down_a_t=self.down_a.T.contiguous(), down_a=self.down_a.detach().view(n, r, -1),
-                down_w=torch.cat([self.down_base.weight, s * self.down_b.T], 1), down_b=(s * self.down_b).view(n, r, -1))
+                down_w=torch.cat([self.down_base.weight, s * self.down_b.T], 1),
+                down_b=(s * self.down_b).view(n, r, -1),
+                down_base_w=self.down_base.weight.detach(), down_bias=self.down_base.bias.detach(),
+                row_expert=self.row_expert, split=(inner, n * r, n), top_k=self.router.top_k,
+                act_=_relu_squared_ if isinstance(self.act, ReLUSquaredActivation) else self.act)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         shape = x.shape
@@ -176,38 +202,36 @@ class MixLoRAFFN(nn.Module):
         """Inference with the fused copies; the renormalised top-K softmax is the softmax of
         the top-K logits (only the load-balancing loss needs the full softmax)."""
         fw = self.fused
-        inner, n_r, k, t = self.up_base.out_features, self.num_experts * self.rank, self.router.top_k, x.shape[0]
-        out = F.linear(x, fw.up_w, fw.up_bias)
-        base, z, logits = out[:, :inner], out[:, inner:inner + n_r], out[:, inner + n_r:]
-        top, experts = logits.topk(k, dim=-1)
-        gates, self.last_router_probs = F.softmax(top, dim=-1), None
-        if t == 1:
-            return self._one_token(base, z, gates, experts)
+        base, z, logits = F.linear(x, fw.up_w, fw.up_bias).split(fw.split, dim=1)
+        top, experts = logits.topk(fw.top_k, dim=-1)
+        gates = F.softmax(top, dim=-1)
+        if self.last_router_probs is not None:
+            self.last_router_probs = None
+        if x.shape[0] == 1:
+            return self._one_token(fw, base, z, gates, experts)
         # Slot-major (K, T, .) dense in rank: the base add and gate products are contiguous broadcasts.
-        pick = (experts.T.unsqueeze(-1) == self.row_expert).to(x.dtype)                    # (K, T, N*r)
+        (inner, n_r, _), k, t = fw.split, fw.top_k, x.shape[0]
+        pick = (experts.T.unsqueeze(-1) == fw.row_expert).to(x.dtype)                      # (K, T, N*r)
         h = ((z * pick).reshape(k * t, n_r) @ fw.up_b).view(k, t, inner).add_(base)         # h_k
-        weighted = self._act_(h).mul_(gates.T.unsqueeze(-1))                               # G_k f(h_k)
+        weighted = fw.act_(h).mul_(gates.T.unsqueeze(-1))                                  # G_k f(h_k)
         za = ((weighted.view(k * t, inner) @ fw.down_a_t).view(k, t, n_r) * pick).sum(0)  # sum_k G_k A_k f(h_k)
-        return F.linear(torch.cat([weighted.sum(0), za], dim=1), fw.down_w, self.down_base.bias)
+        return F.linear(torch.cat([_sum_slots(weighted), za], dim=1), fw.down_w, fw.down_bias)
 
-    def _one_token(self, base, z, gates, experts) -> torch.Tensor:
+    @staticmethod
+    def _one_token(fw: _FusedWeights, base, z, gates, experts) -> torch.Tensor:
         """A decode step: gather the K chosen experts' LoRA factors (a few KB) and run them as
-        batched matmuls, instead of masking all N experts' ranks."""
-        fw = self.fused
-        n, r, inner, k = self.num_experts, self.rank, self.up_base.out_features, gates.shape[1]
+        batched matmuls, instead of masking all N experts' ranks. At this size each op costs a
+        few microseconds whatever its work, so the op choices are measured: index_select gathers
+        (advanced indexing is 2-3x slower) and the frozen W_down itself (contiguous), not a
+        column slice of the fused down matrix."""
+        n, k = fw.split[2], fw.top_k
         ids = experts.view(k)
-        f = self._act_(torch.baddbmm(base, z.view(n, 1, r)[ids], fw.up_b.view(n, r, inner)[ids]))  # f(h_k): (K,1,4d)
-        f = f.mul_(gates.view(k, 1, 1))                                                       # G_k f(h_k)
-        y = F.linear(f.sum(0), fw.down_w[:, :inner], self.down_base.bias)                     # W_down sum + b
-        u = torch.bmm(f, fw.down_a[ids].transpose(1, 2)).view(1, k * r)                       # A_k G_k f(h_k)
-        return torch.addmm(y, u, fw.down_b[ids].view(k * r, -1))                              # + s B_k (...)
-
-    def _act_(self, h: torch.Tensor) -> torch.Tensor:
-        """f(h), in place for Persimmon's relu^2 (one fewer (K, T, 4d) temporary)."""
-        if isinstance(self.act, ReLUSquaredActivation):
-            h = h.relu_()
-            return h.mul_(h)
-        return self.act(h)
+        up_b = fw.up_b.view(n, -1, fw.split[0]).index_select(0, ids)                          # s B_k: (K,r,4d)
+        h = torch.baddbmm(base, z.view(n, 1, -1).index_select(0, ids), up_b)                 # h_k
+        f = fw.act_(h).mul_(gates.view(k, 1, 1))                                            # G_k f(h_k): (K,1,4d)
+        y = F.linear(_sum_slots(f), fw.down_base_w, fw.down_bias)                            # W_down sum + b
+        u = torch.bmm(f, fw.down_a.index_select(0, ids).transpose(1, 2)).view(1, -1)        # A_k G_k f(h_k)
+        return torch.addmm(y, u, fw.down_b.index_select(0, ids).view(u.shape[1], -1))      # + s B_k (...)
 
     def _every_expert(self, base, z, gates, experts):
         t, n, r = base.shape[0], self.num_experts, self.rank
