@@ -18,6 +18,7 @@ import numpy as np
 from more_ros import go2
 
 CONTROL_DT_NS = int(round(go2.CONTROL_DT_S * 1e9))
+ODOM_RATE_HZ = 50.0  # /odom, the gait controller's velocity feedback in the node graph
 _INDEX = {name: i for i, name in enumerate(go2.JOINT_NAMES)}
 
 
@@ -72,7 +73,7 @@ class SimLoop:
     Without valid torques the legs get a joint damping command (-kd * qdot).
     """
 
-    def __init__(self, sim, image_rate_hz: float = 5.0, odom_rate_hz: float = 50.0,
+    def __init__(self, sim, image_rate_hz: float = 5.0, odom_rate_hz: float = ODOM_RATE_HZ,
                  status_rate_hz: float = 1.0, damping_kd: float = 2.0):
         for name, rate in (("image_rate_hz", image_rate_hz), ("odom_rate_hz", odom_rate_hz),
                            ("status_rate_hz", status_rate_hz)):

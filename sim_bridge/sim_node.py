@@ -33,13 +33,13 @@ from std_msgs.msg import String
 
 from more_ros import go2, msgs, topics
 from sim_bridge import go2_model
-from sim_bridge.bridge import Due, SimLoop, TorqueError, split_ns, stamp_ns, torques_by_name
+from sim_bridge.bridge import ODOM_RATE_HZ, Due, SimLoop, TorqueError, split_ns, stamp_ns, torques_by_name
 from sim_bridge.sim import Go2Sim
 from more_ros.nodes import spin
 
 PARAMETERS = {
     "mode": "lockstep", "image_rate_hz": 5.0, "image_width": 224, "image_height": 224,
-    "odom_rate_hz": 50.0, "status_rate_hz": 1.0, "publish_clock": True, "publish_instruction": True,
+    "odom_rate_hz": ODOM_RATE_HZ, "status_rate_hz": 1.0, "publish_clock": True, "publish_instruction": True,
     "realtime_factor": 1.0, "damping_kd": 2.0, "task": "", "seed": 0, "suite": "",
     "base_frame": "base", "odom_frame": "odom", "camera_frame": go2_model.CAMERA_NAME,
     "image_topic": topics.CAMERA_IMAGE, "camera_info_topic": topics.CAMERA_INFO,

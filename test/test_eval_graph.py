@@ -47,7 +47,11 @@ def test_graph_and_direct_agree(ros_context, policy):
         direct = _direct(policy, task, seed)
         assert graph.instruction == direct.instruction
         assert graph.success == direct.success, (task, seed, graph.reason, direct.reason)
-        assert graph.time_s == pytest.approx(direct.time_s, abs=1.0)
+        # the same episode tick for tick, not just the same outcome (rollout mirrors the graph's timing)
+        assert graph.time_s == pytest.approx(direct.time_s, abs=1e-6)
+        odom = {round(t, 3): (x, y) for t, x, y in graph.trajectory}  # 50 Hz; direct's is at 5 Hz decisions
+        common = [(odom[round(t, 3)], (x, y)) for t, x, y in direct.trajectory if round(t, 3) in odom]
+        assert len(common) > 10 and np.allclose([g for g, _ in common], [d for _, d in common], atol=1e-9)
 
 
 def test_summary_and_table():

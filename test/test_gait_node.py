@@ -111,15 +111,21 @@ def spin_until(executor, predicate, wall_s=10.0):
     return predicate()
 
 
-def test_bad_or_missing_joint_states_put_the_legs_in_damping(ros_context):
-    gait = GaitControllerNode(context=ros_context,
-                              parameter_overrides=[Parameter("joint_state_timeout_s", value=0.1)])
+def _probe(ros_context, gait):
+    """A Prober and ``gait`` in one executor, once they hear each other."""
     prober = Prober(ros_context)
     executor = SingleThreadedExecutor(context=ros_context)
     executor.add_node(gait)
     executor.add_node(prober)
     assert spin_until(executor, lambda: prober.pub.get_subscription_count() > 0
                       and gait.pub.get_subscription_count() > 0)
+    return prober, executor
+
+
+def test_bad_or_missing_joint_states_put_the_legs_in_damping(ros_context):
+    gait = GaitControllerNode(context=ros_context,
+                              parameter_overrides=[Parameter("joint_state_timeout_s", value=0.1)])
+    prober, executor = _probe(ros_context, gait)
     # a good state is answered with the state's stamp and the joint names
     prober.state(1, go2.HOME_POSE, np.zeros(12))
     assert spin_until(executor, lambda: len(prober.torques) >= 1)
@@ -139,6 +145,26 @@ def test_bad_or_missing_joint_states_put_the_legs_in_damping(ros_context):
     count = len(prober.torques)
     assert spin_until(executor, lambda: len(prober.torques) > count + 2, wall_s=5.0)
     assert all(not any(m.effort) for m in prober.torques[count:])
+    executor.shutdown()
+    gait.destroy_node()
+    prober.destroy_node()
+
+
+def test_a_repeated_tick_gets_the_same_answer_and_an_earlier_one_resets(ros_context):
+    """Lockstep sim_node re-sends tick 0 until it is answered: the controller must step once per tick
+    (else the node graph and `eval --direct` drift apart), and a reset to an earlier tick restarts it."""
+    gait = GaitControllerNode(context=ros_context)
+    prober, executor = _probe(ros_context, gait)
+    crouched = np.asarray(go2.HOME_POSE) + 0.05
+    for sec, n in ((1, 1), (1, 2), (2, 3)):
+        prober.state(sec, crouched, np.zeros(12))
+        assert spin_until(executor, lambda: len(prober.torques) >= n)
+    first, again, second = (np.array(m.effort) for m in prober.torques)
+    assert np.array_equal(first, again) and gait.ctl.time_s == pytest.approx(2 * go2.CONTROL_DT_S)
+    assert not np.array_equal(first, second)  # the stand-up ramp moved on
+    prober.state(1, crouched, np.zeros(12))  # back to an earlier tick: a new episode
+    assert spin_until(executor, lambda: len(prober.torques) >= 4)
+    assert np.allclose(prober.torques[3].effort, first) and gait.ctl.time_s == pytest.approx(go2.CONTROL_DT_S)
     executor.shutdown()
     gait.destroy_node()
     prober.destroy_node()

@@ -164,3 +164,34 @@ def test_terminal_confirmations_is_a_node_parameter(ros_context):
         assert vla.session.terminal_confirmations == 1
     finally:
         vla.destroy_node()
+
+
+def test_first_step_of_an_episode_does_not_wait_for_the_timer(ros_context):
+    from rclpy.parameter import Parameter
+
+    vla = VlaNode(policy=ScriptedPolicy(), context=ros_context,
+                  parameter_overrides=[Parameter("rate_hz", value=0.2)])  # a 5 s period
+    user = Node("vla_first_step_user", context=ros_context)
+    got = []
+    user.create_subscription(Float32MultiArray, topics.COMMAND, got.append, 10)
+    image_pub = user.create_publisher(Image, topics.CAMERA_IMAGE, 10)
+    instruction_pub = user.create_publisher(String, topics.INSTRUCTION, 10)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(vla)
+    executor.add_node(user)
+    try:
+        spin_for(executor, 0.5)  # discovery
+        def stamped():  # a camera stamps its images with the time of capture
+            return msgs.array_to_image(np.full((48, 64, 3), 128, dtype=np.uint8), user.get_clock().now().to_msg())
+
+        instruction_pub.publish(String(data="go to the red ball"))
+        _stream_images(executor, image_pub, 1.0, stamped)
+        assert len(got) == 1  # acted on the first image; the timer's first step is seconds away
+        _stream_images(executor, image_pub, 0.3, stamped)  # a current image: a new instruction acts at once
+        instruction_pub.publish(String(data="crawl under the bar"))
+        spin_for(executor, 0.3)
+        assert len(got) == 2
+    finally:
+        executor.shutdown()
+        vla.destroy_node()
+        user.destroy_node()

@@ -1,12 +1,22 @@
 """One episode in-process: sim + gait controller + a 5 Hz policy, optionally recorded.
 
-The fast collection path (``more-ros collect`` without ``--through-ros``).
-Per 2 ms physics tick the GaitController turns the current command into
-torques; every ``1 / DECISION_HZ`` s the policy reads ``sim.privileged()`` and
-the camera renders; joint states and odometry are recorded at
-``STATE_HZ``; the task status is recorded when it changes. When the sim
-decides the episode, a last frame (image + the policy's final command, T = 1
-for an expert that reached its goal) is recorded at the deciding tick.
+The fast collection path (``more-ros collect`` without ``--through-ros``) and
+``more-ros eval --direct``. Per 2 ms physics tick the GaitController turns the
+current command into torques; every ``1 / DECISION_HZ`` s the policy reads
+``sim.privileged()`` and the camera renders; joint states and odometry are
+recorded at ``STATE_HZ``; the task status is recorded when it changes.
+
+The timing is the node graph's, so that the same seed gives the same episode
+both ways (measured: 300 of 300 eval episodes identical to the tick): a command
+decided on tick k's image drives the legs from tick k + 1 (through the graph it
+arrives after the gait controller has answered tick k's joint state), it is
+rounded to float32 as /more/command (Float32MultiArray) carries it, the
+controller's velocity feedback is the base velocity of the last /odom tick
+(``ODOM_RATE_HZ``), held in between, and its orientation is the IMU sensor's,
+as gait_controller_node reads them.
+
+When the sim decides the episode, a last frame (image + the policy's final
+command, T = 1 for an expert that reached its goal) is recorded at the deciding tick.
 
 With a ``driver`` (DAgger): the driver, a VlaSession over a learned policy (as
 the VLA node runs it), chooses from the camera image the command the robot
@@ -21,9 +31,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from more_ros import command as cmd
 from more_ros import go2
 from more_ros.experts.base import DECISION_HZ
+from sim_bridge.bridge import ODOM_RATE_HZ
 
 STATE_HZ = 50.0
 
@@ -63,7 +73,8 @@ def run_episode(sim, controller, policy, task: str, seed: int, rng: np.random.Ge
         writer.instruction(stamp(), info.instruction)
     if driver is not None:
         driver.set_instruction(info.instruction)
-    command = None
+    odom_every = max(1, round(1.0 / (ODOM_RATE_HZ * dt)))
+    command = decided = velocity = None  # None: the controller keeps its command (it stands after reset)
     decisions = 0
     tick = 0
     while True:
@@ -76,10 +87,18 @@ def run_episode(sim, controller, policy, task: str, seed: int, rng: np.random.Ge
             if writer is not None:
                 writer.image(stamp(), image)
                 writer.command(stamp(), label)
-            command = label if driver is None else _driven(driver, image)
+            if driver is None:
+                decided = _as_sent(label)
+            else:
+                driven = driver.step(image)  # None once its T = 1 ended the episode: the last
+                if driven is not None:       # command stays in force, as through the graph
+                    decided = _as_sent(driven)
+        if tick % odom_every == 0:
+            velocity = sim.base_linear_velocity_body()
         imu = sim.imu()
-        torques = controller.step(command, sim.joint_positions(), sim.joint_velocities(), sim.base_quaternion(),
-                                  imu["gyro"], sim.base_linear_velocity_body())
+        torques = controller.step(command, sim.joint_positions(), sim.joint_velocities(), imu["quaternion"],
+                                  imu["gyro"], velocity)
+        command, decided = decided, None  # a decision drives the legs from the next tick on
         sim.step(torques)
         tick += 1
         status = sim.task_status()
@@ -96,9 +115,9 @@ def run_episode(sim, controller, policy, task: str, seed: int, rng: np.random.Ge
                          str(status["reason"]), float(sim.time_s), decisions + 1, stamp())
 
 
-def _driven(driver, image: np.ndarray) -> np.ndarray:
-    command = driver.step(image)  # None once the driver's T = 1 ended its episode: it stands
-    return np.asarray(cmd.STAND_COMMAND if command is None else command, dtype=np.float64)
+def _as_sent(command: np.ndarray) -> np.ndarray:
+    """The command as the gait controller receives it through the graph (float32 on the wire)."""
+    return np.asarray(command, dtype=np.float32).astype(np.float64)
 
 
 def _record_state(sim, writer, t_ns: int) -> None:

@@ -25,6 +25,7 @@ class VlaRolloutPolicy(Policy):
     def reset(self, privileged: dict, rng: np.random.Generator) -> None:
         super().reset(privileged, rng)
         self.session.set_instruction(self.sim.info.instruction)
+        self.last_command = cmd.STAND_COMMAND
         self.frames.clear()
         self.trajectory.clear()
 
@@ -35,4 +36,6 @@ class VlaRolloutPolicy(Policy):
         x, y, _ = self.sim.base_position()
         self.trajectory.append((self.sim.time_s, float(x), float(y)))
         command = self.session.step(image)
-        return cmd.STAND_COMMAND if command is None else command
+        if command is not None:  # once T = 1 ended the episode, vla_node publishes nothing more and
+            self.last_command = command  # the gait controller keeps the last command
+        return self.last_command

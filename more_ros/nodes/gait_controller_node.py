@@ -75,16 +75,20 @@ class GaitControllerNode(Node):
         self.lin_vel, self.odom_ns = None, None
         self.last_state_wall = None
         self.last_stamp_ns = -1
+        self.last_torques = None  # the answer to tick last_stamp_ns
         self.torque_msg = JointState()  # reused: rclpy serialises at publish
         self.torque_msg.name = list(go2.JOINT_NAMES)
         self.dropped_commands = 0
         # no QoS-event handlers: each is one more entity every executor wait scans, 500 times a second
         self.pub = self.create_publisher(JointState, p["torques_topic"], RELIABLE,
                                          event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
+        # Creation order is the order in which an executor serves messages that are ready together:
+        # the sim publishes a tick's IMU and odometry before its joint state, so subscribing to them
+        # first makes the torques of tick k use tick k's orientation and velocity, not tick k - 1's.
         for msg_type, topic, callback in ((Float32MultiArray, p["command_topic"], self.on_command),
-                                          (JointState, p["joint_states_topic"], self.on_joint_state),
                                           (Imu, p["imu_topic"], self.on_imu),
-                                          (Odometry, p["odom_topic"], self.on_odom)):
+                                          (Odometry, p["odom_topic"], self.on_odom),
+                                          (JointState, p["joint_states_topic"], self.on_joint_state)):
             self.create_subscription(msg_type, topic, callback, RELIABLE,
                                      event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
@@ -126,6 +130,11 @@ class GaitControllerNode(Node):
         now_ns = self.get_clock().now().nanoseconds
         self.last_state_wall = self.wall.now()
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if stamp == self.last_stamp_ns and self.last_torques is not None:
+            # the same tick again (lockstep sim_node re-sends tick 0 until answered): the same answer,
+            # without stepping the controller twice
+            self.publish(self.last_torques, msg.header.stamp)
+            return
         if stamp < self.last_stamp_ns:
             self.ctl.reset()  # the sim was reset: stand up again from wherever the legs are
             self.apply_command()
@@ -134,8 +143,9 @@ class GaitControllerNode(Node):
             q, dq = joint_state_arrays(msg)
         except ValueError as exc:
             self.get_logger().warning(f"joint state refused, legs in damping: {exc}", throttle_duration_sec=1.0)
-            self.publish(self.ctl.damping_torques(np.asarray(msg.velocity) if len(msg.velocity) == 12 else
-                                                  np.zeros(12)), msg.header.stamp)
+            self.last_torques = self.ctl.damping_torques(np.asarray(msg.velocity) if len(msg.velocity) == 12
+                                                         else np.zeros(12))
+            self.publish(self.last_torques, msg.header.stamp)
             return
         stale = self.command_ns is None or (now_ns - self.command_ns) * 1e-9 > self.p["command_timeout_s"]
         if stale != self.stale:
@@ -149,6 +159,7 @@ class GaitControllerNode(Node):
         except Exception as exc:  # never let a controller error take the node (and the robot) down
             self.get_logger().error(f"controller error, legs in damping: {exc}", throttle_duration_sec=1.0)
             tau = self.ctl.damping_torques(dq)
+        self.last_torques = tau
         self.publish(tau, msg.header.stamp)
 
     def on_watchdog(self) -> None:

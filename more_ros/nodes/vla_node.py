@@ -43,7 +43,9 @@ class VlaNode(Node):
         policy = policy or load_policy(p["checkpoint"], int(p["num_threads"]))
         self.session = VlaSession(policy, int(p["terminal_confirmations"]))
         self.latest_image = None
+        self.latest_image_ns = None  # its header stamp
         self.image_is_new = False
+        self.period_ns = int(1e9 / float(p["rate_hz"]))
         self.command_pub = self.create_publisher(Float32MultiArray, p["command_topic"], 10)
         self.cmd_vel_pub = self.create_publisher(Twist, p["cmd_vel_topic"], 10)
         self.create_subscription(Image, p["image_topic"], self.on_image, qos_profile_sensor_data)
@@ -55,13 +57,23 @@ class VlaNode(Node):
         text = msg.data.strip()
         self.get_logger().info(f"instruction: {text!r}")
         self.session.set_instruction(text)
+        # An episode's first step does not wait for the timer: it acts on the current view if that
+        # is younger than one period, else on the next image (on_image).
+        age_ns = None if self.latest_image_ns is None else self.get_clock().now().nanoseconds - self.latest_image_ns
+        if age_ns is not None and 0 <= age_ns < self.period_ns:
+            self.image_is_new = True
+            self.on_timer()
 
     def on_image(self, msg: Image) -> None:
         try:
             self.latest_image = msgs.image_to_array(msg)
+            self.latest_image_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
             self.image_is_new = True
         except msgs.MessageError as exc:
             self.get_logger().warning(f"dropped camera image: {exc}", throttle_duration_sec=5.0)
+            return
+        if self.session.active and self.session.steps == 0:
+            self.on_timer()
 
     def on_timer(self) -> None:
         if self.latest_image is None or not self.session.active or not self.image_is_new:
