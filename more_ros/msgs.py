@@ -75,3 +75,8 @@ def command_to_twist(command):
 
 def stamp_to_seconds(stamp) -> float:
     return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+def stamp_to_ns(stamp) -> int:
+    """A builtin_interfaces/Time as integer nanoseconds (exact, for comparing ticks)."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)

@@ -129,7 +129,7 @@ class GaitControllerNode(Node):
     def on_joint_state(self, msg: JointState) -> None:
         now_ns = self.get_clock().now().nanoseconds
         self.last_state_wall = self.wall.now()
-        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        stamp = msgs.stamp_to_ns(msg.header.stamp)
         if stamp == self.last_stamp_ns and self.last_torques is not None:
             # the same tick again (lockstep sim_node re-sends tick 0 until answered): the same answer,
             # without stepping the controller twice

@@ -50,7 +50,7 @@ class VlaNode(Node):
         self.cmd_vel_pub = self.create_publisher(Twist, p["cmd_vel_topic"], 10)
         self.create_subscription(Image, p["image_topic"], self.on_image, qos_profile_sensor_data)
         self.create_subscription(String, p["instruction_topic"], self.on_instruction, 10)
-        self.create_timer(1.0 / float(p["rate_hz"]), self.on_timer)
+        self.create_timer(1.0 / float(p["rate_hz"]), self.act)
         self.get_logger().info(f"vla_node ready: acting at {p['rate_hz']} Hz once an instruction arrives")
 
     def on_instruction(self, msg: String) -> None:
@@ -59,23 +59,24 @@ class VlaNode(Node):
         self.session.set_instruction(text)
         # An episode's first step does not wait for the timer: it acts on the current view if that
         # is younger than one period, else on the next image (on_image).
-        age_ns = None if self.latest_image_ns is None else self.get_clock().now().nanoseconds - self.latest_image_ns
-        if age_ns is not None and 0 <= age_ns < self.period_ns:
+        if self.latest_image_ns is not None and \
+                0 <= self.get_clock().now().nanoseconds - self.latest_image_ns < self.period_ns:
             self.image_is_new = True
-            self.on_timer()
+            self.act()
 
     def on_image(self, msg: Image) -> None:
         try:
             self.latest_image = msgs.image_to_array(msg)
-            self.latest_image_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            self.latest_image_ns = msgs.stamp_to_ns(msg.header.stamp)
             self.image_is_new = True
         except msgs.MessageError as exc:
             self.get_logger().warning(f"dropped camera image: {exc}", throttle_duration_sec=5.0)
             return
         if self.session.active and self.session.steps == 0:
-            self.on_timer()
+            self.act()
 
-    def on_timer(self) -> None:
+    def act(self) -> None:
+        """One step on the latest image, if it is new and an episode is active (the timer's callback)."""
         if self.latest_image is None or not self.session.active or not self.image_is_new:
             return
         self.image_is_new = False
