@@ -2,9 +2,10 @@
 import json
 
 import numpy as np
+import pytest
 from PIL import Image
 
-from more_ros import cli
+from more_ros import cli, go2
 from sim_bridge.snapshot import write_snapshot
 
 
@@ -24,4 +25,6 @@ def test_bench_sim_prints_one_json_object(capsys):
     result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     for key in ("physics_steps_per_s", "realtime_factor_physics", "render_ms_224", "realtime_factor_with_camera"):
         assert result[key] > 0, key
-    assert result["realtime_factor_physics"] == round(result["physics_steps_per_s"] * 0.002, 2)
+    # Both figures are rounded from the same unrounded rate, so they agree to the coarser rounding only.
+    expected = result["physics_steps_per_s"] * go2.CONTROL_DT_S
+    assert result["realtime_factor_physics"] == pytest.approx(expected, abs=0.006)
