@@ -90,9 +90,10 @@ def test_top_k_routing_picks_k_experts_per_token():
     assert torch.allclose(gates, top.values / top.values.sum(-1, keepdim=True))
 
 
-def test_moe_output_is_gate_weighted_sum_of_experts():
-    """Eq. 2 / eq. 6 written out per expert, against the layer (both evaluation paths)."""
-    model = MoreModel(ModelConfig(variant="more", **TINY)).eval()
+@pytest.mark.parametrize("top_k", [1, 2, 3])
+def test_moe_output_is_gate_weighted_sum_of_experts(top_k):
+    """Eq. 2 / eq. 6 written out per expert, against the layer (every evaluation path)."""
+    model = MoreModel(ModelConfig(variant="more", top_k=top_k, **TINY)).eval()
     _randomise_lora_b(model)
     ffn: MixLoRAFFN = model.moe_layers()[0]
     x = torch.randn(12, 64)

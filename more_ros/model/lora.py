@@ -9,8 +9,8 @@ Inference fusion (``fuse(True)``, set by MorePolicy through MoreModel.fuse_adapt
 decoding a command is 12 one-token steps whose cost is the number of ops and
 the weight bytes read, not FLOPs. A fused module keeps merged copies of its
 weights (LoRA: W + scale B A; MixLoRA: one matrix for the up projection, every
-expert's A and the router, one for the down projection and every expert's B) and
-uses them whenever autograd is off. A change of the weights must drop the
+expert's A and the router, and for a decode step one for the down projection and
+every expert's A) and uses them whenever autograd is off. A change of the weights must drop the
 copies: MoreModel's ``train(True)`` and weight loading call ``fuse(False)``.
 """
 from __future__ import annotations
@@ -103,12 +103,13 @@ class _FusedWeights(NamedTuple):
     up_bias: torch.Tensor   # [b_up; 0]
     up_b: torch.Tensor      # s B_up, expert-major: (N r, 4d)
     down_a_t: torch.Tensor  # A_down^T: (4d, N r)
-    down_a: torch.Tensor    # A_down per expert: (N, r, 4d)
-    down_w: torch.Tensor    # [W_down, s B_down^T]: (d, 4d + N r)
-    down_b: torch.Tensor    # s B_down per expert: (N, r, d)
     down_base_w: torch.Tensor  # W_down (the frozen weight itself)
     down_bias: torch.Tensor    # b_down
-    row_expert: torch.Tensor   # the expert of each of the N r rank rows
+    down_b: torch.Tensor       # s B_down: (N r, d)
+    down_ext_w: torch.Tensor     # [W_down; A_down]: (d + N r, 4d), one token's down projection
+    down_ext_bias: torch.Tensor  # [b_down / K; 0]: each of the K slot rows adds its share of b_down
+    slot_masks: torch.Tensor     # per expert e: [rank rows of e | ones (d) | rank rows of e]: (N, 2 N r + d)
+    row_expert: torch.Tensor     # the expert of each of the N r rank rows
     split: tuple[int, int, int]  # (4d, N r, N): base, A x and router logits in the up output
     top_k: int
     act_: Callable[[torch.Tensor], torch.Tensor]  # f, in place where it can be
@@ -141,7 +142,7 @@ class MixLoRAFFN(nn.Module):
     one stacked matmul masked to each token's K experts ("dense in rank"), so f
     runs K times per token, not N. Fused inference (``_fused_forward``) is the
     dense-in-rank sum laid out slot-major and computed in place, or for one
-    token (a decode step) batched matmuls over the K chosen experts' factors.
+    token (a decode step) the K slots as rows of a few fused matmuls.
 
     The router's full softmax of the last call is kept in ``last_router_probs``
     (T, N) for the load-balancing loss (eq. 9); fused inference skips it (None).
@@ -174,15 +175,19 @@ class MixLoRAFFN(nn.Module):
             return
         n, r, s = self.num_experts, self.rank, self.scale
         inner = self.up_base.out_features
+        hidden, k = self.down_base.out_features, self.router.top_k
         with torch.no_grad():
             up_w = torch.cat([self.up_base.weight, self.up_a, self.router.weight])
+            own_rows = (torch.arange(n)[:, None] == self.row_expert).to(up_w.dtype)   # (N, N r)
             self.fused = _FusedWeights(
                 up_w=up_w, up_bias=torch.cat([self.up_base.bias, up_w.new_zeros(n * r + n)]),
-                up_b=s * self.up_b, down_a_t=self.down_a.T.contiguous(), down_a=self.down_a.detach().view(n, r, -1),
-                down_w=torch.cat([self.down_base.weight, s * self.down_b.T], 1),
-                down_b=(s * self.down_b).view(n, r, -1),
+                up_b=s * self.up_b, down_a_t=self.down_a.T.contiguous(),
                 down_base_w=self.down_base.weight.detach(), down_bias=self.down_base.bias.detach(),
-                row_expert=self.row_expert, split=(inner, n * r, n), top_k=self.router.top_k,
+                down_b=s * self.down_b,
+                down_ext_w=torch.cat([self.down_base.weight, self.down_a]),
+                down_ext_bias=torch.cat([self.down_base.bias / k, up_w.new_zeros(n * r)]),
+                slot_masks=torch.cat([own_rows, own_rows.new_ones(n, hidden), own_rows], 1),
+                row_expert=self.row_expert, split=(inner, n * r, n), top_k=k,
                 act_=_relu_squared_ if isinstance(self.act, ReLUSquaredActivation) else self.act)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -215,23 +220,23 @@ class MixLoRAFFN(nn.Module):
         h = ((z * pick).reshape(k * t, n_r) @ fw.up_b).view(k, t, inner).add_(base)         # h_k
         weighted = fw.act_(h).mul_(gates.T.unsqueeze(-1))                                  # G_k f(h_k)
         za = ((weighted.view(k * t, inner) @ fw.down_a_t).view(k, t, n_r) * pick).sum(0)  # sum_k G_k A_k f(h_k)
-        return F.linear(torch.cat([_sum_slots(weighted), za], dim=1), fw.down_w, fw.down_bias)
+        return torch.addmm(F.linear(_sum_slots(weighted), fw.down_base_w, fw.down_bias), za, fw.down_b)
 
     @staticmethod
     def _one_token(fw: _FusedWeights, base, z, gates, experts) -> torch.Tensor:
-        """A decode step: gather the K chosen experts' LoRA factors (a few KB) and run them as
-        batched matmuls, instead of masking all N experts' ranks. At this size each op costs a
-        few microseconds whatever its work, so the op choices are measured: index_select gathers
-        (advanced indexing is 2-3x slower) and the frozen W_down itself (contiguous), not a
-        column slice of the fused down matrix."""
-        n, k = fw.split[2], fw.top_k
-        ids = experts.view(k)
-        up_b = fw.up_b.view(n, -1, fw.split[0]).index_select(0, ids)                          # s B_k: (K,r,4d)
-        h = torch.baddbmm(base, z.view(n, 1, -1).index_select(0, ids), up_b)                 # h_k
-        f = fw.act_(h).mul_(gates.view(k, 1, 1))                                            # G_k f(h_k): (K,1,4d)
-        y = F.linear(_sum_slots(f), fw.down_base_w, fw.down_bias)                            # W_down sum + b
-        u = torch.bmm(f, fw.down_a.index_select(0, ids).transpose(1, 2)).view(1, -1)        # A_k G_k f(h_k)
-        return torch.addmm(y, u, fw.down_b.index_select(0, ids).view(u.shape[1], -1))      # + s B_k (...)
+        """A decode step, the K slots as K rows. At this size each op costs a few microseconds
+        whatever its work, so this path is the fewest ops, measured: one gather of the chosen
+        experts' masks (their rank rows, A x and A f(h) alike), one matmul for every expert's
+        B_up masked to the slot's own, and one for W_down and every A_down at once; the K slot
+        rows then sum, and one addmm adds s B_down. Measured against gathering the chosen experts'
+        factors into batched matmuls: 122 against 163 us per warm FFN call, 2% off the action."""
+        (inner, n_r, _), k = fw.split, fw.top_k
+        masks = fw.slot_masks.index_select(0, experts.view(k))                                # (K, 2Nr + d)
+        h = torch.addmm(base, z * masks[:, :n_r], fw.up_b)                                    # h_k: (K, 4d)
+        f = fw.act_(h).mul_(gates.view(k, 1))                                                 # G_k f(h_k)
+        slots = F.linear(f, fw.down_ext_w, fw.down_ext_bias).mul_(masks[:, n_r:]).sum(0, keepdim=True)
+        hidden = slots.shape[1] - n_r                               # [W_down sum + b | sum_k A_k G_k f(h_k)]
+        return torch.addmm(slots[:, :hidden], slots[:, hidden:], fw.down_b)
 
     def _every_expert(self, base, z, gates, experts):
         t, n, r = base.shape[0], self.num_experts, self.rank
