@@ -12,6 +12,7 @@ collect:
     workers: 1
     episodes_per_bag: 100         # a new bag after this many (bag2dataset holds one bag in memory)
     compression: zstd             # MCAP chunk compression: zstd | none
+    finish_s: 3.0                 # after a success, record on until the expert stands (at most this long)
 
 recorder_node:
   ros__parameters:

@@ -23,13 +23,47 @@ def sim_and_controller():
 
 @pytest.mark.parametrize("task", TASKS)
 def test_expert_succeeds_and_ends_with_t1(sim_and_controller, task):
+    from more_ros.data.collect import FINISH_S
     from more_ros.data.rollout import run_episode
 
     sim, controller = sim_and_controller
     expert = make_policy("expert", task)
-    result = run_episode(sim, controller, expert, task, 3, np.random.default_rng(0))
+    result = run_episode(sim, controller, expert, task, 3, np.random.default_rng(0), finish_s=FINISH_S)
     assert result.success, result.reason
     assert cmd.is_terminal(expert.act(sim.privileged()))  # T = 1 once its goal is reached
+    assert result.duration_s <= sim.time_s < result.duration_s + FINISH_S  # the sim's decision time is kept
+
+
+@pytest.mark.parametrize("task", ["go_to", "go_avoid"])
+def test_reaching_experts_stop_inside_the_radius_and_keep_the_target_in_view(sim_and_controller, task):
+    """The sim decides on the radius; the expert walks on to STOP_MARGIN_M inside it, and go_avoid
+    faces its target all the way round the obstacle (vy), inside the camera's field of view."""
+    import math
+
+    from more_ros.data.rollout import run_episode
+    from more_ros.experts.scripted import STOP_MARGIN_M
+    from sim_bridge.go2_model import CAMERA_FOVY_DEG
+
+    sim, controller = sim_and_controller
+    expert = make_policy("expert", task)
+    bearings, lateral = [], []
+    act = expert.act
+
+    def watched(priv):
+        c = act(priv)
+        delta = np.asarray(priv["target_xy"]) - np.asarray(priv["robot_xy"])
+        bearings.append(abs(math.remainder(math.atan2(delta[1], delta[0]) - priv["robot_yaw"], math.tau)))
+        lateral.append(abs(c[cmd.INDEX["vy"]]))
+        return c
+
+    expert.act = watched
+    stopped = run_episode(sim, controller, expert, task, 5, np.random.default_rng(0), finish_s=3.0)
+    priv = sim.privileged()
+    assert stopped.success and priv["distance_to_target_m"] <= priv["success_radius_m"] - STOP_MARGIN_M + 0.05
+    if task == "go_avoid":  # the square camera: the horizontal field of view is the vertical one
+        assert max(bearings) < math.radians(CAMERA_FOVY_DEG / 2) and max(lateral) > 0
+    decided = run_episode(sim, controller, make_policy("expert", task), task, 5, np.random.default_rng(0))
+    assert decided.success and sim.time_s == pytest.approx(decided.duration_s)  # finish_s 0: stop at the decision
 
 
 def test_wrong_target_fails_by_the_sims_rule(sim_and_controller):

@@ -17,7 +17,9 @@ episodes; bounded bags keep ``bag2dataset``'s memory bounded, as it holds one
 bag's raw messages at a time). Both paths write the same schema:
 in-process (sim + GaitController + policy in a Python loop, the fast path)
 and ``--through-ros`` (sim_node, gait_controller_node, expert_node and
-recorder_node in one executor, lockstep).
+recorder_node in one executor, lockstep). In-process, a success is recorded on
+until the expert stands (``--finish-s``, more_ros.data.rollout); through ROS an
+episode ends at the sim's decision.
 
 ``--dagger CKPT`` (DAgger, Ross et al. 2011, in-process only): in the episodes
 the plan gives the expert, the MoRE checkpoint drives from the camera image and
@@ -37,6 +39,9 @@ from pathlib import Path
 import numpy as np
 
 POLICY_STREAM = 7919  # keeps policy draws apart from the task's own seeded stream
+# After a success, record on for up to this long until the expert stands: go_to / go_avoid experts
+# stop inside the success radius, past the point where the sim decides (experts/scripted.py).
+FINISH_S = 3.0
 
 
 DAGGER = "dagger"  # plan policy name: the learner drives, the task's expert labels
@@ -78,10 +83,11 @@ def learner_driver(checkpoint: str):
 
 
 def collect_in_process(plan: list[dict], bag_path: Path, suite_path: str, image_size: int, report=None,
-                       compress: bool = True, dagger: str | None = None) -> list:
+                       compress: bool = True, dagger: str | None = None, finish_s: float = FINISH_S) -> list:
     """Run ``plan`` in this process, recording to ``bag_path``; returns the EpisodeResults.
 
-    ``dagger``: the checkpoint that drives the plan's "dagger" episodes.
+    ``dagger``: the checkpoint that drives the plan's "dagger" episodes; ``finish_s``: how long
+    a success is recorded on until the expert stands (more_ros.data.rollout.run_episode).
     """
     from more_ros.control.controller import GaitController
     from more_ros.data.bagwriter import RunWriter, SplitBagWriter
@@ -104,7 +110,7 @@ def collect_in_process(plan: list[dict], bag_path: Path, suite_path: str, image_
             policy = make_policy("expert" if relabel else item["policy"], item["task"])
             rng = np.random.default_rng([POLICY_STREAM, item["index"], 1])
             result = run_episode(sim, controller, policy, item["task"], item["seed"], rng, writer, t0_ns=t0,
-                                 driver=driver if relabel else None)
+                                 driver=driver if relabel else None, finish_s=finish_s)
             if relabel:
                 result.policy, result.quality = DAGGER, "relabelled"
             t0 = result.end_ns + 1_000_000_000
@@ -120,7 +126,7 @@ def collect_in_process(plan: list[dict], bag_path: Path, suite_path: str, image_
     return results
 
 
-def _worker(jobs, suite_path, image_size, through_ros, compress, queue, dagger=None):
+def _worker(jobs, suite_path, image_size, through_ros, compress, queue, dagger=None, finish_s=FINISH_S):
     """One worker process: each job is (plan chunk, bag path)."""
     import os
 
@@ -131,7 +137,7 @@ def _worker(jobs, suite_path, image_size, through_ros, compress, queue, dagger=N
         if through_ros:
             from more_ros.data.collect_ros import collect_through_ros as run
         else:
-            run = partial(collect_in_process, dagger=dagger)
+            run = partial(collect_in_process, dagger=dagger, finish_s=finish_s)
         for plan, bag_path in jobs:
             run(plan, Path(bag_path), suite_path, image_size,
                 report=lambda r: queue.put(("episode", r.__dict__)), compress=compress)
@@ -200,6 +206,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dagger", metavar="CKPT",
                         help="DAgger: this MoRE checkpoint drives the expert's episodes, the expert labels "
                              "every frame (quality 'relabelled')")
+    parser.add_argument("--finish-s", type=float, default=float(d.get("finish_s", FINISH_S)),
+                        help="after a success, record on for up to this many seconds until the expert "
+                             f"stands (in-process; default {FINISH_S:g}; 0: stop at the sim's decision)")
     parser.add_argument("--compression", choices=("zstd", "none"), default=d.get("compression", "zstd"),
                         help="MCAP chunk compression (default zstd, about 10x smaller)")
     parser.add_argument("--episodes-per-bag", type=int, default=int(d.get("episodes_per_bag", 100)),
@@ -243,7 +252,8 @@ def run(args) -> int:
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
     procs = [ctx.Process(target=_worker, args=(j, args.suite, args.image_size, args.through_ros,
-                                               args.compression == "zstd", queue, args.dagger)) for j in jobs]
+                                               args.compression == "zstd", queue, args.dagger, args.finish_s))
+             for j in jobs]
     start = time.monotonic()
     for p in procs:
         p.start()

@@ -17,6 +17,10 @@ as gait_controller_node reads them.
 
 When the sim decides the episode, a last frame (image + the policy's final
 command, T = 1 for an expert that reached its goal) is recorded at the deciding tick.
+With ``finish_s`` (collection), a success is instead followed for up to that long
+while the policy still walks: an expert that stops inside the success radius
+(go_to, go_avoid) is recorded walking on to its stop, the last frame its T = 1.
+The result keeps the sim's decision (success, reason, the deciding time).
 
 With a ``driver`` (DAgger): the driver, a VlaSession over a learned policy (as
 the VLA node runs it), chooses from the camera image the command the robot
@@ -31,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from more_ros import command as cmd
 from more_ros import go2
 from more_ros.experts.base import DECISION_HZ
 from sim_bridge.bridge import ODOM_RATE_HZ
@@ -53,11 +58,12 @@ class EpisodeResult:
 
 
 def run_episode(sim, controller, policy, task: str, seed: int, rng: np.random.Generator, writer=None,
-                t0_ns: int = 0, driver=None) -> EpisodeResult:
+                t0_ns: int = 0, driver=None, finish_s: float = 0.0) -> EpisodeResult:
     """Run ``policy`` on ``task``/``seed`` until the sim decides; record to ``writer`` (a RunWriter).
 
     ``driver`` (a more_ros.vla_session.VlaSession), if given, drives instead of ``policy``,
-    which then only labels the frames (see the module docstring).
+    which then only labels the frames; ``finish_s``: how long a success may be followed
+    until the policy's T = 1 (see the module docstring).
     """
     info = sim.reset(task, seed)
     controller.reset()
@@ -77,6 +83,7 @@ def run_episode(sim, controller, policy, task: str, seed: int, rng: np.random.Ge
     command = decided = velocity = None  # None: the controller keeps its command (it stands after reset)
     decisions = 0
     tick = 0
+    outcome = decided_s = None  # the sim's decision and its time
     while True:
         if tick % state_every == 0 and writer is not None:
             _record_state(sim, writer, stamp())
@@ -101,8 +108,12 @@ def run_episode(sim, controller, policy, task: str, seed: int, rng: np.random.Ge
         command, decided = decided, None  # a decision drives the legs from the next tick on
         sim.step(torques)
         tick += 1
-        status = sim.task_status()
-        if status["phase"] != "running":
+        if outcome is None:
+            status = sim.task_status()
+            if status["phase"] != "running":
+                outcome, decided_s = status, sim.time_s
+        if outcome is not None and not (outcome["success"] and sim.time_s - decided_s < finish_s
+                                        and label[cmd.INDEX["T"]] < 0.5):
             break
     final = np.asarray(policy.act(sim.privileged()), dtype=np.float64)
     if writer is not None:
@@ -110,9 +121,9 @@ def run_episode(sim, controller, policy, task: str, seed: int, rng: np.random.Ge
         _record_state(sim, writer, t)
         writer.image(t, sim.render_camera())
         writer.command(t, final)
-        writer.status(t, status)
-    return EpisodeResult(task, int(seed), info.instruction, policy.name, policy.quality, bool(status["success"]),
-                         str(status["reason"]), float(sim.time_s), decisions + 1, stamp())
+        writer.status(t, outcome)
+    return EpisodeResult(task, int(seed), info.instruction, policy.name, policy.quality, bool(outcome["success"]),
+                         str(outcome["reason"]), float(decided_s), decisions + 1, stamp())
 
 
 def _as_sent(command: np.ndarray) -> np.ndarray:

@@ -21,6 +21,7 @@ MIN_SPEED_MPS = 0.2  # below this the Go2 shuffles more than it walks
 TURN_GAIN = 2.0  # yaw rate per rad of heading error (1/s)
 MAX_YAW_RATE = cmd.HIGH[cmd.INDEX["wz"]]
 TURN_IN_PLACE_RAD = 0.9  # beyond this heading error, turn before walking
+MAX_STRAFE_MPS = 0.3  # the largest lateral velocity a scripted policy commands
 # Velocity grid of every scripted command (m/s, m/s, rad/s). A continuous controller would
 # spread its commands over all 256 bins of each dimension, so each bin a learner must pick
 # would be seen a few dozen times in a dataset; on this grid vx has 13 levels (the speed
@@ -92,6 +93,23 @@ class Expert(Policy):
             body_left = -lateral_gain * lateral
             vy = float(np.clip(body_left * math.cos(wrap_angle(yaw - axis[1])), -0.3, 0.3))
         return self.style(vx=vx, vy=vy, wz=wz, **values)
+
+    def strafe(self, priv: dict, target_xy, face_xy, **values) -> np.ndarray:
+        """Walk towards ``target_xy`` while facing ``face_xy``: the yaw rate holds the heading on
+        ``face_xy``, the walking direction is split into vx and vy (vy at most MAX_STRAFE_MPS,
+        both scaled down together so the direction holds). A camera-driven learner can only
+        follow what stays in its view: this keeps the goal in it while walking round something."""
+        xy, yaw = np.asarray(priv["robot_xy"]), float(priv["robot_yaw"])
+        face = np.asarray(face_xy, dtype=float) - xy
+        err = wrap_angle(math.atan2(face[1], face[0]) - yaw)
+        wz = float(np.clip(TURN_GAIN * err, -MAX_YAW_RATE, MAX_YAW_RATE))
+        if abs(err) > TURN_IN_PLACE_RAD:
+            return self.style(vx=0.0, vy=0.0, wz=wz, **values)
+        delta = np.asarray(target_xy, dtype=float) - xy
+        direction = wrap_angle(math.atan2(delta[1], delta[0]) - yaw)
+        vx, vy = self.speed_mps * math.cos(direction), self.speed_mps * math.sin(direction)
+        scale = min(1.0, MAX_STRAFE_MPS / abs(vy)) if vy else 1.0
+        return self.style(vx=vx * scale, vy=vy * scale, wz=wz, **values)
 
 
 class WaypointExpert(Expert):

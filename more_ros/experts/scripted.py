@@ -5,15 +5,21 @@ speed with its gait, steer on the heading error, and command T = 1 once its
 own reading of the task's success rule says the goal is reached.
 
 - go_to: straight at the target, side-stepping distractors in the way.
-- go_avoid: round the near side of the obstacle (two waypoints beside it).
+- go_avoid: round the near side of the obstacle (two waypoints beside it),
+  facing the target all the way (vx and vy), so that it stays in the camera.
 - go_through: to a line-up point on the tunnel's axis, then along the axis
   (heading held, lateral offset corrected) through it to the goal.
 - crawl: the same passage logic, the body lowered to the crawl height
   (hz = command.LOW of hz) from the line-up point until past the bar.
 - distinguish: to a point in front of the lettered face, then up to the box,
-  facing it.
+  facing the box all the way.
 - unload: to a stand-off point before the traybox, face it, stop, and pitch
   the body nose-down so the ball rolls out of the tray over the head.
+
+go_to and go_avoid stop STOP_MARGIN_M inside the success radius: the sim
+decides success when the robot crosses it, and collection (``finish_s``)
+records the expert walking on to that stop and standing, so a learner stops
+inside the radius, not on its edge.
 """
 from __future__ import annotations
 
@@ -28,6 +34,7 @@ CRAWL_HZ_M = float(cmd.LOW[cmd.INDEX["hz"]])
 ROBOT_HALF_WIDTH_M = 0.22  # base centre to the outside of the feet, with a margin
 OBJECT_CLEARANCE_M = 0.45  # from a prop's edge to the base centre when passing it
 UNLOAD_PITCH_RAD = float(cmd.HIGH[cmd.INDEX["phi"]])
+STOP_MARGIN_M = 0.3  # go_to / go_avoid: stand this far inside the success radius
 # The distinguish success rule (FACTS §2, QUART): lateral offset or heading error within these.
 LATERAL_TOLERANCE_M = 0.2
 HEADING_TOLERANCE_RAD = math.radians(5.0)
@@ -59,12 +66,18 @@ class GoToExpert(WaypointExpert):
         return detour(priv["robot_xy"], priv["target_xy"], obstacles, OBJECT_CLEARANCE_M)
 
     def act(self, priv):
-        if priv["distance_to_target_m"] <= priv["success_radius_m"]:
+        if priv["distance_to_target_m"] <= priv["success_radius_m"] - STOP_MARGIN_M:
             return self.stand()
-        return self.steer(priv, self.next_waypoint(priv))
+        return self.walk(priv, self.next_waypoint(priv))
+
+    def walk(self, priv, waypoint):
+        return self.steer(priv, waypoint)
 
 
 class GoAvoidExpert(GoToExpert):
+    def walk(self, priv, waypoint):
+        return self.strafe(priv, waypoint, face_xy=priv["target_xy"])
+
     def plan(self, priv):
         start, target = np.asarray(priv["robot_xy"], float), np.asarray(priv["target_xy"], float)
         obstacle = np.asarray(priv["obstacle_xy"], float)
@@ -169,7 +182,7 @@ class DistinguishExpert(WaypointExpert):
         target = np.asarray(priv["target_xy"], float)
         if dist < priv["reach_distance_m"] + 0.05:  # close but not lined up: turn to face it
             return self.steer(priv, target, speed_mps=0.0)
-        return self.steer(priv, self.next_waypoint(priv))
+        return self.strafe(priv, self.next_waypoint(priv), face_xy=target)  # the letter stays in view
 
 
 class UnloadExpert(WaypointExpert):
