@@ -10,7 +10,7 @@ own reading of the task's success rule says the goal is reached.
 - go_through: to a line-up point on the tunnel's axis, then along the axis
   (heading held, lateral offset corrected) through it to the goal.
 - crawl: the same passage logic, the body lowered to the crawl height
-  (hz = command.LOW of hz) from the line-up point until past the bar.
+  (hz = command.LOW of hz) from the line-up point to the goal past the bar.
 - distinguish: to a point in front of the lettered face, then up to the box,
   facing the box all the way.
 - unload: to a stand-off point before the traybox, face it, stop, and pitch
@@ -152,7 +152,10 @@ class CrawlExpert(PassageExpert):
     crawl_speed_mps = 0.5  # low trotting gets bouncy faster than this
 
     def _low(self, along: float) -> bool:
-        return -self.lineup_m - 0.4 < along < 0.7
+        # Low from before the bar to the goal: under the bar and past it the camera shows the
+        # same empty floor, so rising once past it would be a label a one-frame learner cannot
+        # tell from rising under the bar (it did, and hit the bar).
+        return along > -self.lineup_m - 0.4
 
     def extra(self, priv, along: float) -> dict:
         return {"hz": CRAWL_HZ_M} if self._low(along) else {}
