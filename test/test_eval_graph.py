@@ -11,7 +11,7 @@ from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
 
 SUITE = str(config_path("suite_train.yaml"))
 # Scenes (eval seeds) on which the two paths are compared.
-AGREEMENT_EPISODES = [("go_to", 100_001), ("go_to", 100_002)]  # a success and a time-out with --direct
+AGREEMENT_EPISODES = [("go_to", 100_001), ("go_avoid", 100_012)]  # a success and a failure with --direct
 
 
 @pytest.fixture(scope="module")
