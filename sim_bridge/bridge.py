@@ -49,10 +49,6 @@ def torques_by_name(names: Sequence[str], efforts: Sequence[float]) -> np.ndarra
     return tau
 
 
-def stamp_ns(sec: int, nanosec: int) -> int:
-    return int(sec) * 1_000_000_000 + int(nanosec)
-
-
 def split_ns(t_ns: int) -> tuple[int, int]:
     return t_ns // 1_000_000_000, t_ns % 1_000_000_000
 

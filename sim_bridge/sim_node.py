@@ -33,7 +33,7 @@ from std_msgs.msg import String
 
 from more_ros import go2, msgs, topics
 from sim_bridge import go2_model
-from sim_bridge.bridge import ODOM_RATE_HZ, Due, SimLoop, TorqueError, split_ns, stamp_ns, torques_by_name
+from sim_bridge.bridge import ODOM_RATE_HZ, Due, SimLoop, TorqueError, split_ns, torques_by_name
 from sim_bridge.sim import Go2Sim
 from more_ros.nodes import spin
 
@@ -116,7 +116,7 @@ class SimNode(Node):
             if torques is not None:
                 self.loop.last_torques = torques
             return
-        if stamp_ns(msg.header.stamp.sec, msg.header.stamp.nanosec) != self.loop.stamp_ns:
+        if msgs.stamp_to_ns(msg.header.stamp) != self.loop.stamp_ns:
             return  # an answer to an older tick (or another episode)
         self.publish(self.loop.advance(torques))
 

@@ -113,7 +113,7 @@ def run_episode(sim, controller, policy, task: str, seed: int, rng: np.random.Ge
             if status["phase"] != "running":
                 outcome, decided_s = status, sim.time_s
         if outcome is not None and not (outcome["success"] and sim.time_s - decided_s < finish_s
-                                        and label[cmd.INDEX["T"]] < 0.5):
+                                        and not cmd.is_terminal(label)):
             break
     final = np.asarray(policy.act(sim.privileged()), dtype=np.float64)
     if writer is not None:

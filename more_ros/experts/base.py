@@ -91,7 +91,7 @@ class Expert(Policy):
             lateral = float(to_local(xy, axis[0], axis[1])[1])
             # body-frame lateral velocity that reduces the offset from the axis
             body_left = -lateral_gain * lateral
-            vy = float(np.clip(body_left * math.cos(wrap_angle(yaw - axis[1])), -0.3, 0.3))
+            vy = float(np.clip(body_left * math.cos(wrap_angle(yaw - axis[1])), -MAX_STRAFE_MPS, MAX_STRAFE_MPS))
         return self.style(vx=vx, vy=vy, wz=wz, **values)
 
     def strafe(self, priv: dict, target_xy, face_xy, **values) -> np.ndarray:
