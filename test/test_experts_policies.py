@@ -34,7 +34,7 @@ def test_expert_succeeds_and_ends_with_t1(sim_and_controller, task):
     assert result.duration_s <= sim.time_s < result.duration_s + FINISH_S  # the sim's decision time is kept
 
 
-@pytest.mark.parametrize("task", ["go_to", "go_avoid"])
+@pytest.mark.parametrize("task", ["go_to", "go_avoid", "distinguish"])
 def test_reaching_experts_stop_inside_the_radius_and_keep_the_target_in_view(sim_and_controller, task):
     """The sim decides on the radius; the expert walks on to STOP_MARGIN_M inside it, and go_avoid
     faces its target all the way round the obstacle (vy), inside the camera's field of view."""
@@ -59,7 +59,8 @@ def test_reaching_experts_stop_inside_the_radius_and_keep_the_target_in_view(sim
     expert.act = watched
     stopped = run_episode(sim, controller, expert, task, 5, np.random.default_rng(0), finish_s=3.0)
     priv = sim.privileged()
-    assert stopped.success and priv["distance_to_target_m"] <= priv["success_radius_m"] - STOP_MARGIN_M + 0.05
+    radius = priv["reach_distance_m"] if task == "distinguish" else priv["success_radius_m"]
+    assert stopped.success and priv["distance_to_target_m"] <= radius - STOP_MARGIN_M + 0.05
     if task == "go_avoid":  # the square camera: the horizontal field of view is the vertical one
         assert max(bearings) < math.radians(CAMERA_FOVY_DEG / 2) and max(lateral) > 0
     decided = run_episode(sim, controller, make_policy("expert", task), task, 5, np.random.default_rng(0))

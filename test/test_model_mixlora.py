@@ -189,6 +189,40 @@ def test_word_tokenizer_words_bytes_and_truncation():
         assert len(layout.text_ids("go " * 40)) == TINY["max_text_tokens"]
 
 
+def test_unseen_word_noise_replaces_and_inserts_only_within_the_text():
+    layout = MoreModel(ModelConfig(**TINY)).layout
+    prefix = layout.prefix_ids(["go to the red cube", "crawl under the bar quickly with a trotting gait"])
+    start, stop = layout.num_patches + 1, layout.num_patches + 1 + layout.max_text_tokens
+    same, mask = layout.unseen_word_noise(prefix, torch.Generator().manual_seed(0), 0.0, 0.0)
+    assert torch.equal(same, prefix) and not mask.any()
+    every, mask = layout.unseen_word_noise(prefix, torch.Generator().manual_seed(0), 0.999, 0.0)
+    words = prefix != layout.pad_id
+    words[:, :start], words[:, stop:] = False, False
+    assert torch.equal(mask, words) and (every[mask] == layout.pad_id).all()
+    assert torch.equal(every[:, :start], prefix[:, :start]) and torch.equal(every[:, stop:], prefix[:, stop:])
+    grown, mask = layout.unseen_word_noise(prefix, torch.Generator().manual_seed(0), 0.0, 0.999)
+    for row, old, unseen in zip(grown, prefix, mask):
+        kept = [i for i, m in zip(row[start:stop].tolist(), unseen[start:stop].tolist()) if not m]
+        assert [i for i in kept if i != layout.pad_id] == [i for i in old[start:stop].tolist() if i != layout.pad_id]
+        n_words = int((old[start:stop] != layout.pad_id).sum())
+        assert int(unseen.sum()) == min(n_words, layout.max_text_tokens - n_words)  # inserted while room
+
+
+def test_unseen_positions_take_the_given_vectors():
+    model = MoreModel(ModelConfig(**TINY)).eval()
+    _randomise_lora_b(model)
+    patches, prefix, bins = _inputs(model)
+    action_ids = model.layout.action_ids(bins)
+    mask = torch.zeros(prefix.shape, dtype=torch.bool)
+    mask[:, model.layout.num_patches + 1:] = True  # the text and BOA
+    with torch.no_grad():
+        own = model.embed(None, prefix)  # every prefix id's own embedding
+        plain = model(patches, prefix, action_ids)
+        assert torch.equal(model(patches, prefix, action_ids, unseen=(mask, own)), plain)
+        noisy = model(patches, prefix, action_ids, unseen=(mask, torch.randn_like(own) * 0.02))
+    assert not torch.allclose(noisy, plain)
+
+
 def test_action_token_ids_are_reserved_and_distinct_per_dimension():
     model = MoreModel(ModelConfig(**TINY))
     layout = model.layout

@@ -70,9 +70,11 @@ class Killed(Exception):
     pass
 
 
-def test_killed_run_resumes_from_its_checkpoint(tmp_path):
+@pytest.mark.parametrize("word_noise", [0.0, 0.3])
+def test_killed_run_resumes_from_its_checkpoint(tmp_path, word_noise):
     data = SyntheticDataset(100, seed=2)
-    cfg = _config(steps=6, checkpoint_every=3, log_every=1, batch_size=4)
+    cfg = _config(steps=6, checkpoint_every=3, log_every=1, batch_size=4,
+                  unseen_word_replace=word_noise, unseen_word_insert=word_noise)
     model_cfg = ModelConfig(**TINY)
     straight = Trainer(cfg, data, tmp_path / "straight", model_cfg, progress=False).fit()
 
@@ -127,6 +129,13 @@ def test_init_from_starts_a_fresh_run_at_another_runs_weights(tmp_path):
     with pytest.raises(ValueError, match="cannot initialise"):
         Trainer(_config(init_from=str(first)), data, tmp_path / "third", ModelConfig(**{**TINY, "lora_rank": 4}),
                 progress=False)
+
+
+def test_unseen_word_noise_probabilities_are_checked():
+    with pytest.raises(ValueError, match="unseen_word_replace"):
+        TrainConfig(unseen_word_replace=1.0)
+    with pytest.raises(ValueError, match="unseen_word_insert"):
+        TrainConfig(unseen_word_insert=-0.1)
 
 
 def test_ablation_configs():

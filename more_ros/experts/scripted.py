@@ -16,10 +16,10 @@ own reading of the task's success rule says the goal is reached.
 - unload: to a stand-off point before the traybox, face it, stop, and pitch
   the body nose-down so the ball rolls out of the tray over the head.
 
-go_to and go_avoid stop STOP_MARGIN_M inside the success radius: the sim
-decides success when the robot crosses it, and collection (``finish_s``)
-records the expert walking on to that stop and standing, so a learner stops
-inside the radius, not on its edge.
+go_to, go_avoid and distinguish stop STOP_MARGIN_M inside the success
+radius (distinguish: the reach distance): the sim decides success when the
+robot crosses it, and collection (``finish_s``) records the expert walking on
+to that stop and standing, so a learner stops inside the radius, not on its edge.
 """
 from __future__ import annotations
 
@@ -34,7 +34,7 @@ CRAWL_HZ_M = float(cmd.LOW[cmd.INDEX["hz"]])
 ROBOT_HALF_WIDTH_M = 0.22  # base centre to the outside of the feet, with a margin
 OBJECT_CLEARANCE_M = 0.45  # from a prop's edge to the base centre when passing it
 UNLOAD_PITCH_RAD = float(cmd.HIGH[cmd.INDEX["phi"]])
-STOP_MARGIN_M = 0.3  # go_to / go_avoid: stand this far inside the success radius
+STOP_MARGIN_M = 0.3  # go_to / go_avoid / distinguish: stand this far inside the success radius
 # The distinguish success rule (FACTS §2, QUART): lateral offset or heading error within these.
 LATERAL_TOLERANCE_M = 0.2
 HEADING_TOLERANCE_RAD = math.radians(5.0)
@@ -179,11 +179,11 @@ class DistinguishExpert(WaypointExpert):
     def act(self, priv):
         dist, lateral, heading_err = (priv["distance_to_target_m"], priv["lateral_offset_m"],
                                       priv["heading_error_rad"])
-        if dist <= priv["reach_distance_m"] and (abs(lateral) < LATERAL_TOLERANCE_M
-                                                 or heading_err < HEADING_TOLERANCE_RAD):
+        stop_m = priv["reach_distance_m"] - STOP_MARGIN_M
+        if dist <= stop_m and (abs(lateral) < LATERAL_TOLERANCE_M or heading_err < HEADING_TOLERANCE_RAD):
             return self.stand()
         target = np.asarray(priv["target_xy"], float)
-        if dist < priv["reach_distance_m"] + 0.05:  # close but not lined up: turn to face it
+        if dist < stop_m + 0.05:  # close but not lined up: turn to face it
             return self.steer(priv, target, speed_mps=0.0)
         return self.strafe(priv, self.next_waypoint(priv), face_xy=target)  # the letter stays in view
 

@@ -244,9 +244,18 @@ class MoreModel(nn.Module):
         """Each MoE layer's router softmax (T, N) from the last forward."""
         return [m.last_router_probs for m in self.moe_layers()]
 
-    def embed(self, patches: torch.Tensor | None, ids: torch.Tensor) -> torch.Tensor:
-        """Image patches go where the placeholders are: the first num_patches positions."""
-        text = self.backbone.model.language_model.embed_tokens(ids if patches is None else ids[:, patches.shape[1]:])
+    def embed(self, patches: torch.Tensor | None, ids: torch.Tensor,
+              unseen: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
+        """Image patches go where the placeholders are: the first num_patches positions.
+
+        ``unseen`` (mask (B, T) bool, vectors (B, T, d)): the masked positions take the
+        given vectors instead of their token's embedding (PromptLayout.unseen_word_noise).
+        """
+        text_from = 0 if patches is None else patches.shape[1]
+        text = self.backbone.model.language_model.embed_tokens(ids[:, text_from:])
+        if unseen is not None:
+            mask, vectors = unseen
+            text = torch.where(mask[:, text_from:, None], vectors[:, text_from:].to(text.dtype), text)
         if patches is None:
             return text
         vision = self.backbone.model.vision_embed_tokens(patches.to(text.dtype))
@@ -298,20 +307,25 @@ class MoreModel(nn.Module):
         return F.linear(h, w if vocab is None else w[vocab])
 
     # -- training forward -----------------------------------------------------------
-    def forward(self, patches: torch.Tensor, prefix_ids: torch.Tensor,
-                action_ids: torch.Tensor | None = None) -> torch.Tensor:
+    def forward(self, patches: torch.Tensor, prefix_ids: torch.Tensor, action_ids: torch.Tensor | None = None,
+                unseen: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
         """Teacher-forced logits over the vocabulary at the action positions.
 
         With ``action_ids`` (B, 12): (B, 12, V), row i predicting dimension i from
         a^1..a^(i-1) (paper eq. 4). Without: (B, 1, V), the first dimension's logits.
+        ``unseen``: prefix positions with replaced embeddings (see ``embed``).
         """
         ids = prefix_ids if action_ids is None else torch.cat([prefix_ids, action_ids[:, :-1]], dim=1)
-        h = self.decoder(self.embed(patches, ids))
+        if unseen is not None and action_ids is not None:
+            mask, vectors = unseen
+            n = ids.shape[1] - mask.shape[1]
+            unseen = (F.pad(mask, (0, n)), F.pad(vectors, (0, 0, 0, n)))
+        h = self.decoder(self.embed(patches, ids, unseen))
         n = 1 if action_ids is None else command.NUM_DIMS
         return self.lm_head(h[:, -n:])
 
     # -- decoding -------------------------------------------------------------------
-    @torch.no_grad()
+    @torch.inference_mode()  # no autograd bookkeeping at all: measured faster than no_grad per op
     def decode(self, patches: torch.Tensor, prefix_ids: torch.Tensor, use_cache: bool = True) -> torch.Tensor:
         """Greedy autoregressive decode of the 12 bins (B, 12), argmax over each dimension's valid bins.
 

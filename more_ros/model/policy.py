@@ -43,7 +43,7 @@ class MorePolicy:
         """An untrained policy (random adapters on the configured backbone)."""
         return cls(MoreModel(cfg or ModelConfig()))
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def act_bins(self, images, instructions: list[str]) -> np.ndarray:
         """uint8 images (B, H, W, 3) + B instructions -> bins (B, 12)."""
         images = prepare_images(images, self.model.cfg.image_size)

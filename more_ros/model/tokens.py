@@ -139,6 +139,35 @@ class PromptLayout:
                 for t in instructions]
         return torch.tensor(rows, dtype=torch.long)
 
+    def unseen_word_noise(self, prefix_ids: torch.Tensor, generator: torch.Generator, replace_p: float,
+                          insert_p: float) -> tuple[torch.Tensor, torch.Tensor]:
+        """Training augmentation: words the model has never learned, in the instruction.
+
+        A word no training instruction uses still has a token, whose frozen
+        embedding is an untrained random vector; a policy trained only on the
+        training phrasings reacts to it arbitrarily. Here each text token is
+        replaced with probability ``replace_p``, and a token is inserted before it
+        with probability ``insert_p`` (while the text has room), by such a word:
+        the returned mask marks those positions, and the model gives each a fresh
+        random embedding (MoreModel.forward's ``unseen``), never the embedding of
+        a real word. Returns (ids, mask), both (B, prefix_len); masked ids are pad.
+        """
+        start = self.num_patches + 1
+        stop = start + self.max_text_tokens
+        ids, mask = prefix_ids.clone(), torch.zeros(prefix_ids.shape, dtype=torch.bool)
+        for b, row in enumerate(prefix_ids[:, start:stop].tolist()):
+            words = [i for i in row if i != self.pad_id]
+            draws = torch.rand(len(words), 2, generator=generator).tolist()
+            out: list[int | None] = []  # None: an unseen word
+            for j, (word, (u_insert, u_replace)) in enumerate(zip(words, draws)):
+                if u_insert < insert_p and len(out) + 1 + len(words) - j <= self.max_text_tokens:
+                    out.append(None)
+                out.append(None if u_replace < replace_p else word)
+            pad = self.max_text_tokens - len(out)
+            ids[b, start:stop] = torch.tensor([self.pad_id] * pad + [self.pad_id if w is None else w for w in out])
+            mask[b, start + pad:stop] = torch.tensor([w is None for w in out], dtype=torch.bool)
+        return ids, mask
+
 
 def patchify(images: torch.Tensor, patch_size: int) -> torch.Tensor:
     """uint8 images (B, H, W, 3) -> Fuyu patches (B, H/p * W/p, p * p * 3) in [-1, 1].

@@ -78,6 +78,10 @@ class TrainConfig:
     seed: int = 0
     mixed_precision: str = "auto"           # "auto" (bf16 on CUDA, off on CPU) | "bf16" | "off"
     threads: int = 0                        # torch CPU threads per process (0: torch's default)
+    # Unseen-word noise (PromptLayout.unseen_word_noise): per text token, the chance that it is
+    # replaced by, and that one is inserted before it, a word with a fresh random embedding.
+    unseen_word_replace: float = 0.0
+    unseen_word_insert: float = 0.0
 
     def __post_init__(self):
         if self.objective not in ("rl", "il"):
@@ -86,6 +90,9 @@ class TrainConfig:
             raise ValueError(f"data_filter {self.data_filter!r} must be 'all' or 'expert'")
         if self.lr_schedule not in ("constant", "cosine"):
             raise ValueError(f"lr_schedule {self.lr_schedule!r} must be 'constant' or 'cosine'")
+        for name in ("unseen_word_replace", "unseen_word_insert"):
+            if not 0.0 <= getattr(self, name) < 1.0:
+                raise ValueError(f"{name}={getattr(self, name)} must be in [0, 1)")
 
     def lr_at(self, step: int) -> float:
         """Learning rate of step ``step`` (0-based): a pure function of the step, so resuming is exact."""
@@ -194,15 +201,28 @@ class Trainer:
         mine = picks[self.rank * self.cfg.batch_size:(self.rank + 1) * self.cfg.batch_size]
         return collate([self.dataset[self.indices[int(i)]] for i in mine], self.model_cfg.image_size)
 
+    def noisy_prefix(self, instructions: list[str]) -> tuple[torch.Tensor, tuple | None]:
+        """The batch's prefix ids and, with unseen-word noise on, its (mask, random embeddings):
+        drawn from a generator seeded by (seed, step, rank), so a resumed run draws the same."""
+        layout, cfg = self.model.layout, self.cfg
+        prefix = layout.prefix_ids(instructions)
+        if not (cfg.unseen_word_replace or cfg.unseen_word_insert):
+            return prefix.to(self.device), None
+        gen = torch.Generator().manual_seed((cfg.seed * 1_000_003 + self.step) * 64 + self.rank + 1)
+        prefix, mask = layout.unseen_word_noise(prefix, gen, cfg.unseen_word_replace, cfg.unseen_word_insert)
+        embed = self.model.backbone.model.language_model.embed_tokens.weight
+        vectors = torch.randn(*prefix.shape, embed.shape[1], generator=gen) * float(embed.detach().std())
+        return prefix.to(self.device), (mask.to(self.device), vectors.to(self.device))
+
     # -- one step ------------------------------------------------------------------
     def losses(self, batch: dict) -> dict[str, torch.Tensor]:
         layout, dev, p = self.model.layout, self.device, self.model_cfg.patch_size
         patches = patchify(batch["image"], p).to(dev)
-        prefix = layout.prefix_ids(batch["instruction"]).to(dev)
+        prefix, unseen = self.noisy_prefix(batch["instruction"])
         bins = batch["action_tokens"].to(dev)
         action_ids = layout.action_ids(bins)
         with self.autocast:
-            logits = self.net(patches, prefix, action_ids)
+            logits = self.net(patches, prefix, action_ids, unseen=unseen)
         out = {"il": imitation_loss(logits, action_ids),
                "moe": switch_load_balancing_loss(self.model.router_probs()).to(dev),
                "accuracy": (layout.action_logits(logits.detach()).argmax(-1) == bins).float().mean()}
@@ -210,9 +230,10 @@ class Trainer:
             out["loss"] = out["il"] + self.weights.beta * out["moe"]
             return out
         with torch.no_grad(), self.autocast:
-            target_logits = functional_call(self.model, self.target, (patches, prefix, action_ids))
+            target_logits = functional_call(self.model, self.target, (patches, prefix, action_ids),
+                                            {"unseen": unseen})
             next_patches = patchify(batch["next_image"], p).to(dev)
-            next_first = functional_call(self.model, self.target, (next_patches, prefix))[:, 0]
+            next_first = functional_call(self.model, self.target, (next_patches, prefix), {"unseen": unseen})[:, 0]
         w = self.weights
         targets = bellman_targets(target_logits, next_first, layout, batch["reward"].to(dev), batch["done"].to(dev),
                                   batch["success"].to(dev), batch["steps_to_end"].to(dev), w.gamma,
@@ -400,12 +421,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--init-from", metavar="CKPT",
                         help="start a fresh run from this policy checkpoint's weights (e.g. the shipped default)")
     parser.add_argument("--threads", type=int, help="torch CPU threads per process")
+    parser.add_argument("--unseen-word-replace", type=float, metavar="P",
+                        help="override unseen_word_replace: chance that a text token becomes an unseen word")
+    parser.add_argument("--unseen-word-insert", type=float, metavar="P",
+                        help="override unseen_word_insert: chance that an unseen word is inserted before a token")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def run(args) -> int:
     cfg = TrainConfig.from_yaml(args.config, steps=args.steps, batch_size=args.batch_size, seed=args.seed,
-                                threads=args.threads, init_from=args.init_from, lr=args.lr)
+                                threads=args.threads, init_from=args.init_from, lr=args.lr,
+                                unseen_word_replace=args.unseen_word_replace,
+                                unseen_word_insert=args.unseen_word_insert)
     model_cfg = cfg.model()
     dataset = load_dataset(args, model_cfg.image_size)
     trainer = Trainer(cfg, dataset, args.out, model_cfg, progress=not args.no_progress)
