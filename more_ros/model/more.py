@@ -248,14 +248,17 @@ class MoreModel(nn.Module):
               unseen: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
         """Image patches go where the placeholders are: the first num_patches positions.
 
-        ``unseen`` (mask (B, T) bool, vectors (B, T, d)): the masked positions take the
-        given vectors instead of their token's embedding (PromptLayout.unseen_word_noise).
+        ``unseen`` (mask (B, P) bool, vectors (B, P, d)) over the first P positions (the prefix):
+        the masked ones take the given vectors instead of their token's embedding
+        (PromptLayout.unseen_word_noise).
         """
         text_from = 0 if patches is None else patches.shape[1]
         text = self.backbone.model.language_model.embed_tokens(ids[:, text_from:])
         if unseen is not None:
             mask, vectors = unseen
-            text = torch.where(mask[:, text_from:, None], vectors[:, text_from:].to(text.dtype), text)
+            covered = mask.shape[1] - text_from
+            noisy = torch.where(mask[:, text_from:, None], vectors[:, text_from:].to(text.dtype), text[:, :covered])
+            text = torch.cat([noisy, text[:, covered:]], dim=1)
         if patches is None:
             return text
         vision = self.backbone.model.vision_embed_tokens(patches.to(text.dtype))
@@ -316,10 +319,6 @@ class MoreModel(nn.Module):
         ``unseen``: prefix positions with replaced embeddings (see ``embed``).
         """
         ids = prefix_ids if action_ids is None else torch.cat([prefix_ids, action_ids[:, :-1]], dim=1)
-        if unseen is not None and action_ids is not None:
-            mask, vectors = unseen
-            n = ids.shape[1] - mask.shape[1]
-            unseen = (F.pad(mask, (0, n)), F.pad(vectors, (0, 0, 0, n)))
         h = self.decoder(self.embed(patches, ids, unseen))
         n = 1 if action_ids is None else command.NUM_DIMS
         return self.lm_head(h[:, -n:])
