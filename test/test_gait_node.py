@@ -150,6 +150,36 @@ def test_bad_or_missing_joint_states_put_the_legs_in_damping(ros_context):
     prober.destroy_node()
 
 
+def test_under_sim_time_the_watchdog_waits_for_the_sims_clock(ros_context):
+    """A lockstep sim waits for the answer; a wall-clock pause (a busy executor) is no dead stream.
+    Only sim time passing without joint states puts the legs in damping."""
+    from rosgraph_msgs.msg import Clock
+
+    gait = GaitControllerNode(context=ros_context, parameter_overrides=[
+        Parameter("use_sim_time", value=True), Parameter("joint_state_timeout_s", value=0.1)])
+    prober, executor = _probe(ros_context, gait)
+    clock_pub = prober.create_publisher(Clock, "/clock", RELIABLE)
+    assert spin_until(executor, lambda: clock_pub.get_subscription_count() > 0)
+
+    def set_clock(sec):
+        m = Clock()
+        m.clock.sec = sec
+        clock_pub.publish(m)
+        assert spin_until(executor, lambda: gait.get_clock().now().nanoseconds == sec * 10 ** 9)
+
+    set_clock(1)
+    prober.state(1, go2.HOME_POSE, np.zeros(12))
+    assert spin_until(executor, lambda: len(prober.torques) == 1)
+    spin_until(executor, lambda: len(prober.torques) > 1, wall_s=0.6)  # 6 timeouts of wall time
+    assert len(prober.torques) == 1
+    set_clock(2)  # a second of sim time, no joint state
+    assert spin_until(executor, lambda: len(prober.torques) > 1)
+    assert not any(prober.torques[-1].effort)
+    executor.shutdown()
+    gait.destroy_node()
+    prober.destroy_node()
+
+
 def test_a_repeated_tick_gets_the_same_answer_and_an_earlier_one_resets(ros_context):
     """Lockstep sim_node re-sends tick 0 until it is answered: the controller must step once per tick
     (else the node graph and `eval --direct` drift apart), and a reset to an earlier tick restarts it."""

@@ -12,9 +12,12 @@ Safe behaviour (the node never dies on input):
 * no command for ``command_timeout_s`` (node clock: sim time with use_sim_time)
   -> the last command with T = 1: the velocity ramps to zero and the robot stands;
 * a malformed joint state is answered with damping torques (-kd dq);
-* no joint state for ``joint_state_timeout_s`` (steady wall clock) -> a
-  watchdog publishes zero torque (limp legs on the motors' own damping: without
-  a fresh joint velocity the node cannot damp actively), until states come back;
+* no joint state for ``joint_state_timeout_s`` -> a watchdog publishes zero
+  torque (limp legs on the motors' own damping: without a fresh joint velocity
+  the node cannot damp actively), until states come back. Timed on the steady
+  wall clock, or under use_sim_time on the sim's clock: a lockstep sim waits for
+  this node's answer, so an executor busy with a slow inference is no dead
+  stream, and a sim that stops also stops its robot;
 * /odom older than ``odom_timeout_s`` -> no velocity feedback (feed-forward stepping).
 A joint-state stamp that goes backwards (a sim reset) resets the controller.
 """
@@ -73,7 +76,7 @@ class GaitControllerNode(Node):
         self.stale = True  # no fresh command: the controller gets it with T = 1
         self.quat, self.gyro = (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
         self.lin_vel, self.odom_ns = None, None
-        self.last_state_wall = None
+        self.last_state_time = None  # on _state_clock()
         self.last_stamp_ns = -1
         self.last_torques = None  # the answer to tick last_stamp_ns
         self.torque_msg = JointState()  # reused: rclpy serialises at publish
@@ -128,7 +131,7 @@ class GaitControllerNode(Node):
 
     def on_joint_state(self, msg: JointState) -> None:
         now_ns = self.get_clock().now().nanoseconds
-        self.last_state_wall = self.wall.now()
+        self.last_state_time = self._state_clock().now()
         stamp = msgs.stamp_to_ns(msg.header.stamp)
         if stamp == self.last_stamp_ns and self.last_torques is not None:
             # the same tick again (lockstep sim_node re-sends tick 0 until answered): the same answer,
@@ -162,10 +165,16 @@ class GaitControllerNode(Node):
         self.last_torques = tau
         self.publish(tau, msg.header.stamp)
 
+    def _state_clock(self) -> Clock:
+        """What times the joint-state stream (module docstring): the sim's clock under use_sim_time."""
+        clock = self.get_clock()
+        return clock if clock.ros_time_is_active else self.wall
+
     def on_watchdog(self) -> None:
-        if self.last_state_wall is None:
-            return
-        if (self.wall.now() - self.last_state_wall).nanoseconds * 1e-9 > self.p["joint_state_timeout_s"]:
+        now = self._state_clock().now()
+        if self.last_state_time is None or now.clock_type != self.last_state_time.clock_type:
+            return  # no state yet, or use_sim_time switched since the last one
+        if (now - self.last_state_time).nanoseconds * 1e-9 > self.p["joint_state_timeout_s"]:
             self.get_logger().warning("no joint states: legs in damping", throttle_duration_sec=2.0)
             self.publish(np.zeros(go2.NUM_JOINTS), self.get_clock().now().to_msg())
 
