@@ -67,6 +67,38 @@ def test_reaching_experts_stop_inside_the_radius_and_keep_the_target_in_view(sim
     assert decided.success and sim.time_s == pytest.approx(decided.duration_s)  # finish_s 0: stop at the decision
 
 
+@pytest.mark.parametrize("seed", [3, 5])
+def test_go_avoid_expert_passes_wide_and_runs_on_before_turning_in(sim_and_controller, seed):
+    """A one-frame policy cannot see the obstacle beside it and turns in early; the expert's
+    margins are what that early turn still clears, so they are kept in the sim, not only planned."""
+    import math
+
+    from more_ros.data.rollout import run_episode
+    from more_ros.experts.scripted import AVOID_RUN_ON_M, AVOID_SIDE_MARGIN_M, ROBOT_HALF_WIDTH_M
+
+    sim, controller = sim_and_controller
+    expert = make_policy("expert", "go_avoid")
+    local = []
+    act = expert.act
+
+    def watched(priv):
+        d = np.asarray(priv["robot_xy"]) - np.asarray(priv["obstacle_xy"])
+        c, s = math.cos(priv["obstacle_yaw"]), math.sin(priv["obstacle_yaw"])
+        local.append((c * d[0] + s * d[1], -s * d[0] + c * d[1], *priv["obstacle_half_size_m"][:2]))
+        return act(priv)
+
+    expert.act = watched
+    assert run_episode(sim, controller, expert, "go_avoid", seed, np.random.default_rng(0)).success
+    along, lateral, half_along, half_across = map(np.array, zip(*local))
+    beside = np.abs(along) <= half_along  # the base centre level with the obstacle
+    assert beside.any()
+    clearance = np.abs(lateral[beside]) - half_across[beside]  # base centre to the obstacle's side face
+    assert clearance.min() > ROBOT_HALF_WIDTH_M + AVOID_SIDE_MARGIN_M - 0.15  # it tracks its line within 0.15 m
+    past = along > half_along
+    run_on = along[past][np.abs(lateral[past]) - half_across[past] < ROBOT_HALF_WIDTH_M + AVOID_SIDE_MARGIN_M - 0.25]
+    assert run_on.size == 0 or run_on.min() > half_along[0] + AVOID_RUN_ON_M - 0.3  # no turn in right behind it
+
+
 def test_wrong_target_fails_by_the_sims_rule(sim_and_controller):
     from more_ros.data.rollout import run_episode
 

@@ -35,6 +35,12 @@ ROBOT_HALF_WIDTH_M = 0.22  # base centre to the outside of the feet, with a marg
 OBJECT_CLEARANCE_M = 0.45  # from a prop's edge to the base centre when passing it
 UNLOAD_PITCH_RAD = float(cmd.HIGH[cmd.INDEX["phi"]])
 STOP_MARGIN_M = 0.3  # go_to / go_avoid / distinguish: stand this far inside the success radius
+# go_avoid: the expert passes the obstacle this far outside the robot's half-width, and runs on
+# past it this far beyond its far face before turning in. Once alongside, the obstacle has left the
+# camera's view, so a one-frame policy cannot see when it has passed and turns in early; the
+# margins are what its early turn still clears (session 7: 0.3 / 0.55 -> 0.5 / 0.8).
+AVOID_SIDE_MARGIN_M = 0.5
+AVOID_RUN_ON_M = 0.8
 # The distinguish success rule (FACTS §2, QUART): lateral offset or heading error within these.
 LATERAL_TOLERANCE_M = 0.2
 HEADING_TOLERANCE_RAD = math.radians(5.0)
@@ -87,9 +93,9 @@ class GoAvoidExpert(GoToExpert):
         distractors = [np.asarray(d["xy"], float) for d in priv.get("distractors", [])]
 
         def side_waypoints(side):
-            off = (half_across + ROBOT_HALF_WIDTH_M + 0.3) * side
+            off = (half_across + ROBOT_HALF_WIDTH_M + AVOID_SIDE_MARGIN_M) * side
             return [obstacle - (half_along + 0.55) * unit(yaw) + off * across,
-                    obstacle + (half_along + 0.55) * unit(yaw) + off * across]
+                    obstacle + (half_along + AVOID_RUN_ON_M) * unit(yaw) + off * across]
 
         def clearance(points):
             return min((float(np.hypot(*(p - d))) for p in points for d in distractors), default=np.inf)
