@@ -34,10 +34,11 @@ def test_expert_succeeds_and_ends_with_t1(sim_and_controller, task):
     assert result.duration_s <= sim.time_s < result.duration_s + FINISH_S  # the sim's decision time is kept
 
 
-@pytest.mark.parametrize("task", ["go_to", "go_avoid", "distinguish"])
+@pytest.mark.parametrize("task", ["go_to", "go_avoid", "distinguish", "go_through", "crawl"])
 def test_reaching_experts_stop_inside_the_radius_and_keep_the_target_in_view(sim_and_controller, task):
-    """The sim decides on the radius; the expert walks on to STOP_MARGIN_M inside it, and go_avoid
-    faces its target all the way round the obstacle (vy), inside the camera's field of view."""
+    """The sim decides on the radius; the expert walks on to STOP_MARGIN_M inside it (go_through and
+    crawl: of their goal past the prop), and go_avoid faces its target all the way round the
+    obstacle (vy), inside the camera's field of view."""
     import math
 
     from more_ros.data.rollout import run_episode
@@ -51,7 +52,7 @@ def test_reaching_experts_stop_inside_the_radius_and_keep_the_target_in_view(sim
 
     def watched(priv):
         c = act(priv)
-        delta = np.asarray(priv["target_xy"]) - np.asarray(priv["robot_xy"])
+        delta = np.asarray(priv.get("target_xy", priv.get("goal_xy"))) - np.asarray(priv["robot_xy"])
         bearings.append(abs(math.remainder(math.atan2(delta[1], delta[0]) - priv["robot_yaw"], math.tau)))
         lateral.append(abs(c[cmd.INDEX["vy"]]))
         return c
@@ -60,7 +61,9 @@ def test_reaching_experts_stop_inside_the_radius_and_keep_the_target_in_view(sim
     stopped = run_episode(sim, controller, expert, task, 5, np.random.default_rng(0), finish_s=3.0)
     priv = sim.privileged()
     radius = priv["reach_distance_m"] if task == "distinguish" else priv["success_radius_m"]
-    assert stopped.success and priv["distance_to_target_m"] <= radius - STOP_MARGIN_M + 0.05
+    distance = priv["distance_to_target_m"] if "target_xy" in priv else \
+        float(np.hypot(*(np.asarray(priv["goal_xy"]) - priv["robot_xy"])))
+    assert stopped.success and distance <= radius - STOP_MARGIN_M + 0.05
     if task == "go_avoid":  # the square camera: the horizontal field of view is the vertical one
         assert max(bearings) < math.radians(CAMERA_FOVY_DEG / 2) and max(lateral) > 0
     decided = run_episode(sim, controller, make_policy("expert", task), task, 5, np.random.default_rng(0))

@@ -16,8 +16,9 @@ own reading of the task's success rule says the goal is reached.
 - unload: to a stand-off point before the traybox, face it, stop, and pitch
   the body nose-down so the ball rolls out of the tray over the head.
 
-go_to, go_avoid and distinguish stop STOP_MARGIN_M inside the success
-radius (distinguish: the reach distance): the sim decides success when the
+Every reaching expert (go_to, go_avoid, distinguish, and go_through and crawl at
+their goal past the prop) stops STOP_MARGIN_M inside the success radius
+(distinguish: the reach distance): the sim decides success when the
 robot crosses it, and collection (``finish_s``) records the expert walking on
 to that stop and standing, so a learner stops inside the radius, not on its edge.
 """
@@ -34,7 +35,7 @@ CRAWL_HZ_M = float(cmd.LOW[cmd.INDEX["hz"]])
 ROBOT_HALF_WIDTH_M = 0.22  # base centre to the outside of the feet, with a margin
 OBJECT_CLEARANCE_M = 0.45  # from a prop's edge to the base centre when passing it
 UNLOAD_PITCH_RAD = float(cmd.HIGH[cmd.INDEX["phi"]])
-STOP_MARGIN_M = 0.3  # go_to / go_avoid / distinguish: stand this far inside the success radius
+STOP_MARGIN_M = 0.3  # reaching experts stand this far inside the success radius (module docstring)
 # go_avoid: the expert passes the obstacle this far outside the robot's half-width, and runs on
 # past it this far beyond its far face before turning in. Once alongside, the obstacle has left the
 # camera's view, so a one-frame policy cannot see when it has passed and turns in early; the
@@ -131,7 +132,8 @@ class PassageExpert(WaypointExpert):
 
     def act(self, priv):
         along, lateral = to_local(priv["robot_xy"], self.centre, self.axis_yaw)
-        if priv["passed"] and np.hypot(*(np.asarray(priv["robot_xy"]) - priv["goal_xy"])) <= priv["success_radius_m"]:
+        to_goal = np.hypot(*(np.asarray(priv["robot_xy"]) - priv["goal_xy"]))
+        if priv["passed"] and to_goal <= priv["success_radius_m"] - STOP_MARGIN_M:
             return self.stand(**self.extra(priv, along))
         if self.stage == "approach":
             on_axis = abs(lateral) < 0.12 and along > -self.lineup_m - 0.6
