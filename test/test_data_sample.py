@@ -13,7 +13,7 @@ from more_ros.data.convert import convert
 from more_ros.data.dataset import MoreDataset
 
 SAMPLE = Path(__file__).resolve().parent.parent / "bags" / "sample"
-EPISODES, FRAMES, SUCCESSES = 12, 485, 9  # of the committed sample (bags/README.md)
+EPISODES, FRAMES, SUCCESSES = 12, 504, 9  # of the committed sample (bags/README.md)
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,7 @@ rosbag2_bagfile_information:
       "delayed", "quality": "suboptimal"}, "unload:0": {"policy": "wrong_target",
       "quality": "suboptimal"}, "unload:1": {"policy": "delayed", "quality": "suboptimal"}}'
   duration:
-    nanoseconds: 103386000000
+    nanoseconds: 107180000000
   files:
   - duration:
       nanoseconds: 4402000000
@@ -21,72 +21,72 @@ rosbag2_bagfile_information:
     starting_time:
       nanoseconds_since_epoch: 0
   - duration:
-      nanoseconds: 3732000000
-    message_count: 419
+      nanoseconds: 2926000000
+    message_count: 331
     path: part-000-00-000_1.mcap
     starting_time:
       nanoseconds_since_epoch: 5402000000
   - duration:
-      nanoseconds: 9402000000
-    message_count: 1045
+      nanoseconds: 10602000000
+    message_count: 1177
     path: part-000-00-000_2.mcap
     starting_time:
-      nanoseconds_since_epoch: 10134000000
+      nanoseconds_since_epoch: 9328000000
   - duration:
-      nanoseconds: 7002000000
-    message_count: 781
+      nanoseconds: 7602000000
+    message_count: 847
     path: part-000-00-000_3.mcap
     starting_time:
-      nanoseconds_since_epoch: 20536000000
+      nanoseconds_since_epoch: 20930000000
   - duration:
-      nanoseconds: 3602000000
-    message_count: 407
+      nanoseconds: 4002000000
+    message_count: 451
     path: part-000-00-000_4.mcap
     starting_time:
-      nanoseconds_since_epoch: 28538000000
+      nanoseconds_since_epoch: 29532000000
   - duration:
       nanoseconds: 6434000000
     message_count: 717
     path: part-000-00-000_5.mcap
     starting_time:
-      nanoseconds_since_epoch: 33140000000
+      nanoseconds_since_epoch: 34534000000
   - duration:
       nanoseconds: 7802000000
     message_count: 869
     path: part-000-00-000_6.mcap
     starting_time:
-      nanoseconds_since_epoch: 40574000000
+      nanoseconds_since_epoch: 41968000000
   - duration:
       nanoseconds: 20002000000
     message_count: 2211
     path: part-000-00-000_7.mcap
     starting_time:
-      nanoseconds_since_epoch: 49376000000
+      nanoseconds_since_epoch: 50770000000
   - duration:
-      nanoseconds: 6202000000
-    message_count: 693
+      nanoseconds: 6602000000
+    message_count: 737
     path: part-000-00-000_8.mcap
     starting_time:
-      nanoseconds_since_epoch: 70378000000
+      nanoseconds_since_epoch: 71772000000
   - duration:
-      nanoseconds: 10402000000
-    message_count: 1155
+      nanoseconds: 11402000000
+    message_count: 1265
     path: part-000-00-000_9.mcap
     starting_time:
-      nanoseconds_since_epoch: 77580000000
+      nanoseconds_since_epoch: 79374000000
   - duration:
-      nanoseconds: 5602000000
-    message_count: 627
+      nanoseconds: 6602000000
+    message_count: 737
     path: part-000-00-000_10.mcap
     starting_time:
-      nanoseconds_since_epoch: 88982000000
+      nanoseconds_since_epoch: 91776000000
   - duration:
       nanoseconds: 7802000000
     message_count: 869
     path: part-000-00-000_11.mcap
     starting_time:
-      nanoseconds_since_epoch: 95584000000
-  message_count: 10288
+      nanoseconds_since_epoch: 99378000000
+  message_count: 10706
   relative_file_paths:
   - part-000-00-000_0.mcap
   - part-000-00-000_1.mcap
@@ -105,7 +105,7 @@ rosbag2_bagfile_information:
     nanoseconds_since_epoch: 0
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 485
+  - message_count: 504
     topic_metadata:
       name: /camera/image_raw
       offered_qos_profiles: []
@@ -121,7 +121,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/String
       type_description_hash: 
         RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
-  - message_count: 485
+  - message_count: 504
     topic_metadata:
       name: /more/command
       offered_qos_profiles: []
@@ -129,7 +129,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/Float32MultiArray
       type_description_hash: 
         RIHS01_0599f6f85b4bfca379873a0b4375a0aca022156bd2d7021275d116ed1fa8bfe0
-  - message_count: 4641
+  - message_count: 4831
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: []
@@ -137,7 +137,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 4641
+  - message_count: 4831
     topic_metadata:
       name: /odom
       offered_qos_profiles: []
