@@ -74,10 +74,9 @@ def test_reaching_experts_stop_inside_the_radius_and_keep_the_target_in_view(sim
 def test_go_avoid_expert_passes_wide_and_runs_on_before_turning_in(sim_and_controller, seed):
     """A one-frame policy cannot see the obstacle beside it and turns in early; the expert's
     margins are what that early turn still clears, so they are kept in the sim, not only planned."""
-    import math
-
     from more_ros.data.rollout import run_episode
     from more_ros.experts.scripted import AVOID_RUN_ON_M, AVOID_SIDE_MARGIN_M, ROBOT_HALF_WIDTH_M
+    from more_ros.geometry import to_local
 
     sim, controller = sim_and_controller
     expert = make_policy("expert", "go_avoid")
@@ -85,9 +84,8 @@ def test_go_avoid_expert_passes_wide_and_runs_on_before_turning_in(sim_and_contr
     act = expert.act
 
     def watched(priv):
-        d = np.asarray(priv["robot_xy"]) - np.asarray(priv["obstacle_xy"])
-        c, s = math.cos(priv["obstacle_yaw"]), math.sin(priv["obstacle_yaw"])
-        local.append((c * d[0] + s * d[1], -s * d[0] + c * d[1], *priv["obstacle_half_size_m"][:2]))
+        along, lateral = to_local(priv["robot_xy"], priv["obstacle_xy"], priv["obstacle_yaw"])
+        local.append((along, lateral, *priv["obstacle_half_size_m"][:2]))
         return act(priv)
 
     expert.act = watched
