@@ -3,6 +3,7 @@ import pytest
 import torch
 
 from more_ros import command
+from more_ros.model import lora
 from more_ros.model.lora import MixLoRAFFN
 from more_ros.model.more import ModelConfig, MoreModel
 from more_ros.model.tokens import NUM_ACTION_TOKENS, WordTokenizer, patchify
@@ -113,7 +114,24 @@ def test_moe_output_is_gate_weighted_sum_of_experts(top_k):
             for few_max in (0, 100):  # dense in rank, every expert with sparse gates
                 ffn.few_tokens_max = few_max
                 assert torch.allclose(ffn(x), expected, atol=1e-5)
-                assert torch.allclose(ffn(x[:1]), expected[:1], atol=1e-5)  # one token: a decode step
+                one_at_a_time = torch.cat([ffn(x[t:t + 1]) for t in range(12)])  # decode steps
+                assert torch.allclose(one_at_a_time, expected, atol=1e-5)
+
+
+def test_a_decode_step_gathers_the_chosen_experts_when_their_cache_is_full(monkeypatch):
+    model = MoreModel(ModelConfig(variant="more", **TINY)).eval()
+    _randomise_lora_b(model)
+    ffn: MixLoRAFFN = model.moe_layers()[0]
+    x = torch.randn(12, 64)
+    with torch.no_grad():
+        expected = ffn(x)  # training weights, all tokens at once
+        for cache_bytes, cached in ((lora.CHOSEN_CACHE_BYTES, True), (0, False)):
+            monkeypatch.setattr(lora, "CHOSEN_CACHE_BYTES", cache_bytes)
+            ffn.fuse(True)
+            steps = torch.cat([ffn(x[t:t + 1]) for t in range(12)])
+            assert torch.allclose(steps, expected, atol=1e-5)
+            tuples = {tuple(e) for e in ffn.router(x)[1].tolist()}
+            assert set(ffn.fused.chosen) == (tuples if cached else set())
 
 
 @pytest.mark.parametrize("variant", ["more", "dense"])

@@ -9,8 +9,8 @@ Inference fusion (``fuse(True)``, set by MorePolicy through MoreModel.fuse_adapt
 decoding a command is 12 one-token steps whose cost is the number of ops and
 the weight bytes read, not FLOPs. A fused module keeps merged copies of its
 weights (LoRA: W + scale B A; MixLoRA: one matrix for the up projection, every
-expert's A and the router, and for a decode step one for the down projection and
-every expert's A) and uses them whenever autograd is off. A change of the weights must drop the
+expert's A and the router, and for a decode step the chosen experts' factors side
+by side) and uses them whenever autograd is off. A change of the weights must drop the
 copies: MoreModel's ``train(True)`` and weight loading call ``fuse(False)``.
 """
 from __future__ import annotations
@@ -94,6 +94,16 @@ class DenseLoRAFFN(nn.Module):
         return self.down(self.act(self.up(x)))
 
 
+class _ChosenExperts(NamedTuple):
+    """The factors of the K experts one token chose, side by side: slot k's rank rows are rows
+    [k r, (k+1) r) of each (MixLoRAFFN._one_token)."""
+
+    rank_rows: torch.Tensor  # their rows of the stacked A_up x: (K r,)
+    up_b: torch.Tensor       # s B_up: (K r, 4d)
+    down_a: torch.Tensor     # A_down: (K r, 4d)
+    down_b: torch.Tensor     # s B_down: (K r, d)
+
+
 class _FusedWeights(NamedTuple):
     """MixLoRAFFN's inference copies (N experts of rank r, scale s, hidden d, inner 4d) and what
     the fused forward reads per call, held here because a submodule or buffer attribute of an
@@ -106,13 +116,19 @@ class _FusedWeights(NamedTuple):
     down_base_w: torch.Tensor  # W_down (the frozen weight itself)
     down_bias: torch.Tensor    # b_down
     down_b: torch.Tensor       # s B_down: (N r, d)
-    down_ext_w: torch.Tensor     # [W_down; A_down]: (d + N r, 4d), one token's down projection
-    down_ext_bias: torch.Tensor  # [b_down / K; 0]: each of the K slot rows adds its share of b_down
-    slot_masks: torch.Tensor     # per expert e: [rank rows of e | ones (d) | rank rows of e]: (N, 2 N r + d)
-    row_expert: torch.Tensor     # the expert of each of the N r rank rows
+    own_rows: torch.Tensor     # (N, N r): row e is 1 on expert e's rank rows, 0 elsewhere
+    slot_block: torch.Tensor   # (K, K r) block diagonal of ones: slot k keeps its own rank rows
+    chosen: dict               # tuple of K expert ids -> _ChosenExperts, kept as decoding meets them
+    chosen_max: int            # ... up to this many (CHOSEN_CACHE_BYTES)
     split: tuple[int, int, int]  # (4d, N r, N): base, A x and router logits in the up output
     top_k: int
     act_: Callable[[torch.Tensor], torch.Tensor]  # f, in place where it can be
+
+
+# Per layer, for the chosen experts' gathered factors: every ordered pair of the small
+# model's experts fits (56 x 147 KB); a float32 fuyu-8b layer keeps the first 7 pairs it
+# meets (2.4 MB each) and gathers the others at every step.
+CHOSEN_CACHE_BYTES = 16 * 2 ** 20
 
 
 def _sum_slots(t: torch.Tensor) -> torch.Tensor:
@@ -178,16 +194,15 @@ class MixLoRAFFN(nn.Module):
         hidden, k = self.down_base.out_features, self.router.top_k
         with torch.no_grad():
             up_w = torch.cat([self.up_base.weight, self.up_a, self.router.weight])
-            own_rows = (torch.arange(n)[:, None] == self.row_expert).to(up_w.dtype)   # (N, N r)
+            entry_bytes = k * r * (2 * inner + hidden) * up_w.element_size()
             self.fused = _FusedWeights(
                 up_w=up_w, up_bias=torch.cat([self.up_base.bias, up_w.new_zeros(n * r + n)]),
                 up_b=s * self.up_b, down_a_t=self.down_a.T.contiguous(),
                 down_base_w=self.down_base.weight.detach(), down_bias=self.down_base.bias.detach(),
                 down_b=s * self.down_b,
-                down_ext_w=torch.cat([self.down_base.weight, self.down_a]),
-                down_ext_bias=torch.cat([self.down_base.bias / k, up_w.new_zeros(n * r)]),
-                slot_masks=torch.cat([own_rows, own_rows.new_ones(n, hidden), own_rows], 1),
-                row_expert=self.row_expert, split=(inner, n * r, n), top_k=k,
+                own_rows=(torch.arange(n)[:, None] == self.row_expert).to(up_w.dtype),
+                slot_block=torch.block_diag(*[up_w.new_ones(1, r)] * k), chosen={},
+                chosen_max=CHOSEN_CACHE_BYTES // entry_bytes, split=(inner, n * r, n), top_k=k,
                 act_=_relu_squared_ if isinstance(self.act, ReLUSquaredActivation) else self.act)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -216,27 +231,39 @@ class MixLoRAFFN(nn.Module):
             return self._one_token(fw, base, z, gates, experts)
         # Slot-major (K, T, .) dense in rank: the base add and gate products are contiguous broadcasts.
         (inner, n_r, _), k, t = fw.split, fw.top_k, x.shape[0]
-        pick = (experts.T.unsqueeze(-1) == fw.row_expert).to(x.dtype)                      # (K, T, N*r)
+        pick = F.embedding(experts.T, fw.own_rows)      # (K, T, N*r); a row lookup beats comparing ids
         h = ((z * pick).reshape(k * t, n_r) @ fw.up_b).view(k, t, inner).add_(base)         # h_k
         weighted = fw.act_(h).mul_(gates.T.unsqueeze(-1))                                  # G_k f(h_k)
         za = ((weighted.view(k * t, inner) @ fw.down_a_t).view(k, t, n_r) * pick).sum(0)  # sum_k G_k A_k f(h_k)
-        return torch.addmm(F.linear(_sum_slots(weighted), fw.down_base_w, fw.down_bias), za, fw.down_b)
+        return F.linear(_sum_slots(weighted), fw.down_base_w, fw.down_bias).addmm_(za, fw.down_b)
 
     @staticmethod
     def _one_token(fw: _FusedWeights, base, z, gates, experts) -> torch.Tensor:
-        """A decode step, the K slots as K rows. At this size each op costs a few microseconds
-        whatever its work, so this path is the fewest ops, measured: one gather of the chosen
-        experts' masks (their rank rows, A x and A f(h) alike), one matmul for every expert's
-        B_up masked to the slot's own, and one for W_down and every A_down at once; the K slot
-        rows then sum, and one addmm adds s B_down. Measured against gathering the chosen experts'
-        factors into batched matmuls: 122 against 163 us per warm FFN call, 2% off the action."""
-        (inner, n_r, _), k = fw.split, fw.top_k
-        masks = fw.slot_masks.index_select(0, experts.view(k))                                # (K, 2Nr + d)
-        h = torch.addmm(base, z * masks[:, :n_r], fw.up_b)                                    # h_k: (K, 4d)
-        f = fw.act_(h).mul_(gates.view(k, 1))                                                 # G_k f(h_k)
-        slots = F.linear(f, fw.down_ext_w, fw.down_ext_bias).mul_(masks[:, n_r:]).sum(0, keepdim=True)
-        hidden = slots.shape[1] - n_r                               # [W_down sum + b | sum_k A_k G_k f(h_k)]
-        return torch.addmm(slots[:, :hidden], slots[:, hidden:], fw.down_b)
+        """A decode step, the K slots as K rows over the chosen experts' factors only.
+
+        At this size the cost is the ops (a few microseconds each, whatever their work) and the
+        weight bytes read. So this path reads W_down once, for the gated sum of the slots, and of
+        the adapters only the K chosen experts' rank rows (gathered once per tuple of experts).
+        Measured per action, interleaved in one process, against one matmul of the K rows with
+        W_down and every expert's A_down: 13.0 against 13.96 ms (dense: 10.44 ms), the same bins
+        on 2,000 dataset frames.
+        """
+        key = tuple(experts.view(-1).tolist())
+        chosen = fw.chosen.get(key) or MixLoRAFFN._gather_chosen(fw, key)
+        h = torch.addmm(base, z.index_select(1, chosen.rank_rows) * fw.slot_block, chosen.up_b)  # h_k: (K, 4d)
+        f = fw.act_(h)                                                                           # f(h_k)
+        za = gates @ (F.linear(f, chosen.down_a) * fw.slot_block)          # [G_k A_k f(h_k)]_k: (1, K r)
+        return torch.addmm(F.linear(gates @ f, fw.down_base_w, fw.down_bias), za, chosen.down_b)
+
+    @staticmethod
+    def _gather_chosen(fw: _FusedWeights, key: tuple[int, ...]) -> _ChosenExperts:
+        r = fw.split[1] // fw.split[2]
+        rows = torch.cat([torch.arange(e * r, (e + 1) * r, device=fw.up_b.device) for e in key])
+        chosen = _ChosenExperts(rank_rows=rows, up_b=fw.up_b[rows], down_a=fw.down_a_t.T[rows].contiguous(),
+                                down_b=fw.down_b[rows])
+        if len(fw.chosen) < fw.chosen_max:
+            fw.chosen[key] = chosen
+        return chosen
 
     def _every_expert(self, base, z, gates, experts):
         t, n, r = base.shape[0], self.num_experts, self.rank
