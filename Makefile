@@ -46,25 +46,46 @@ FINETUNE_CONFIG ?= config/train_wo_rl_finetune.yaml
 STAGE3_STEPS ?= 6000
 STAGE4_STEPS ?= 3000
 COLLECT := $(VENV)/bin/more-ros collect --suite config/suite_train.yaml --workers 2
+CONVERT := $(VENV)/bin/more-ros bag2dataset
+TRAIN := $(VENV)/bin/more-ros train --threads 2
+DATA := runs/data
+RUNS := runs/train
+# Every step's output is a make target, so a killed `make checkpoint` goes on where it stopped:
+# a collection is done when its .done stamp exists (a partial one is deleted and collected again),
+# a conversion replaces its dataset in one rename, and training resumes from its last checkpoint
+# and writes model.safetensors only at the end. To redo a step (and those after it), delete its
+# output: `rm -rf runs/data/train_bags.done` redoes everything.
+$(DATA)/train_bags.done: | $(STAMP)
+	rm -rf $(DATA)/train_bags
+	$(COLLECT) --episodes $(CHECKPOINT_EPISODES) --suboptimal-fraction 0.3 --out $(DATA)/train_bags
+	touch $@
+$(DATA)/train_ds/meta/info.json: $(DATA)/train_bags.done
+	$(CONVERT) $(DATA)/train_bags --out $(DATA)/train_ds --overwrite
+$(RUNS)/more_stage1/model.safetensors: $(DATA)/train_ds/meta/info.json
+	$(TRAIN) --config $(CHECKPOINT_CONFIG) --data $(DATA)/train_ds --out $(RUNS)/more_stage1 \
+		--steps $(CHECKPOINT_STEPS)
+$(DATA)/finetune_bags.done: | $(STAMP)
+	rm -rf $(DATA)/finetune_bags
+	$(COLLECT) --episodes $(FINETUNE_EPISODES) --suboptimal-fraction 0.3 --out $(DATA)/finetune_bags
+	touch $@
 # One DAgger round: $(1) drives, $(2) names the round, $(3) steps of the fine-tune from $(1).
 define dagger_round
+$(DATA)/$(2)_dagger_bags.done: $(RUNS)/$(1)/model.safetensors
+	rm -rf $(DATA)/$(2)_dagger_bags
 	$(COLLECT) --episodes $(DAGGER_EPISODES) --suboptimal-fraction 0 \
-		--dagger runs/train/$(1)/model.safetensors --out runs/data/$(2)_dagger_bags
-	$(VENV)/bin/more-ros bag2dataset runs/data/finetune_bags runs/data/$(2)_dagger_bags --out runs/data/$(2)_ds \
-		--overwrite
-	$(VENV)/bin/more-ros train --config $(FINETUNE_CONFIG) --data runs/data/$(2)_ds $(3) \
-		--init-from runs/train/$(1)/model.safetensors --out runs/train/$(2) --threads 2
+		--dagger $(RUNS)/$(1)/model.safetensors --out $(DATA)/$(2)_dagger_bags
+	touch $$@
+$(DATA)/$(2)_ds/meta/info.json: $(DATA)/finetune_bags.done $(DATA)/$(2)_dagger_bags.done
+	$(CONVERT) $(DATA)/finetune_bags $(DATA)/$(2)_dagger_bags --out $(DATA)/$(2)_ds --overwrite
+$(RUNS)/$(2)/model.safetensors: $(DATA)/$(2)_ds/meta/info.json
+	$(TRAIN) --config $(FINETUNE_CONFIG) --data $(DATA)/$(2)_ds $(3) \
+		--init-from $(RUNS)/$(1)/model.safetensors --out $(RUNS)/$(2)
 endef
-checkpoint: $(STAMP)
-	$(COLLECT) --episodes $(CHECKPOINT_EPISODES) --suboptimal-fraction 0.3 --out runs/data/train_bags
-	$(VENV)/bin/more-ros bag2dataset runs/data/train_bags --out runs/data/train_ds --overwrite
-	$(VENV)/bin/more-ros train --config $(CHECKPOINT_CONFIG) --data runs/data/train_ds \
-		--out runs/train/more_stage1 --steps $(CHECKPOINT_STEPS) --threads 2
-	$(COLLECT) --episodes $(FINETUNE_EPISODES) --suboptimal-fraction 0.3 --out runs/data/finetune_bags
-	$(call dagger_round,more_stage1,more_stage2,)
-	$(call dagger_round,more_stage2,more_stage3,--steps $(STAGE3_STEPS))
-	$(call dagger_round,more_stage3,more_stage4,--steps $(STAGE4_STEPS))
-	cp runs/train/more_stage4/model.safetensors more_ros/assets/more_default.safetensors
+$(eval $(call dagger_round,more_stage1,more_stage2,))
+$(eval $(call dagger_round,more_stage2,more_stage3,--steps $(STAGE3_STEPS)))
+$(eval $(call dagger_round,more_stage3,more_stage4,--steps $(STAGE4_STEPS)))
+checkpoint: $(RUNS)/more_stage4/model.safetensors
+	cp $< more_ros/assets/more_default.safetensors
 
 clean:
 	rm -rf $(VENV) build *.egg-info runs
