@@ -26,7 +26,7 @@ def write_snapshot(out_dir, task: str | None = "go_to", seed: int = 0, image_siz
     out.mkdir(parents=True, exist_ok=True)
     sim = Go2Sim(image_size, image_size, suite=suite)
     try:
-        info = sim.reset(task, seed)
+        sim.reset(task, seed)
         for _ in range(int(round(settle_s / go2.CONTROL_DT_S))):
             sim.step(60.0 * (go2.HOME_POSE - sim.joint_positions()) - 4.0 * sim.joint_velocities())
         stem = f"{task or 'arena'}_seed{seed}"

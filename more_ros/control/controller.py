@@ -430,7 +430,7 @@ class GaitController:
         ramp has settled (the lag while accelerating is not an error); it decays
         while stopping.
         """
-        p, c = self.params, self.command
+        p = self.params
         target = self.twist_target
         settled = abs(self.v_xy[0] - target[0]) + abs(self.v_xy[1] - target[1]) < 1e-9
         if hold:  # the governor cuts the stepping twist: the integrators hold (anti-windup)

@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from more_ros import command as cmd
-from more_ros.geometry import to_local, unit, wrap_angle  # noqa: F401 (re-exported)
+from more_ros.geometry import to_local, wrap_angle
 
 DECISION_HZ = 5.0
 TOP_SPEED_MPS = 1.0  # "quickly"; the suite's speed words scale it (1/3, 2/3, 1 in QUARD)

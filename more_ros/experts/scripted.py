@@ -29,7 +29,8 @@ import math
 import numpy as np
 
 from more_ros import command as cmd
-from more_ros.experts.base import WaypointExpert, to_local, unit, wrap_angle
+from more_ros.experts.base import WaypointExpert
+from more_ros.geometry import to_local, unit, wrap_angle
 
 CRAWL_HZ_M = float(cmd.LOW[cmd.INDEX["hz"]])
 ROBOT_HALF_WIDTH_M = 0.22  # base centre to the outside of the feet, with a margin

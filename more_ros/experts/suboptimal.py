@@ -20,8 +20,9 @@ from collections import deque
 import numpy as np
 
 from more_ros import command as cmd
-from more_ros.experts.base import Policy, on_velocity_grid, to_local, unit, wrap_angle
+from more_ros.experts.base import Policy, on_velocity_grid
 from more_ros.experts.scripted import make_expert
+from more_ros.geometry import to_local, unit, wrap_angle
 
 _I = cmd.INDEX
 XY_KEYS = ("target_xy", "obstacle_xy", "centre_xy", "entry_xy", "exit_xy", "goal_xy", "traybox_xy", "bar_xy")

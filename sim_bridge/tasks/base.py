@@ -20,8 +20,6 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from more_ros.geometry import to_local, unit, wrap_angle  # noqa: F401 (re-exported)
-
 from sim_bridge import go2_model
 from sim_bridge.scene_objects import Placer
 from sim_bridge.suite import COLOURS, TASK_NAMES, Suite, TaskConfig

@@ -13,8 +13,9 @@ import math
 
 import numpy as np
 
+from more_ros.geometry import unit, wrap_angle
 from sim_bridge import scene_objects as so
-from sim_bridge.tasks.base import Task, unit, wrap_angle
+from sim_bridge.tasks.base import Task
 
 
 class DistinguishTask(Task):

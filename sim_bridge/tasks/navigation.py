@@ -11,8 +11,9 @@ import math
 import numpy as np
 
 from more_ros.command import CRAWL_BODY_HEIGHT_M
+from more_ros.geometry import to_local, unit
 from sim_bridge import scene_objects as so
-from sim_bridge.tasks.base import Task, to_local, unit
+from sim_bridge.tasks.base import Task
 
 OBSTACLE_RGBA = (0.45, 0.45, 0.5, 1.0)
 OBSTACLE_HALF_HEIGHT_M = 0.10  # low enough that the camera sees the target over it

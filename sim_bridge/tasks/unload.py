@@ -16,9 +16,10 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from more_ros.geometry import to_local
 from sim_bridge import go2_model
 from sim_bridge import scene_objects as so
-from sim_bridge.tasks.base import Task, to_local
+from sim_bridge.tasks.base import Task
 
 BALL_RGBA = (0.95, 0.95, 0.95, 1.0)
 BALL_DOWN_HEIGHT_M = so.TRAYBOX_WALL_HEIGHT_M  # ball centre below the traybox rim: off the robot and down
