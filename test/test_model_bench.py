@@ -1,0 +1,22 @@
+"""`more-ros bench vla --json` prints the figures issue 5 names (behaviour only: no speed is asserted)."""
+import json
+
+import pytest
+
+from more_ros import cli
+
+
+def test_bench_vla_prints_one_json_object(capsys):
+    rc = cli.main(["bench", "vla", "--json", "--repeats", "1", "--train-steps", "1", "--threads", "1"])
+    assert rc == 0
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    for key in ("ms_per_action", "action_hz", "kv_cache_speedup", "moe_overhead_ratio", "fusion_speedup",
+                "train_samples_per_s"):
+        assert result[key] > 0, key
+    assert result["action_hz"] == pytest.approx(1000.0 / result["ms_per_action"], rel=0.01)
+    assert result["moe_overhead_ratio"] == pytest.approx(
+        result["detail_ms"]["act_more"] / result["detail_ms"]["act_dense"], abs=0.01)
+    params = result["params"]
+    assert 0 < params["trainable"] < params["total"] and 0 < params["active_per_token"] <= params["total"]
+    fuyu8b = result["params_fuyu8b_more"]
+    assert fuyu8b["total"] - fuyu8b["backbone"] == fuyu8b["trainable"] > 0  # the adapters are all that trains
