@@ -32,11 +32,12 @@ bench: $(STAMP)
 # also for why the objective is imitation). Stage 1 trains MoRE on 720 expert and sub-optimal
 # episodes with a constant learning rate. Then stage 1 drives 480 DAgger episodes that the
 # scripted experts label, and stage 2 fine-tunes stage 1 on those plus 1,440 collected episodes
-# (a superset of stage 1's: episode i is the same in both) with a cosine decay. Stages 3 and 4
-# repeat that round, shorter: the previous stage drives 480 new DAgger episodes, and a fine-tune
-# on those and the 1,440 episodes gives the next stage. Measured on 2 CPU cores: collecting 1,440
-# episodes takes about 12 min (2 workers), 480 DAgger episodes about 10-12 min, converting 1,920
-# episodes 1 min, training about 250 steps/min.
+# (a superset of stage 1's: episode i is the same in both) with a cosine decay. Stage 3 repeats
+# that round, shorter: stage 2 drives 480 new DAgger episodes, and a fine-tune on those and the
+# 1,440 episodes gives the next stage. The last stage (more_colours) is that round once more,
+# driven by stage 3, with colour grounding and 960 episodes of the colour-augmentation suite.
+# Measured on 2 CPU cores: collecting 1,440 episodes takes about 12 min (2 workers), 480 DAgger
+# episodes about 10-12 min, converting 1,920 episodes 1 min, training about 250 steps/min.
 CHECKPOINT_EPISODES ?= 720
 CHECKPOINT_STEPS ?= 8750
 CHECKPOINT_CONFIG ?= config/train_wo_rl.yaml
@@ -45,7 +46,10 @@ FINETUNE_EPISODES ?= 1440
 FINETUNE_CONFIG ?= config/train_wo_rl_finetune.yaml
 STAGE3_STEPS ?= 6000
 STAGE4_STEPS ?= 3000
-COLLECT := $(VENV)/bin/more-ros collect --suite config/suite_train.yaml --workers 2
+COLOUR_EPISODES ?= 960
+COLOUR_CONFIG ?= config/train_colours_finetune.yaml
+COLLECT_FROM := $(VENV)/bin/more-ros collect --workers 2 --suite
+COLLECT := $(COLLECT_FROM) config/suite_train.yaml
 CONVERT := $(VENV)/bin/more-ros bag2dataset
 TRAIN := $(VENV)/bin/more-ros train --threads 2
 DATA := runs/data
@@ -84,7 +88,22 @@ endef
 $(eval $(call dagger_round,more_stage1,more_stage2,))
 $(eval $(call dagger_round,more_stage2,more_stage3,--steps $(STAGE3_STEPS)))
 $(eval $(call dagger_round,more_stage3,more_stage4,--steps $(STAGE4_STEPS)))
-checkpoint: $(RUNS)/more_stage4/model.safetensors
+# The shipped stage: colour grounding added to stage 3, fine-tuned on stage 4's data (its DAgger
+# round, driven by stage 3) plus the colour-augmentation suite. Stage 4 itself is its ungrounded
+# sibling, compared in the model card: `make $(RUNS)/more_stage4/model.safetensors` trains it.
+$(DATA)/colour_bags.done: | $(STAMP)
+	rm -rf $(DATA)/colour_bags
+	$(COLLECT_FROM) config/suite_colours.yaml --episodes $(COLOUR_EPISODES) --suboptimal-fraction 0.3 \
+		--out $(DATA)/colour_bags
+	touch $@
+$(DATA)/more_colours_ds/meta/info.json: $(DATA)/finetune_bags.done $(DATA)/more_stage4_dagger_bags.done \
+		$(DATA)/colour_bags.done
+	$(CONVERT) $(DATA)/finetune_bags $(DATA)/more_stage4_dagger_bags $(DATA)/colour_bags \
+		--out $(DATA)/more_colours_ds --overwrite
+$(RUNS)/more_colours/model.safetensors: $(DATA)/more_colours_ds/meta/info.json
+	$(TRAIN) --config $(COLOUR_CONFIG) --data $(DATA)/more_colours_ds \
+		--init-from $(RUNS)/more_stage3/model.safetensors --out $(RUNS)/more_colours
+checkpoint: $(RUNS)/more_colours/model.safetensors
 	cp $< more_ros/assets/more_default.safetensors
 
 clean:

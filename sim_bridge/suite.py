@@ -37,7 +37,7 @@ TASK_NAMES: tuple[str, ...] = ("go_to", "go_avoid", "go_through", "crawl", "dist
 COLOURS: dict[str, tuple[float, float, float, float]] = {
     "red": (0.85, 0.1, 0.1, 1), "green": (0.1, 0.7, 0.15, 1), "blue": (0.1, 0.25, 0.9, 1),
     "yellow": (0.95, 0.85, 0.1, 1), "white": (0.95, 0.95, 0.95, 1), "black": (0.08, 0.08, 0.08, 1),
-    "cyan": (0.1, 0.8, 0.85, 1), "brown": (0.5, 0.3, 0.12, 1),
+    "cyan": (0.1, 0.8, 0.85, 1), "brown": (0.5, 0.3, 0.12, 1), "magenta": (0.9, 0.1, 0.85, 1),
     "gold": (0.83, 0.69, 0.22, 1), "orange": (1.0, 0.5, 0.05, 1), "pink": (1.0, 0.5, 0.7, 1),
     "purple": (0.5, 0.15, 0.7, 1),
 }

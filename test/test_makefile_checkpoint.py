@@ -11,9 +11,11 @@ ROOT = Path(__file__).resolve().parents[1]
 STEPS = [  # every output of the pipeline, in the order it is made
     "data/train_bags.done", "data/finetune_bags.done", "data/train_ds/meta/info.json",
     "train/more_stage1/model.safetensors",
-    *[path for stage in (2, 3, 4) for path in (
+    *[path for stage in (2, 3) for path in (
         f"data/more_stage{stage}_dagger_bags.done", f"data/more_stage{stage}_ds/meta/info.json",
         f"train/more_stage{stage}/model.safetensors")],
+    "data/more_stage4_dagger_bags.done", "data/colour_bags.done", "data/more_colours_ds/meta/info.json",
+    "train/more_colours/model.safetensors",
 ]
 
 pytestmark = pytest.mark.skipif(shutil.which("make") is None, reason="needs make")
@@ -39,9 +41,13 @@ def _make_outputs(tmp_path, paths):
 
 def test_a_fresh_run_plans_every_step(tmp_path):
     planned = _planned(tmp_path)
-    assert sum(" collect " in line for line in planned) == 5  # train, finetune, three DAgger rounds
+    assert sum(" collect " in line for line in planned) == 6  # train, finetune, three DAgger rounds, colours
     assert sum(" bag2dataset " in line for line in planned) == 4
-    assert sum(" train " in line for line in planned) == 4
+    assert sum(" train " in line for line in planned) == 4  # stages 1-3 and the colour-grounded one
+    last_train = [line for line in planned if " train " in line][-1]
+    assert "suite_colours.yaml" in next(line for line in planned if " collect " in line and "colour_bags" in line)
+    assert "--init-from " + f"{tmp_path}/train/more_stage3/model.safetensors" in last_train
+    assert "more_stage4/" not in last_train  # stage 4 is a sibling, not a step
     assert planned[-1].startswith("cp ") and planned[-1].endswith("more_ros/assets/more_default.safetensors")
 
 
@@ -56,7 +62,7 @@ def test_a_run_killed_in_stage_3_goes_on_from_its_dagger_round(tmp_path):
     planned = _planned(tmp_path)
     assert not any("more_stage1 " in line or "--out " + f"{tmp_path}/train/more_stage2" in line for line in planned)
     collects = [line for line in planned if " collect " in line]
-    assert len(collects) == 2 and all("--dagger" in line for line in collects)
+    assert len(collects) == 3 and sum("--dagger" in line for line in collects) == 2  # and the colour suite
     assert "more_stage2/model.safetensors" in collects[0]  # stage 2 drives stage 3's round
     # a partial collection is deleted before it is collected again
     assert planned[0] == f"rm -rf {tmp_path}/data/more_stage3_dagger_bags"

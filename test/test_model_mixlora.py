@@ -226,6 +226,22 @@ def test_unseen_word_noise_replaces_and_inserts_only_within_the_text():
         assert int(unseen.sum()) == min(n_words, layout.max_text_tokens - n_words)  # inserted while room
 
 
+def test_unseen_word_noise_never_replaces_a_grounded_colour_word():
+    model = MoreModel(ModelConfig(**TINY, colour_grounding=True))
+    layout, tok = model.layout, model.layout.tokenizer
+    assert model.grounded_token_ids == {tok.word_ids[w] for w in ("red", "pink", "grey", "gray", "gold", "golden",
+                                                                  "green", "blue", "yellow", "orange", "purple",
+                                                                  "violet", "black", "white", "brown", "cyan",
+                                                                  "magenta")}
+    prefix = layout.prefix_ids(["go to the red cube", "drop the ball into the pink traybox"])
+    noisy, mask = layout.unseen_word_noise(prefix, torch.Generator().manual_seed(0), 0.999, 0.0,
+                                           model.grounded_token_ids)
+    for row, unseen, colour in zip(noisy, mask, ("red", "pink")):
+        kept = row[~unseen]
+        assert set((kept[kept != layout.pad_id]).tolist()) - {layout.image_id, layout.bos_id, layout.boa_id} \
+            == {tok.word_ids[colour]}
+
+
 def test_unseen_positions_take_the_given_vectors():
     model = MoreModel(ModelConfig(**TINY)).eval()
     _randomise_lora_b(model)
@@ -279,3 +295,25 @@ def test_local_backbone_directory_loads_offline(tmp_path):
     assert prefix[0, -6:].tolist() == [6, 7, 8, 9, 10, 5]              # 'go to the red cube', BOA
     bins = model.decode(patches, prefix)
     assert bins.shape == (2, 12) and bins.max() < command.NUM_BINS
+
+
+def test_colour_grounding_embeds_colour_words_by_their_srgb_and_nothing_else():
+    plain = MoreModel(ModelConfig(**TINY)).eval()
+    grounded = MoreModel(ModelConfig(**TINY, colour_grounding=True)).eval()
+    layout = grounded.layout
+    words = ["go", "to", "the", "grey", "gray", "pink", "cube"]
+    prefix = layout.prefix_ids([" ".join(words)])
+    with torch.no_grad():
+        with_map, without = grounded.embed(None, prefix)[0], plain.embed(None, prefix)[0]
+    words_at = slice(-len(words) - 1, -1)  # the prefix ends with BOA
+    text = with_map[words_at]
+    assert torch.equal(text[3], text[4])  # grey and gray are one sRGB
+    assert not torch.allclose(text[3], text[5])
+    rows = [i for i, w in enumerate(words) if w not in ("grey", "gray", "pink")]
+    assert torch.equal(text[rows], without[words_at][rows])  # other words keep their embedding
+    with torch.no_grad():
+        grounded.colour_map.weight.mul_(2.0)
+        doubled = grounded.embed(None, prefix)[0][words_at]
+    assert not torch.allclose(doubled[5], text[5]) and torch.equal(doubled[rows], text[rows])
+    with pytest.raises(ValueError, match="colour_grounding"):
+        ModelConfig(colour_grounding=True, backbone_dir="/somewhere")

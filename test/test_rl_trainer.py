@@ -12,7 +12,8 @@ from more_ros.config import config_path
 from more_ros.model.more import ModelConfig
 from more_ros.model.policy import MorePolicy
 from more_ros.rl.synthetic import SyntheticDataset
-from more_ros.rl.trainer import Trainer, TrainConfig, training_indices
+from more_ros.model.tokens import patchify
+from more_ros.rl.trainer import Trainer, TrainConfig, collate, training_indices
 
 TINY = dict(hidden_size=64, num_layers=2, num_heads=2, intermediate_size=256, max_text_tokens=32)
 
@@ -191,3 +192,25 @@ def test_trains_from_a_converted_dataset(tmp_path):
     history = Trainer(cfg, data, tmp_path / "run", ModelConfig(**TINY), progress=False).fit()
     assert [h["step"] for h in history] == [1, 2] and all(h["loss"] > 0 for h in history)
     assert (tmp_path / "run" / "model.safetensors").is_file()
+
+
+def test_init_from_an_ungrounded_run_adds_colour_grounding_without_changing_its_actions(tmp_path):
+    data = SyntheticDataset(40, seed=0)
+    Trainer(_config(steps=3), data, tmp_path / "first", ModelConfig(**TINY), progress=False).fit()
+    first = MorePolicy.from_checkpoint(tmp_path / "first" / "model.safetensors").model.eval()
+    grounded_cfg = ModelConfig(**TINY, colour_grounding=True)
+    run = Trainer(_config(steps=2, init_from=str(tmp_path / "first" / "model.safetensors")), data,
+                  tmp_path / "second", grounded_cfg, progress=False)
+    grounded = run.model.eval()
+    patches = patchify(collate([data[0]], grounded_cfg.image_size)["image"], grounded_cfg.patch_size)
+    for colour, same in (("red", True), ("yellow", True), ("pink", False)):
+        prefix = grounded.layout.prefix_ids([f"go to the {colour} ball quickly with a trotting gait"])
+        with torch.no_grad():
+            before, after = first(patches, prefix), grounded(patches, prefix)
+        # fitted exactly on the four colours the source learnt; an unseen one now follows its sRGB
+        assert torch.allclose(before, after, atol=1e-4) == same, colour
+    assert run.target["colour_map.weight"].shape == (TINY["hidden_size"], 3)
+    run.fit()
+    with pytest.raises(ValueError, match="cannot initialise"):  # the other way round is refused
+        Trainer(_config(init_from=str(tmp_path / "second" / "model.safetensors")), data, tmp_path / "third",
+                ModelConfig(**TINY), progress=False)

@@ -101,8 +101,13 @@ def load_model(path: str | Path, backbone_dir: str | None = None):
     return model, meta
 
 
-def load_weights(model, tensors: dict[str, torch.Tensor], meta: dict[str, str], where: str = "checkpoint") -> None:
-    """Check backbone identity, names and shapes, then copy ``tensors`` into ``model``."""
+def load_weights(model, tensors: dict[str, torch.Tensor], meta: dict[str, str], where: str = "checkpoint",
+                 absent_ok: tuple[str, ...] = ()) -> None:
+    """Check backbone identity, names and shapes, then copy ``tensors`` into ``model``.
+
+    Weights whose names start with an ``absent_ok`` prefix may be missing from ``tensors``
+    (they keep their values): a fine-tune that adds a module to a trained model.
+    """
     stored = json.loads(meta["backbone"])
     mine = model.backbone_identity
     for key in ("kind", "config_hash", "seed", "vocab_hash", "fingerprint"):
@@ -111,6 +116,9 @@ def load_weights(model, tensors: dict[str, torch.Tensor], meta: dict[str, str], 
                                   f"this model {mine.get(key)!r}")
     target = model.trainable_state()
     missing, unexpected = sorted(set(target) - set(tensors)), sorted(set(tensors) - set(target))
+    kept = [name for name in missing if name.startswith(absent_ok)]
+    missing = [name for name in missing if name not in kept]
+    target = {name: p for name, p in target.items() if name not in kept}
     if missing or unexpected:
         raise CheckpointError(f"{where}: architecture mismatch: missing {missing[:5]} unexpected {unexpected[:5]}")
     for name, p in target.items():

@@ -29,6 +29,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from more_ros import command
+from more_ros.model.colours import COLOUR_SRGB
 from more_ros.model.lora import DenseLoRAFFN, LoRALinear, MixLoRAFFN
 from more_ros.model.tokens import NUM_ACTION_TOKENS, PromptLayout, WordTokenizer
 
@@ -62,12 +63,15 @@ class ModelConfig:
     lora_alpha: float = 16.0
     router_init_std: float = 0.02
     extra_trainable: list = field(default_factory=list)  # backbone parameter name prefixes to train too
+    colour_grounding: bool = False  # colour words embed as a learnt map of their sRGB (colours.py)
 
     def __post_init__(self):
         if self.variant not in VARIANTS:
             raise ValueError(f"variant {self.variant!r} unknown; known: {', '.join(VARIANTS)}")
         if self.image_size % self.patch_size:
             raise ValueError(f"image_size {self.image_size} is not a multiple of patch_size {self.patch_size}")
+        if self.colour_grounding and self.backbone_dir:
+            raise ValueError("colour_grounding needs the small model's word tokenizer (backbone_dir must be empty)")
         self.extra_trainable = list(self.extra_trainable)
 
     @classmethod
@@ -231,6 +235,37 @@ class MoreModel(nn.Module):
         self.register_buffer("rope_cos", cos[0], persistent=False)  # (max_len, rotary dims)
         self.register_buffer("rope_sin", sin[0], persistent=False)
         self.register_buffer("rope", _rotary_matrices(cos[0], sin[0], self.head_dim), persistent=False)
+        self.colour_map = None
+        self.grounded_token_ids: frozenset[int] = frozenset()  # words embedded from prior knowledge
+        if cfg.colour_grounding:
+            self._add_colour_grounding(text.vocab_size, text.hidden_size)
+
+    def _add_colour_grounding(self, vocab_size: int, hidden: int) -> None:
+        """Per token id: its colour word's sRGB and whether it is one (a lookup, so embed stays batched)."""
+        srgb, is_colour = torch.zeros(vocab_size, 3), torch.zeros(vocab_size, dtype=torch.bool)
+        for word, rgb in COLOUR_SRGB.items():
+            token = self.layout.tokenizer.word_ids.get(word)
+            if token is not None:
+                srgb[token], is_colour[token] = torch.tensor(rgb), True
+        self.register_buffer("colour_srgb", srgb, persistent=False)
+        self.register_buffer("is_colour", is_colour, persistent=False)
+        self.grounded_token_ids = frozenset(torch.nonzero(is_colour).flatten().tolist())
+        self.colour_map = nn.Linear(3, hidden)
+        self.fit_colour_map(sorted(COLOUR_SRGB))
+
+    def fit_colour_map(self, words: list[str]) -> None:
+        """Least-squares affine map from these colour words' sRGB to their frozen word embeddings.
+
+        Used when a checkpoint trained without grounding is fine-tuned with it: fitted on the colours
+        that checkpoint learnt, their grounded embeddings start near the vectors it knows.
+        """
+        ids = [self.layout.tokenizer.word_ids[w] for w in words]
+        targets = self.backbone.model.language_model.embed_tokens.weight.detach()[ids].cpu().double()
+        x = torch.cat([self.colour_srgb[ids].cpu(), torch.ones(len(ids), 1)], dim=1).double()
+        solution = torch.linalg.lstsq(x, targets, driver="gelsd").solution.float()  # on the CPU: any device
+        with torch.no_grad():  # minimum-norm solution: exact for up to four colours
+            self.colour_map.weight.copy_(solution[:3].T)
+            self.colour_map.bias.copy_(solution[3])
 
     # -- pieces -------------------------------------------------------------------
     @property
@@ -253,7 +288,11 @@ class MoreModel(nn.Module):
         (PromptLayout.unseen_word_noise).
         """
         text_from = 0 if patches is None else patches.shape[1]
-        text = self.backbone.model.language_model.embed_tokens(ids[:, text_from:])
+        text_ids = ids[:, text_from:]
+        text = self.backbone.model.language_model.embed_tokens(text_ids)
+        if self.colour_map is not None:
+            grounded = self.colour_map(self.colour_srgb[text_ids]).to(text.dtype)
+            text = torch.where(self.is_colour[text_ids, None], grounded, text)
         if unseen is not None:
             mask, vectors = unseen
             covered = mask.shape[1] - text_from

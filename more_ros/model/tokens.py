@@ -140,7 +140,7 @@ class PromptLayout:
         return torch.tensor(rows, dtype=torch.long)
 
     def unseen_word_noise(self, prefix_ids: torch.Tensor, generator: torch.Generator, replace_p: float,
-                          insert_p: float) -> tuple[torch.Tensor, torch.Tensor]:
+                          insert_p: float, known: frozenset[int] = frozenset()) -> tuple[torch.Tensor, torch.Tensor]:
         """Training augmentation: words the model has never learned, in the instruction.
 
         A word no training instruction uses still has a token, whose frozen
@@ -150,7 +150,9 @@ class PromptLayout:
         with probability ``insert_p`` (while the text has room), by such a word:
         the returned mask marks those positions, and the model gives each a fresh
         random embedding (MoreModel.forward's ``unseen``), never the embedding of
-        a real word. Returns (ids, mask), both (B, prefix_len); masked ids are pad.
+        a real word. Ids in ``known`` are never replaced: words the model knows without
+        training on them (grounded colour words). Returns (ids, mask), both (B, prefix_len);
+        masked ids are pad.
         """
         start = self.num_patches + 1
         stop = start + self.max_text_tokens
@@ -162,7 +164,7 @@ class PromptLayout:
             for j, (word, (u_insert, u_replace)) in enumerate(zip(words, draws)):
                 if u_insert < insert_p and len(out) + 1 + len(words) - j <= self.max_text_tokens:
                     out.append(None)
-                out.append(None if u_replace < replace_p else word)
+                out.append(None if u_replace < replace_p and word not in known else word)
             pad = self.max_text_tokens - len(out)
             ids[b, start:stop] = torch.tensor([self.pad_id] * pad + [self.pad_id if w is None else w for w in out])
             mask[b, start + pad:stop] = torch.tensor([w is None for w in out], dtype=torch.bool)

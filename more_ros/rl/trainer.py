@@ -32,7 +32,7 @@ import os
 import re
 import sys
 import time
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 import torch
@@ -42,6 +42,7 @@ from torch.func import functional_call
 from more_ros.config import config_path, load_params
 from more_ros.data.episodes import QUALITIES
 from more_ros.model import checkpoint as ckpt
+from more_ros.model.colours import COLOUR_SRGB
 from more_ros.model.more import ModelConfig, MoreModel
 from more_ros.model.tokens import patchify, prepare_images
 from more_ros.rl.losses import (LossWeights, bellman_targets, conservative_q_loss, imitation_loss,
@@ -82,6 +83,11 @@ class TrainConfig:
     # replaced by, and that one is inserted before it, a word with a fresh random embedding.
     unseen_word_replace: float = 0.0
     unseen_word_insert: float = 0.0
+    # Colour grounding (more_ros.model.colours): overrides the model config's colour_grounding.
+    # Fine-tuning an ungrounded checkpoint with it on fits the new colour map on colour_fit_words,
+    # the colours that checkpoint was trained on (the train suite's instructions name these four).
+    colour_grounding: bool = False
+    colour_fit_words: list = field(default_factory=lambda: ["red", "green", "blue", "yellow"])
 
     def __post_init__(self):
         if self.objective not in ("rl", "il"):
@@ -90,6 +96,9 @@ class TrainConfig:
             raise ValueError(f"data_filter {self.data_filter!r} must be 'all' or 'expert'")
         if self.lr_schedule not in ("constant", "cosine"):
             raise ValueError(f"lr_schedule {self.lr_schedule!r} must be 'constant' or 'cosine'")
+        unknown = [w for w in self.colour_fit_words if w not in COLOUR_SRGB]
+        if unknown:
+            raise ValueError(f"colour_fit_words {unknown} are not colour words of more_ros.model.colours")
         for name in ("unseen_word_replace", "unseen_word_insert"):
             if not 0.0 <= getattr(self, name) < 1.0:
                 raise ValueError(f"{name}={getattr(self, name)} must be in [0, 1)")
@@ -117,7 +126,7 @@ class TrainConfig:
         path = Path(self.model_config)
         if not path.is_file():
             path = config_path(self.model_config)
-        return ModelConfig.from_yaml(path, variant=self.variant)
+        return ModelConfig.from_yaml(path, variant=self.variant, colour_grounding=self.colour_grounding)
 
     def loss_weights(self) -> LossWeights:
         return LossWeights(gamma=self.gamma, alpha=self.alpha, invalid_weight=self.invalid_weight,
@@ -209,7 +218,8 @@ class Trainer:
         if not (cfg.unseen_word_replace or cfg.unseen_word_insert):
             return prefix.to(self.device), None
         gen = torch.Generator().manual_seed((cfg.seed * 1_000_003 + self.step) * 64 + self.rank + 1)
-        prefix, mask = layout.unseen_word_noise(prefix, gen, cfg.unseen_word_replace, cfg.unseen_word_insert)
+        prefix, mask = layout.unseen_word_noise(prefix, gen, cfg.unseen_word_replace, cfg.unseen_word_insert,
+                                                self.model.grounded_token_ids)
         embed = self.model.backbone.model.language_model.embed_tokens.weight
         vectors = torch.randn(*prefix.shape, embed.shape[1], generator=gen) * float(embed.detach().std())
         return prefix.to(self.device), (mask.to(self.device), vectors.to(self.device))
@@ -350,18 +360,31 @@ class Trainer:
             print(f"resuming from {path} (step {step})", file=sys.stderr)
         return path
 
-    def _load_weights(self, path: Path, purpose: str) -> dict:
-        """Load a checkpoint of this run's exact architecture into the model; -> its metadata."""
+    def _load_weights(self, path: Path, purpose: str, add_colour_grounding: bool = False) -> dict:
+        """Load a checkpoint of this run's exact architecture into the model; -> its metadata.
+
+        ``add_colour_grounding``: the checkpoint may also be this architecture without colour
+        grounding; its colour map is then fitted on ``colour_fit_words``.
+        """
         tensors, meta, config = ckpt.header(path)
-        if ModelConfig.from_dict(config) != self.model_cfg:
+        source = ModelConfig.from_dict(config)
+        upgrade = (add_colour_grounding and self.model_cfg.colour_grounding and not source.colour_grounding
+                   and replace(source, colour_grounding=True) == self.model_cfg)
+        if source != self.model_cfg and not upgrade:
             raise ckpt.CheckpointError(f"{path}: cannot {purpose}: its model config differs from this run's")
-        ckpt.load_weights(self.model, tensors, meta, str(path))
+        ckpt.load_weights(self.model, tensors, meta, str(path), absent_ok=("colour_map.",) if upgrade else ())
+        if upgrade:
+            self.model.fit_colour_map(list(self.cfg.colour_fit_words))
+            if self.rank == 0:
+                print(f"{path} has no colour grounding: its colour map is fitted on "
+                      f"{', '.join(self.cfg.colour_fit_words)}", file=sys.stderr)
         return meta
 
     def _init_from(self, path: str) -> Path:
-        """Start from another run's policy weights (same architecture); the target network copies them."""
+        """Start from another run's policy weights (same architecture, or the same without colour
+        grounding); the target network copies them."""
         path = Path(path)
-        meta = self._load_weights(path, "initialise from it")
+        meta = self._load_weights(path, "initialise from it", add_colour_grounding=True)
         with torch.no_grad():
             for n, p in zip(self.names, self.params):
                 self.target[n].copy_(p)

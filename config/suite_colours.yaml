@@ -1,0 +1,57 @@
+# Colour-augmentation suite: the training suite's tasks, phrasings and starts with nine colours
+# instead of three or four, for training a colour-grounded policy (more_ros.model.colours) to
+# relate a colour word's sRGB to what the camera sees. None of the held-out suite's colours (gold,
+# orange, pink, purple) is here, and its seeds are apart from every other suite's.
+# A ROS 2 parameter file (one `suite` section); read by sim_bridge.suite.Suite.load.
+suite:
+  ros__parameters:
+    name: colours
+    seeds: {base: 300000, count: 200}
+    # speed word -> fraction of the expert's top speed (QUARD drew 1/3, 2/3, 1)
+    speeds: {slowly: 0.33, normally: 0.67, quickly: 1.0}
+    # gait word -> more_ros.command.GAIT_PRESETS name
+    gaits: {trotting: trot}
+    start: {x_m: [-0.5, 0.5], y_m: [-0.5, 0.5], yaw_rad: [-0.5, 0.5]}
+    tasks:
+      go_to:
+        time_limit_s: 20.0
+        objects: [ball, cube, cylinder]
+        colours: [red, green, blue, yellow, white, black, cyan, brown, magenta]
+        templates:
+          - "go to the {colour} {object} {speed} with a {gait} gait"
+          - "walk to the {colour} {object} {speed} with a {gait} gait"
+        distractors: [1, 2]
+      go_avoid:
+        time_limit_s: 20.0
+        objects: [ball, cube, cylinder]
+        colours: [red, green, blue, yellow, white, black, cyan, brown, magenta]
+        templates:
+          - "go to the {colour} {object} and avoid the obstacle {speed} with a {gait} gait"
+        distractors: [0, 1]
+      go_through:
+        time_limit_s: 15.0
+        objects: [rectangle, triangle]
+        colours: [red, green, blue, yellow, white, black, cyan, brown, magenta]
+        templates:
+          - "go through the {colour} {object} tunnel {speed} with a {gait} gait"
+        distractors: [1, 1]
+      crawl:
+        time_limit_s: 20.0
+        objects: [bar]
+        colours: [red, green, blue, yellow, white, black, cyan, brown, magenta]
+        templates:
+          - "crawl under the bar {speed} with a {gait} gait"
+      distinguish:
+        time_limit_s: 20.0
+        objects: [a, b, c, d, e]
+        colours: [white, yellow, cyan]
+        templates:
+          - "distinguish letter {object} {speed} with a {gait} gait"
+        distractors: [2, 3]
+      unload:
+        time_limit_s: 15.0
+        objects: [traybox]
+        colours: [red, green, blue, yellow, white, black, cyan, brown, magenta]
+        templates:
+          - "unload the ball into the {colour} traybox {speed} with a {gait} gait"
+        distractors: [1, 1]
