@@ -83,10 +83,11 @@ class TrainConfig:
     # replaced by, and that one is inserted before it, a word with a fresh random embedding.
     unseen_word_replace: float = 0.0
     unseen_word_insert: float = 0.0
-    # Colour grounding (more_ros.model.colours): overrides the model config's colour_grounding.
-    # Fine-tuning an ungrounded checkpoint with it on fits the new colour map on colour_fit_words,
-    # the colours that checkpoint was trained on (the train suite's instructions name these four).
-    colour_grounding: bool = False
+    # Colour grounding (more_ros.model.colours): overrides the model config's colour_grounding
+    # unless None. Fine-tuning an ungrounded checkpoint with it on fits the new colour map on
+    # colour_fit_words, the colours that checkpoint was trained on (the train suite's
+    # instructions name these four).
+    colour_grounding: bool | None = None
     colour_fit_words: list = field(default_factory=lambda: ["red", "green", "blue", "yellow"])
 
     def __post_init__(self):
@@ -126,7 +127,8 @@ class TrainConfig:
         path = Path(self.model_config)
         if not path.is_file():
             path = config_path(self.model_config)
-        return ModelConfig.from_yaml(path, variant=self.variant, colour_grounding=self.colour_grounding)
+        grounding = {} if self.colour_grounding is None else {"colour_grounding": self.colour_grounding}
+        return ModelConfig.from_yaml(path, variant=self.variant, **grounding)
 
     def loss_weights(self) -> LossWeights:
         return LossWeights(gamma=self.gamma, alpha=self.alpha, invalid_weight=self.invalid_weight,
