@@ -251,6 +251,7 @@ class MoreModel(nn.Module):
         self.register_buffer("is_colour", is_colour, persistent=False)
         self.grounded_token_ids = frozenset(torch.nonzero(is_colour).flatten().tolist())
         self.colour_map = nn.Linear(3, hidden)
+        # a from-scratch start: grounded vectors of the same scale as the frozen word embeddings
         self.fit_colour_map(sorted(COLOUR_SRGB))
 
     def fit_colour_map(self, words: list[str]) -> None:
