@@ -11,8 +11,8 @@ import torch
 from more_ros.config import config_path
 from more_ros.model.more import ModelConfig
 from more_ros.model.policy import MorePolicy
-from more_ros.rl.synthetic import SyntheticDataset
 from more_ros.model.tokens import patchify
+from more_ros.rl.synthetic import SyntheticDataset
 from more_ros.rl.trainer import Trainer, TrainConfig, collate, training_indices
 
 TINY = dict(hidden_size=64, num_layers=2, num_heads=2, intermediate_size=256, max_text_tokens=32)

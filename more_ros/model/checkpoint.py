@@ -116,9 +116,9 @@ def load_weights(model, tensors: dict[str, torch.Tensor], meta: dict[str, str], 
                                   f"this model {mine.get(key)!r}")
     target = model.trainable_state()
     missing, unexpected = sorted(set(target) - set(tensors)), sorted(set(tensors) - set(target))
-    kept = [name for name in missing if name.startswith(absent_ok)]
-    missing = [name for name in missing if name not in kept]
-    target = {name: p for name, p in target.items() if name not in kept}
+    absent = {name for name in missing if name.startswith(absent_ok)}
+    missing = [name for name in missing if name not in absent]
+    target = {name: p for name, p in target.items() if name not in absent}
     if missing or unexpected:
         raise CheckpointError(f"{where}: architecture mismatch: missing {missing[:5]} unexpected {unexpected[:5]}")
     for name, p in target.items():

@@ -370,7 +370,7 @@ class Trainer:
         """
         tensors, meta, config = ckpt.header(path)
         source = ModelConfig.from_dict(config)
-        upgrade = (add_colour_grounding and self.model_cfg.colour_grounding and not source.colour_grounding
+        upgrade = (add_colour_grounding and not source.colour_grounding
                    and replace(source, colour_grounding=True) == self.model_cfg)
         if source != self.model_cfg and not upgrade:
             raise ckpt.CheckpointError(f"{path}: cannot {purpose}: its model config differs from this run's")
