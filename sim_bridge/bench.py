@@ -24,14 +24,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--image-rate-hz", type=float, default=5.0, help="camera rate of the combined run")
 
 
-def _pd(sim) -> np.ndarray:
-    return 60.0 * (go2.HOME_POSE - sim.joint_positions()) - 4.0 * sim.joint_velocities()
-
-
 def _physics(sim, ticks: int) -> float:
     t0 = time.perf_counter()
     for _ in range(ticks):
-        sim.step(_pd(sim))
+        sim.step(sim.hold_home_torques())
     return ticks / (time.perf_counter() - t0)
 
 
@@ -70,7 +66,7 @@ def measure(task: str = "go_to", seconds: float = 4.0, frames: int = 100, image_
     for k in range(ticks):
         if k % every == 0:
             sim.render_camera()
-        sim.step(_pd(sim))
+        sim.step(sim.hold_home_torques())
     with_camera = seconds / (time.perf_counter() - t0)
     sim.close()
     return {

@@ -25,6 +25,9 @@ from sim_bridge import go2_model
 # Fall detection: the base below this height, or its up axis this far from vertical.
 FALL_BASE_HEIGHT_M = 0.12  # crawling (commanded 0.17 m) stays above it; a collapsed Go2 rests at ~0.10 m
 FALL_TILT_RAD = 1.0
+# PD gains that hold the home pose where no gait controller runs (scene pictures, probes, benches)
+HOLD_KP = 60.0
+HOLD_KD = 4.0
 
 
 @dataclass(frozen=True)
@@ -125,6 +128,15 @@ class Go2Sim:
         np.maximum(ctrl, -go2.TORQUE_LIMITS_NM, out=ctrl)
         mujoco.mj_step(self.model, self.data)
         self._update_status()
+
+    def hold_home_torques(self) -> np.ndarray:
+        """PD torques (12,) towards the standing home pose."""
+        return HOLD_KP * (go2.HOME_POSE - self.joint_positions()) - HOLD_KD * self.joint_velocities()
+
+    def stand(self, seconds: float) -> None:
+        """Hold the home pose for ``seconds`` of sim time, so the robot has settled on its feet."""
+        for _ in range(int(round(seconds / go2.CONTROL_DT_S))):
+            self.step(self.hold_home_torques())
 
     def _update_status(self) -> None:
         if self._phase != "running":

@@ -12,8 +12,6 @@ from pathlib import Path
 
 import numpy as np
 
-from more_ros import go2
-
 
 def write_snapshot(out_dir, task: str | None = "go_to", seed: int = 0, image_size: int = 224,
                    topdown_size: int = 480, settle_s: float = 0.5, suite=None) -> dict[str, Path]:
@@ -27,8 +25,7 @@ def write_snapshot(out_dir, task: str | None = "go_to", seed: int = 0, image_siz
     sim = Go2Sim(image_size, image_size, suite=suite)
     try:
         sim.reset(task, seed)
-        for _ in range(int(round(settle_s / go2.CONTROL_DT_S))):
-            sim.step(60.0 * (go2.HOME_POSE - sim.joint_positions()) - 4.0 * sim.joint_velocities())
+        sim.stand(settle_s)
         stem = f"{task or 'arena'}_seed{seed}"
         paths = {"camera": out / f"{stem}_camera.png", "topdown": out / f"{stem}_topdown.png",
                  "info": out / f"{stem}.json"}

@@ -11,7 +11,7 @@ from more_ros.control import kinematics
 from sim_bridge import go2_model
 from sim_bridge import scene_objects as so
 from sim_bridge.sim import Go2Sim, yaw_quaternion
-from sim_bridge.suite import COLOURS, TASK_NAMES, Suite
+from sim_bridge.suite import COLOURS, TASK_NAMES, Suite, SuiteError
 
 SEEDS = (0, 1, 2, 3)
 
@@ -263,3 +263,38 @@ def test_privileged_json_takes_numpy_values():
 
     assert json.loads(privileged_json(SceneAfterTheBar())) == {"task": "crawl", "passed": True, "along_m": 2.5,
                                                                 "xy": [0.0, 0.0]}
+
+
+@pytest.mark.parametrize("task", ["go_to", "distinguish"])
+def test_paired_targets_show_one_scene_and_name_two_props(task):
+    suite = Suite.load("suite_paired.yaml")
+    s = Go2Sim(image_width=64, image_height=64, suite=suite)
+    try:
+        s.reset(task, 700010)
+        first, even = s.render_camera(), s.privileged()
+        s.reset(task, 700011)
+        second, odd = s.render_camera(), s.privileged()
+        assert np.array_equal(first, second)
+        assert even["target_xy"] != odd["target_xy"] and even["instruction"] != odd["instruction"]
+        if task == "go_to":  # the odd episode's target is one of the even one's distractors, and back
+            props = lambda f: sorted([(f["colour"], f["object"], f["target_xy"])]  # noqa: E731
+                                     + [(d["colour"], d["object"], d["xy"]) for d in f["distractors"]])
+            assert props(even) == props(odd)
+            assert (odd["colour"], odd["object"]) in [(d["colour"], d["object"]) for d in even["distractors"]]
+        else:
+            assert odd["letter"] in [b["letter"] for b in even["boxes"]] and odd["letter"] != even["letter"]
+            assert odd["instruction"].startswith(f"distinguish letter {odd['letter']} ")
+        # the success rule follows the new target: standing in front of it succeeds
+        facing = odd.get("target_facing_yaw", math.pi)
+        front = np.asarray(odd["target_xy"]) + 0.8 * np.array([math.cos(facing), math.sin(facing)])
+        assert place(s, front, facing + math.pi)["phase"] == "success"
+    finally:
+        s.close()
+
+
+def test_paired_targets_are_refused_where_a_task_has_no_retarget():
+    with pytest.raises(SuiteError, match="paired_targets"):
+        Suite.from_dict({"seeds": {"base": 0, "count": 1}, "speeds": {"slowly": 0.33}, "gaits": {"trotting": "trot"},
+                         "tasks": {"go_avoid": {"time_limit_s": 20.0, "objects": ["ball"], "colours": ["red"],
+                                                "templates": ["go to the {colour} {object}"],
+                                                "params": {"paired_targets": 1}}}})

@@ -43,17 +43,34 @@ class MorePolicy:
         """An untrained policy (random adapters on the configured backbone)."""
         return cls(MoreModel(cfg or ModelConfig()))
 
-    @torch.inference_mode()
-    def act_bins(self, images, instructions: list[str]) -> np.ndarray:
-        """uint8 images (B, H, W, 3) + B instructions -> bins (B, 12)."""
+    def _inputs(self, images, instructions: list[str]) -> tuple[torch.Tensor, torch.Tensor]:
+        """uint8 images (B, H, W, 3) + B instructions -> (patches, prefix ids) on the model's device."""
         images = prepare_images(images, self.model.cfg.image_size)
         if len(instructions) != images.shape[0]:
             raise ValueError(f"{images.shape[0]} images but {len(instructions)} instructions")
-        instructions = [str(t) for t in instructions]
         device = self.model.backbone.lm_head.weight.device
-        ids = self.model.layout.prefix_ids(instructions).to(device)
-        patches = patchify(images.to(device), self.model.cfg.patch_size)
-        return self.model.decode(patches, ids).cpu().numpy()
+        ids = self.model.layout.prefix_ids([str(t) for t in instructions]).to(device)
+        return patchify(images.to(device), self.model.cfg.patch_size), ids
+
+    @torch.inference_mode()
+    def act_bins(self, images, instructions: list[str]) -> np.ndarray:
+        """uint8 images (B, H, W, 3) + B instructions -> bins (B, 12)."""
+        return self.model.decode(*self._inputs(images, instructions)).cpu().numpy()
+
+    @torch.inference_mode()
+    def expected_commands(self, images, instructions: list[str]) -> np.ndarray:
+        """(B, 12): each dimension's mean value under the policy's distribution over its bins,
+        given the greedy bins of the dimensions before it (those act_batch decodes).
+
+        The greedy command moves in whole bins and often ties between inputs; the mean varies
+        smoothly with them, which is what a probe of the policy's sensitivity needs.
+        """
+        patches, ids = self._inputs(images, instructions)
+        layout = self.model.layout
+        bins = self.model.decode(patches, ids)
+        probs = layout.action_logits(self.model(patches, ids, layout.action_ids(bins))).float().softmax(-1)
+        values = command.decode(np.repeat(np.arange(command.NUM_BINS)[:, None], command.NUM_DIMS, axis=1))
+        return (probs.cpu().numpy() * values.T[None]).sum(-1)
 
     def act_batch(self, images, instructions: list[str]) -> np.ndarray:
         """(B, H, W, 3) uint8 + B instructions -> (B, 12) commands in more_ros.command.NAMES order."""

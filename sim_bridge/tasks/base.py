@@ -36,7 +36,12 @@ class Task:
     def __init__(self, config: TaskConfig, suite: Suite, seed: int):
         self.config, self.suite, self.seed = config, suite, int(seed)
         self.p = dict(self.PARAMS, **config.params)
-        self.rng = np.random.default_rng([self.seed, TASK_NAMES.index(self.NAME)])
+        # Paired targets (a task with the ``paired_targets`` parameter, for training data): seeds
+        # 2k and 2k + 1 build one scene, and the odd one names another prop of it as the target.
+        # The same first frame then asks for two actions, which only the instruction can tell
+        # apart, so a policy cannot learn to find the target from the layout alone.
+        paired = bool(self.p.get("paired_targets", 0.0))
+        self.rng = np.random.default_rng([self.seed // 2 if paired else self.seed, TASK_NAMES.index(self.NAME)])
         rng, start = self.rng, suite.start
         x, y, yaw = rng.uniform(*start.x_m), rng.uniform(*start.y_m), rng.uniform(*start.yaw_rad)
         self.start_pose = (float(x), float(y), float(yaw))
@@ -56,6 +61,8 @@ class Task:
         self.colour_word, self.object_word = "", ""
         self.landmarks: list[np.ndarray] = []  # points the top-down view should include
         self.layout()
+        if paired and self.seed % 2:
+            self.retarget()
         template = str(rng.choice(list(config.templates)))
         self.instruction = template.format(colour=self.colour_word, object=self.object_word,
                                            speed=self.speed_word, gait=self.gait_word)
@@ -71,6 +78,10 @@ class Task:
 
     def facts(self, sim) -> dict:
         raise NotImplementedError
+
+    def retarget(self) -> None:
+        """Hook of the tasks with ``paired_targets``: make another prop of the layout the target."""
+        raise NotImplementedError(f"{self.NAME} has no paired targets")
 
     def on_compiled(self, model: mujoco.MjModel) -> None:
         """Hook: after compiling (look up ids, paint textures)."""

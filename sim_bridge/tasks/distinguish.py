@@ -22,7 +22,7 @@ class DistinguishTask(Task):
     NAME = "distinguish"
     PARAMS = {"row_distance_m": (2.0, 2.8), "row_bearing_rad": (-0.2, 0.2), "box_spacing_m": (0.7, 0.9),
               "reach_distance_m": 1.0, "lateral_tolerance_m": 0.2, "heading_tolerance_rad": math.radians(5.0),
-              "wrong_box_distance_m": 0.7}
+              "wrong_box_distance_m": 0.7, "paired_targets": 0.0}
 
     def layout(self) -> None:
         p, rng = self.p, self.rng
@@ -51,11 +51,19 @@ class DistinguishTask(Task):
             self.placer.reserve(xy, 0.3)
             self.boxes.append({"letter": str(letter), "colour": colour, "xy": xy.tolist(), "yaw": facing,
                                "name": name})
-        target = next(bx for bx in self.boxes if bx["letter"] == self.object_word)
-        self.colour_word = target["colour"]
-        self.target_xy = np.array(target["xy"])
         self.target_facing = facing
+        self._aim_at(self.object_word)
         self.landmarks = [np.array(bx["xy"]) for bx in self.boxes]
+
+    def _aim_at(self, letter: str) -> None:
+        target = next(bx for bx in self.boxes if bx["letter"] == letter)
+        self.object_word, self.colour_word = letter, target["colour"]
+        self.target_xy = np.array(target["xy"])
+
+    def retarget(self) -> None:
+        """Name another box's letter (the row stays as it is)."""
+        others = [bx["letter"] for bx in self.boxes if bx["letter"] != self.object_word]
+        self._aim_at(others[int(self.rng.integers(len(others)))])
 
     def on_compiled(self, model) -> None:
         for bx in self.boxes:

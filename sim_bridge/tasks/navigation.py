@@ -28,7 +28,7 @@ class GoToTask(Task):
     NAME = "go_to"
     PARAMS = {"target_distance_m": (2.0, 3.0), "target_bearing_rad": (-0.4, 0.4),
               "distractor_distance_m": (1.5, 3.5), "distractor_bearing_rad": (-0.7, 0.7),
-              "success_radius_m": 1.0}
+              "success_radius_m": 1.0, "paired_targets": 0.0}
 
     def layout(self) -> None:
         p, yaw0 = self.p, self.start_pose[2]
@@ -47,6 +47,15 @@ class GoToTask(Task):
             xy = self.placer.sample(self.start_xy, yaw0, p["distractor_distance_m"], p["distractor_bearing_rad"], 0.5)
             self.world.append(so.shape_xml(f"distractor{i}", shape, self.rgba(colour), *xy))
             self.distractors.append({"colour": colour, "object": shape, "xy": xy.tolist()})
+
+    def retarget(self) -> None:
+        """Swap the target with one of the distractors (the props stay where they are)."""
+        if not self.distractors:
+            raise ValueError("go_to: paired_targets needs at least one distractor")
+        d = self.distractors[int(self.rng.integers(len(self.distractors)))]
+        target = {"colour": self.colour_word, "object": self.object_word, "xy": self.target_xy.tolist()}
+        self.colour_word, self.object_word, self.target_xy = d["colour"], d["object"], np.array(d["xy"])
+        d.update(target)
 
     def distance_to_target(self, sim) -> float:
         q = sim.data.qpos

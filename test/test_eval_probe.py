@@ -1,0 +1,92 @@
+"""The instruction-grounding probe: its pair metric, the props it names, and a run on real scenes."""
+import json
+import math
+import re
+
+import numpy as np
+import pytest
+
+from more_ros import command
+from more_ros.eval.probe import TURN, named_objects, ordered_pairs, probe_task
+from more_ros.model.policy import MorePolicy
+
+
+def test_ordered_pairs_counts_turns_that_follow_the_bearing():
+    bearings = [0.5, 0.0, -0.5]
+    assert ordered_pairs(bearings, [1.0, 0.0, -1.0], 0.2) == (3, 3)
+    assert ordered_pairs(bearings, [-1.0, 0.0, 1.0], 0.2) == (0, 3)
+    assert ordered_pairs(bearings, [0.3, 0.3, 0.3], 0.2) == (0, 3)  # a tie follows nothing
+    assert ordered_pairs([0.1, 0.0], [1.0, 0.0], 0.2) == (0, 0)  # too close in bearing to score
+
+
+def test_named_objects_skips_props_an_instruction_cannot_single_out():
+    privileged = {"colour": "red", "object": "ball", "target_xy": [2.0, 0.0],
+                  "distractors": [{"colour": "red", "object": "ball", "xy": [2.0, 1.0]},
+                                  {"colour": "blue", "object": "cube", "xy": [2.0, -1.0]}]}
+    assert named_objects("go_to", privileged) == [("blue", "cube", [2.0, -1.0])]
+    boxes = {"boxes": [{"letter": "a", "colour": "white", "xy": [2.0, 0.4]},
+                       {"letter": "b", "colour": "cyan", "xy": [2.0, -0.4]}]}
+    assert [o for _, o, _ in named_objects("distinguish", boxes)] == ["a", "b"]
+    with pytest.raises(ValueError, match="crawl"):
+        named_objects("crawl", {})
+
+
+class _LetterOracle:
+    """Turns towards the box its instruction names (read from the sim), or away with ``sign=-1``."""
+
+    def __init__(self, sim, sign=1.0):
+        self.sim, self.sign = sim, sign
+
+    def expected_commands(self, images, instructions):
+        x, y, _ = self.sim.base_position()
+        yaw = self.sim.base_yaw_rad()
+        boxes = {b["letter"]: b["xy"] for b in self.sim.privileged()["boxes"]}
+        out = np.zeros((len(instructions), command.NUM_DIMS))
+        for i, text in enumerate(instructions):
+            bx, by = boxes[re.search(r"letter (\w)", text).group(1)]
+            out[i, TURN] = self.sign * math.remainder(math.atan2(by - y, bx - x) - yaw, math.tau)
+        return out
+
+
+@pytest.fixture(scope="module")
+def sim_and_suite():
+    from sim_bridge.sim import Go2Sim
+    from sim_bridge.suite import Suite
+
+    suite = Suite.load("suite_train.yaml")
+    sim = Go2Sim(120, 120, suite=suite)
+    yield sim, suite
+    sim.close()
+
+
+def test_probe_scores_an_oracle_one_and_its_mirror_zero(sim_and_suite):
+    sim, suite = sim_and_suite
+    follows = probe_task(_LetterOracle(sim), sim, suite, "distinguish", range(3), at_s=(0.0, 1.0))
+    assert follows["frames"] == 6 and follows["pairs"] >= 6
+    assert follows["score"] == 1.0
+    assert probe_task(_LetterOracle(sim, -1.0), sim, suite, "distinguish", range(3), at_s=(0.0, 1.0))["score"] == 0.0
+
+
+def test_probe_runs_the_shipped_policy_along_the_expert_walk(sim_and_suite):
+    sim, suite = sim_and_suite
+    result = probe_task(MorePolicy.from_checkpoint(), sim, suite, "go_to", range(2), at_s=(0.0, 1.0))
+    assert result["frames"] >= 2 and result["pairs"] >= 1
+    assert 0.0 <= result["score"] <= 1.0
+
+
+def test_cli_prints_the_table_and_one_json_object(capsys):
+    from more_ros.cli import main
+
+    assert main(["probe", "--tasks", "distinguish", "--scenes", "1", "--at-s", "0", "--json"]) == 0
+    out = capsys.readouterr()
+    result = json.loads(out.out)
+    assert result["tasks"][0]["task"] == "distinguish" and result["tasks"][0]["frames"] == 1
+    assert "| distinguish | 1 |" in out.err
+
+
+def test_expected_commands_stay_in_each_dimensions_range():
+    policy = MorePolicy.from_checkpoint()
+    images = np.random.default_rng(0).integers(0, 255, (2, 120, 120, 3), dtype=np.uint8)
+    mean = policy.expected_commands(images, ["go to the red ball", "crawl under the bar"])
+    assert mean.shape == (2, command.NUM_DIMS)
+    assert np.all(mean >= command.LOW - 1e-9) and np.all(mean <= command.HIGH + 1e-9)
