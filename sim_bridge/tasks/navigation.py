@@ -49,7 +49,8 @@ class GoToTask(Task):
             self.distractors.append({"colour": colour, "object": shape, "xy": xy.tolist()})
 
     def retarget(self) -> None:
-        """Swap the target with one of the distractors (the props stay where they are)."""
+        """Swap the target with one of the distractors (the props stay where they are; their MJCF
+        body names stay too, as nothing looks a prop up by name)."""
         if not self.distractors:
             raise ValueError("go_to: paired_targets needs at least one distractor")
         d = self.distractors[int(self.rng.integers(len(self.distractors)))]
