@@ -14,7 +14,7 @@ over pairs:
 - 0.5: the policy is blind to which object is named;
 - 1.0: it turns the named object's way every time.
 
-A probe of 60 scenes takes about half a minute per task on one core, where a success-rate
+A probe of 60 scenes takes about 20 s per task on one core, where a success-rate
 evaluation takes minutes.
 
 - Distinguish: each box is named by its letter.
@@ -61,12 +61,17 @@ def ordered_pairs(bearings_rad, turn_rates, min_separation_rad: float) -> tuple[
     return ordered, pairs
 
 
+class _WalkDone(Exception):
+    """Raised by _ProbedWalk after its last asked step: the rest of the episode is not needed."""
+
+
 class _ProbedWalk(Policy):
     """The expert's walk; at the chosen steps the probed policy is asked about every named prop."""
 
     def __init__(self, sim, policy, instruction, steps, min_separation_rad: float):
         self.sim, self.policy, self.instruction = sim, policy, instruction
         self.steps, self.min_separation_rad = frozenset(steps), min_separation_rad
+        self.last_step = max(self.steps)
         self.ordered = self.pairs = self.frames = 0
 
     def reset(self, privileged: dict, rng: np.random.Generator) -> None:
@@ -81,6 +86,8 @@ class _ProbedWalk(Policy):
     def act(self, privileged: dict) -> np.ndarray:
         if self.step in self.steps and len(self.props) > 1:
             self._ask()
+        if self.step >= self.last_step:
+            raise _WalkDone
         self.step += 1
         return self.expert.act(privileged)
 
@@ -105,7 +112,10 @@ def probe_task(policy, sim, suite, task: str, seeds, at_s=(0.0, 1.0, 2.0), min_s
     walk = _ProbedWalk(sim, policy, lambda c, o: template.format(colour=c, object=o, speed=speed, gait=gait),
                        [round(t * DECISION_HZ) for t in at_s], min_separation_rad)
     for seed in seeds:
-        run_episode(sim, controller, walk, task, int(seed), np.random.default_rng(int(seed)))
+        try:  # an episode the sim decides before the last asked step ends by itself
+            run_episode(sim, controller, walk, task, int(seed), np.random.default_rng(int(seed)))
+        except _WalkDone:
+            pass
     return {"task": task, "frames": walk.frames, "pairs": walk.pairs, "ordered": walk.ordered,
             "score": round(walk.ordered / walk.pairs, 3) if walk.pairs else None}
 

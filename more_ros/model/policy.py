@@ -20,6 +20,8 @@ from more_ros.model.more import ModelConfig, MoreModel
 from more_ros.model.tokens import patchify, prepare_images
 
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent.parent / "assets" / "more_default.safetensors"
+# (NUM_BINS, 12): the command value of every bin of every dimension
+_BIN_VALUES = command.decode(np.repeat(np.arange(command.NUM_BINS)[:, None], command.NUM_DIMS, axis=1))
 
 
 class MorePolicy:
@@ -69,8 +71,7 @@ class MorePolicy:
         layout = self.model.layout
         bins = self.model.decode(patches, ids)
         probs = layout.action_logits(self.model(patches, ids, layout.action_ids(bins))).float().softmax(-1)
-        values = command.decode(np.repeat(np.arange(command.NUM_BINS)[:, None], command.NUM_DIMS, axis=1))
-        return (probs.cpu().numpy() * values.T[None]).sum(-1)
+        return (probs.cpu().numpy() * _BIN_VALUES.T[None]).sum(-1)
 
     def act_batch(self, images, instructions: list[str]) -> np.ndarray:
         """(B, H, W, 3) uint8 + B instructions -> (B, 12) commands in more_ros.command.NAMES order."""
