@@ -9,6 +9,7 @@ import pytest
 from more_ros import command
 from more_ros.eval.probe import TURN, named_objects, ordered_pairs, probe_task
 from more_ros.model.policy import MorePolicy
+from sim_bridge.go2_model import CAMERA_FOVY_DEG
 
 
 def test_ordered_pairs_counts_turns_that_follow_the_bearing():
@@ -67,9 +68,31 @@ def test_probe_scores_an_oracle_one_and_its_mirror_zero(sim_and_suite):
     assert probe_task(_LetterOracle(sim, -1.0), sim, suite, "distinguish", range(3), at_s=(0.0, 1.0))["score"] == 0.0
 
 
+def test_probe_asks_only_about_props_in_the_cameras_view(sim_and_suite):
+    sim, suite = sim_and_suite
+
+    class Recorder:  # notes how far to the side each asked-about prop stands
+        widest_asked_rad = 0.0
+
+        def expected_commands(self, images, instructions):
+            x, y, _ = sim.base_position()
+            yaw = sim.base_yaw_rad()
+            props = named_objects("go_to", sim.privileged())
+            for text in instructions:
+                xy = next(xy for c, o, xy in props if f"the {c} {o} " in text)
+                bearing = abs(math.remainder(math.atan2(xy[1] - y, xy[0] - x) - yaw, math.tau))
+                self.widest_asked_rad = max(self.widest_asked_rad, bearing)
+            return np.zeros((len(instructions), command.NUM_DIMS))
+
+    recorder = Recorder()
+    probe_task(recorder, sim, suite, "go_to", range(12), at_s=(0.0,))
+    # the train suite's distractors stand up to 0.7 rad to the side, beyond the view's 0.51
+    assert 0.0 < recorder.widest_asked_rad < math.radians(CAMERA_FOVY_DEG) / 2
+
+
 def test_probe_runs_the_shipped_policy_along_the_expert_walk(sim_and_suite):
     sim, suite = sim_and_suite
-    result = probe_task(MorePolicy.from_checkpoint(), sim, suite, "go_to", range(2), at_s=(0.0, 1.0))
+    result = probe_task(MorePolicy.from_checkpoint(), sim, suite, "go_to", range(6), at_s=(0.0, 1.0))
     assert result["frames"] >= 2 and result["pairs"] >= 1
     assert 0.0 <= result["score"] <= 1.0
 

@@ -317,3 +317,40 @@ def test_colour_grounding_embeds_colour_words_by_their_srgb_and_nothing_else():
     assert not torch.allclose(doubled[5], text[5]) and torch.equal(doubled[rows], text[rows])
     with pytest.raises(ValueError, match="colour_grounding"):
         ModelConfig(colour_grounding=True, backbone_dir="/somewhere")
+
+
+def test_patch_positions_start_as_a_no_op_then_tell_patches_apart_by_place():
+    plain = MoreModel(ModelConfig(**TINY)).eval()
+    placed = MoreModel(ModelConfig(**TINY, patch_positions=True)).eval()
+    placed.load_state_dict(plain.state_dict(), strict=False)
+    patches, prefix, bins = _inputs(plain)
+    actions = plain.layout.action_ids(bins)
+    with torch.no_grad():
+        assert torch.equal(placed(patches, prefix, actions), plain(patches, prefix, actions))
+        torch.nn.init.normal_(placed.patch_position, std=0.1)
+        swapped = patches.clone()
+        swapped[:, [0, 1]] = patches[:, [1, 0]]
+        # the same patch at two places now embeds differently
+        assert not torch.allclose(placed.embed(swapped, prefix)[:, 1], placed.embed(patches, prefix)[:, 0])
+
+
+def test_colour_affinity_marks_the_patches_of_the_named_colour_only():
+    from more_ros.model.colours import COLOUR_SRGB
+
+    model = MoreModel(ModelConfig(**TINY, colour_grounding=True, colour_affinity=True)).eval()
+    layout = model.layout
+    image = torch.full((1, 120, 120, 3), 128, dtype=torch.uint8)
+    image[0, 0:15, 0:15] = torch.tensor([int(255 * c) for c in COLOUR_SRGB["red"]], dtype=torch.uint8)
+    image[0, 0:15, 105:120] = torch.tensor([int(255 * c) for c in COLOUR_SRGB["blue"]], dtype=torch.uint8)
+    patches = patchify(image, 15)
+    features = {}
+    for instruction in ("go to the red ball", "go to the blue ball", "crawl under the bar"):
+        text_ids = layout.prefix_ids([instruction])[:, layout.num_patches:]
+        with torch.no_grad():
+            features[instruction] = model.colour_affinity(patches, *model._named_colour(text_ids))[0]
+    red, blue, none = (features[k].norm(dim=-1) for k in features)
+    assert red.argmax() == 0 and blue.argmax() == 7  # the first row's first and last patches
+    assert red[7] < 0.01 * red[0] and blue[0] < 0.01 * blue[7]
+    assert torch.all(none == 0)  # no colour word: no feature
+    with pytest.raises(ValueError, match="colour_affinity needs colour_grounding"):
+        ModelConfig(colour_affinity=True)

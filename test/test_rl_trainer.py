@@ -3,6 +3,7 @@ import json
 import os
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -214,3 +215,23 @@ def test_init_from_an_ungrounded_run_adds_colour_grounding_without_changing_its_
     with pytest.raises(ValueError, match="cannot initialise"):  # the other way round is refused
         Trainer(_config(init_from=str(tmp_path / "second" / "model.safetensors")), data, tmp_path / "third",
                 ModelConfig(**TINY), progress=False)
+
+
+def test_init_from_adds_patch_positions_and_colour_affinity(tmp_path):
+    data = SyntheticDataset(40, seed=0)
+    grounded = ModelConfig(**TINY, colour_grounding=True)
+    Trainer(_config(steps=3), data, tmp_path / "first", grounded, progress=False).fit()
+    first = MorePolicy.from_checkpoint(tmp_path / "first" / "model.safetensors").model.eval()
+    assert _config(colour_grounding=True, colour_affinity=True).model().colour_affinity  # the override
+    cfg = _config(steps=2, init_from=str(tmp_path / "first" / "model.safetensors"))
+    placed = Trainer(cfg, data, tmp_path / "second", replace(grounded, patch_positions=True), progress=False)
+    patches = patchify(collate([data[0]], grounded.image_size)["image"], grounded.patch_size)
+    prefix = first.layout.prefix_ids(["go to the red ball quickly with a trotting gait"])
+    with torch.no_grad():  # positions start at zero: the same actions
+        assert torch.allclose(first(patches, prefix), placed.model.eval()(patches, prefix), atol=1e-5)
+    run = Trainer(cfg, data, tmp_path / "third", replace(grounded, colour_affinity=True), progress=False)
+    with torch.no_grad():  # the trained weights are the source's; only the new part is fresh
+        assert torch.equal(run.model.colour_map.weight, first.colour_map.weight)
+    run.fit()
+    trained = MorePolicy.from_checkpoint(tmp_path / "third" / "model.safetensors").model
+    assert trained.cfg.colour_affinity and trained.colour_affinity is not None

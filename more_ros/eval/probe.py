@@ -3,7 +3,8 @@
 A success rate mixes perception, grounding and control. The probe isolates grounding. The
 scripted expert walks each scene towards its target, and at chosen moments of that walk
 (``at_s``: the start, then 1 s and 2 s in) the policy sees the camera frame once per object in
-view, each time with an instruction naming that object. The instruction is the task's first
+view (its centre within the camera's field of view; frames with fewer than two are skipped),
+each time with an instruction naming that object. The instruction is the task's first
 template with the suite's first speed and gait words.
 
 For each pair of named objects whose bearings differ by more than ``min_separation_rad``, the
@@ -33,9 +34,12 @@ import numpy as np
 
 from more_ros import command
 from more_ros.experts.base import DECISION_HZ, Policy
+from sim_bridge.go2_model import CAMERA_FOVY_DEG
 
 PROBED_TASKS = ("distinguish", "go_to", "go_avoid")
 TURN = command.INDEX["wz"]
+# The front camera's image is square, so its horizontal field of view is its vertical one.
+VIEW_HALF_ANGLE_RAD = math.radians(CAMERA_FOVY_DEG) / 2
 
 
 def named_objects(task: str, privileged: dict) -> list[tuple[str, str, list[float]]]:
@@ -95,8 +99,13 @@ class _ProbedWalk(Policy):
         x, y, _ = self.sim.base_position()
         yaw = self.sim.base_yaw_rad()
         bearings = [math.remainder(math.atan2(xy[1] - y, xy[0] - x) - yaw, math.tau) for _, _, xy in self.props]
-        images = np.stack([self.sim.render_camera()] * len(self.props))
-        turns = self.policy.expected_commands(images, [self.instruction(c, o) for c, o, _ in self.props])[:, TURN]
+        # only what the camera sees: a policy cannot rank a prop it has no pixels of
+        in_view = [i for i, b in enumerate(bearings) if abs(b) < VIEW_HALF_ANGLE_RAD]
+        if len(in_view) < 2:
+            return
+        props, bearings = [self.props[i] for i in in_view], [bearings[i] for i in in_view]
+        images = np.stack([self.sim.render_camera()] * len(props))
+        turns = self.policy.expected_commands(images, [self.instruction(c, o) for c, o, _ in props])[:, TURN]
         ordered, pairs = ordered_pairs(bearings, turns, self.min_separation_rad)
         self.ordered, self.pairs, self.frames = self.ordered + ordered, self.pairs + pairs, self.frames + 1
 

@@ -13,6 +13,9 @@ independent of this project. They are not the simulator's materials
 """
 from __future__ import annotations
 
+import torch
+from torch import nn
+
 _CSS_HEX = {
     "red": "ff0000", "green": "008000", "blue": "0000ff", "yellow": "ffff00",
     "gold": "ffd700", "golden": "ffd700", "orange": "ffa500", "pink": "ffc0cb",
@@ -24,3 +27,43 @@ _CSS_HEX = {
 COLOUR_SRGB: dict[str, tuple[float, float, float]] = {
     word: tuple(int(code[i:i + 2], 16) / 255.0 for i in (0, 2, 4)) for word, code in _CSS_HEX.items()
 }
+
+
+class PatchColourAffinity(nn.Module):
+    """Per image patch: how much of it looks like the colour the instruction names.
+
+    Measured on a toy (two coloured squares, one named; turn towards it): the plain model, and
+    the model with FiLM on its patches, stay at chance after 1,500 steps, while a one-square
+    "where" task learns in 400. A random frozen decoder does not learn to bind a colour word to
+    an image region in the steps we can afford; a pretrained backbone knows it, so here it is
+    built in. Each pixel's colour, through a learnt affine map (identity at the start, for light
+    and shade), is compared with the named word's sRGB by a Gaussian at a few learnt widths; a
+    patch's features are the means of those over its pixels, mapped into the hidden size.
+    Instructions without a colour word get no feature.
+    """
+
+    # A match is at most about 0.3 for a prop in a patch; the gain and a random (not zero) start
+    # of the output map give the features the patch embeddings' scale (about 0.4 per dimension)
+    # from the first step. On the toy, a zero start stayed at chance after 1,000 steps (gain 1)
+    # and 400 (gain 10); this start reached 0.68 in 400.
+    GAIN = 10.0
+
+    def __init__(self, hidden: int, widths: tuple[float, ...] = (0.1, 0.2, 0.4)):
+        super().__init__()
+        self.colour_transform = nn.Linear(3, 3)
+        with torch.no_grad():
+            self.colour_transform.weight.copy_(torch.eye(3))
+            self.colour_transform.bias.zero_()
+        self.log_width = nn.Parameter(torch.log(torch.tensor(widths)))
+        self.out = nn.Linear(len(widths), hidden)
+        nn.init.normal_(self.out.weight, std=0.1)
+        nn.init.zeros_(self.out.bias)
+
+    def forward(self, patches: torch.Tensor, srgb: torch.Tensor, has_colour: torch.Tensor) -> torch.Tensor:
+        """Patches (B, P, p * p * 3) in [-1, 1], the named sRGB (B, 3), has_colour (B,) -> (B, P, hidden)."""
+        b, p, _ = patches.shape
+        pixels = self.colour_transform(patches.reshape(b, p, -1, 3).add(1.0).mul(0.5))
+        dist2 = (pixels - srgb[:, None, None, :].to(pixels.dtype)).square().sum(-1, keepdim=True)
+        width2 = self.log_width.mul(2.0).exp()
+        match = torch.exp(-dist2 / (2.0 * width2)).mean(2)  # (B, P, widths)
+        return self.out(match * has_colour[:, None, None].to(match.dtype) * self.GAIN)

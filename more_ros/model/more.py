@@ -29,11 +29,15 @@ import torch.nn.functional as F
 from torch import nn
 
 from more_ros import command
-from more_ros.model.colours import COLOUR_SRGB
+from more_ros.model.colours import COLOUR_SRGB, PatchColourAffinity
 from more_ros.model.lora import DenseLoRAFFN, LoRALinear, MixLoRAFFN
 from more_ros.model.tokens import NUM_ACTION_TOKENS, PromptLayout, WordTokenizer
 
 VARIANTS = ("more", "dense", "full")
+# Parts a fine-tune (--init-from) may add to a checkpoint trained without them: the ModelConfig
+# flag -> the prefix of the part's parameter names.
+ADDABLE_PARTS = {"colour_grounding": "colour_map.", "patch_positions": "patch_position",
+                 "colour_affinity": "colour_affinity."}
 
 
 @dataclass
@@ -64,6 +68,8 @@ class ModelConfig:
     router_init_std: float = 0.02
     extra_trainable: list = field(default_factory=list)  # backbone parameter name prefixes to train too
     colour_grounding: bool = False  # colour words embed as a learnt map of their sRGB (colours.py)
+    patch_positions: bool = False   # a learnt position embedding per image patch (Fuyu has none)
+    colour_affinity: bool = False   # per patch, its match to the named colour (colours.PatchColourAffinity)
 
     def __post_init__(self):
         if self.variant not in VARIANTS:
@@ -72,6 +78,8 @@ class ModelConfig:
             raise ValueError(f"image_size {self.image_size} is not a multiple of patch_size {self.patch_size}")
         if self.colour_grounding and self.backbone_dir:
             raise ValueError("colour_grounding needs the small model's word tokenizer (backbone_dir must be empty)")
+        if self.colour_affinity and not self.colour_grounding:
+            raise ValueError("colour_affinity needs colour_grounding (it reads the named colour's sRGB)")
         self.extra_trainable = list(self.extra_trainable)
 
     @classmethod
@@ -239,6 +247,10 @@ class MoreModel(nn.Module):
         self.grounded_token_ids: frozenset[int] = frozenset()  # words embedded from prior knowledge
         if cfg.colour_grounding:
             self._add_colour_grounding(text.vocab_size, text.hidden_size)
+        self.patch_position = None
+        if cfg.patch_positions:
+            self.patch_position = nn.Parameter(torch.zeros(cfg.num_patches, text.hidden_size))
+        self.colour_affinity = PatchColourAffinity(text.hidden_size) if cfg.colour_affinity else None
 
     def _add_colour_grounding(self, vocab_size: int, hidden: int) -> None:
         """Per token id: its colour word's sRGB and whether it is one (a lookup, so embed stays batched)."""
@@ -302,7 +314,18 @@ class MoreModel(nn.Module):
         if patches is None:
             return text
         vision = self.backbone.model.vision_embed_tokens(patches.to(text.dtype))
+        if self.patch_position is not None:
+            vision = vision + self.patch_position.to(vision.dtype)
+        if self.colour_affinity is not None:
+            vision = vision + self.colour_affinity(patches, *self._named_colour(text_ids)).to(vision.dtype)
         return torch.cat([vision, text], dim=1)
+
+    def _named_colour(self, text_ids: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The sRGB (B, 3) of each instruction's first colour word, and whether it has one (B,)."""
+        is_colour = self.is_colour[text_ids]
+        first = is_colour.to(torch.uint8).argmax(1)  # 0 where there is none: masked by has_colour
+        named = text_ids.gather(1, first[:, None])[:, 0]
+        return self.colour_srgb[named], is_colour.any(1)
 
     def _rotate(self, x: torch.Tensor, start: int) -> torch.Tensor:
         """Partial rotary embedding of x (B, H, T, head_dim) at positions [start, start+T).

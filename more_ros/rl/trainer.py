@@ -43,7 +43,7 @@ from more_ros.config import config_path, load_params
 from more_ros.data.episodes import QUALITIES
 from more_ros.model import checkpoint as ckpt
 from more_ros.model.colours import COLOUR_SRGB
-from more_ros.model.more import ModelConfig, MoreModel
+from more_ros.model.more import ADDABLE_PARTS, ModelConfig, MoreModel
 from more_ros.model.tokens import patchify, prepare_images
 from more_ros.rl.losses import (LossWeights, bellman_targets, conservative_q_loss, imitation_loss,
                                 switch_load_balancing_loss)
@@ -89,6 +89,10 @@ class TrainConfig:
     # instructions name these four).
     colour_grounding: bool | None = None
     colour_fit_words: list = field(default_factory=lambda: ["red", "green", "blue", "yellow"])
+    # Patch position embeddings and colour affinity (MoreModel.embed) override the model
+    # config's flags unless None; a fine-tune from a checkpoint without them adds them.
+    patch_positions: bool | None = None
+    colour_affinity: bool | None = None
 
     def __post_init__(self):
         if self.objective not in ("rl", "il"):
@@ -127,8 +131,8 @@ class TrainConfig:
         path = Path(self.model_config)
         if not path.is_file():
             path = config_path(self.model_config)
-        grounding = {} if self.colour_grounding is None else {"colour_grounding": self.colour_grounding}
-        return ModelConfig.from_yaml(path, variant=self.variant, **grounding)
+        overrides = {flag: getattr(self, flag) for flag in ADDABLE_PARTS if getattr(self, flag) is not None}
+        return ModelConfig.from_yaml(path, variant=self.variant, **overrides)
 
     def loss_weights(self) -> LossWeights:
         return LossWeights(gamma=self.gamma, alpha=self.alpha, invalid_weight=self.invalid_weight,
@@ -362,31 +366,33 @@ class Trainer:
             print(f"resuming from {path} (step {step})", file=sys.stderr)
         return path
 
-    def _load_weights(self, path: Path, purpose: str, add_colour_grounding: bool = False) -> dict:
+    def _load_weights(self, path: Path, purpose: str, add_parts: bool = False) -> dict:
         """Load a checkpoint of this run's exact architecture into the model; -> its metadata.
 
-        ``add_colour_grounding``: the checkpoint may also be this architecture without colour
-        grounding; its colour map is then fitted on ``colour_fit_words``.
+        ``add_parts``: the checkpoint may also be this architecture without some of its
+        ADDABLE_PARTS; those keep their initial values, and a new colour map is fitted on
+        ``colour_fit_words``.
         """
         tensors, meta, config = ckpt.header(path)
         source = ModelConfig.from_dict(config)
-        upgrade = (add_colour_grounding and not source.colour_grounding
-                   and replace(source, colour_grounding=True) == self.model_cfg)
-        if source != self.model_cfg and not upgrade:
+        added = [flag for flag in ADDABLE_PARTS
+                 if add_parts and getattr(self.model_cfg, flag) and not getattr(source, flag)]
+        if replace(source, **{flag: True for flag in added}) != self.model_cfg:
             raise ckpt.CheckpointError(f"{path}: cannot {purpose}: its model config differs from this run's")
-        ckpt.load_weights(self.model, tensors, meta, str(path), absent_ok=("colour_map.",) if upgrade else ())
-        if upgrade:
+        ckpt.load_weights(self.model, tensors, meta, str(path), absent_ok=tuple(ADDABLE_PARTS[f] for f in added))
+        if added and self.rank == 0:
+            print(f"{path} has no {', '.join(added)}: added", file=sys.stderr)
+        if "colour_grounding" in added:
             self.model.fit_colour_map(list(self.cfg.colour_fit_words))
             if self.rank == 0:
-                print(f"{path} has no colour grounding: its colour map is fitted on "
-                      f"{', '.join(self.cfg.colour_fit_words)}", file=sys.stderr)
+                print(f"its colour map is fitted on {', '.join(self.cfg.colour_fit_words)}", file=sys.stderr)
         return meta
 
     def _init_from(self, path: str) -> Path:
-        """Start from another run's policy weights (same architecture, or the same without colour
-        grounding); the target network copies them."""
+        """Start from another run's policy weights (same architecture, or the same without some
+        ADDABLE_PARTS); the target network copies them."""
         path = Path(path)
-        meta = self._load_weights(path, "initialise from it", add_colour_grounding=True)
+        meta = self._load_weights(path, "initialise from it", add_parts=True)
         with torch.no_grad():
             for n, p in zip(self.names, self.params):
                 self.target[n].copy_(p)
