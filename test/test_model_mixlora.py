@@ -354,3 +354,14 @@ def test_colour_affinity_marks_the_patches_of_the_named_colour_only():
     assert torch.all(none == 0)  # no colour word: no feature
     with pytest.raises(ValueError, match="colour_affinity needs colour_grounding"):
         ModelConfig(colour_affinity=True)
+
+
+def test_the_binding_toy_runs(monkeypatch, capsys):
+    import runpy
+    import sys
+    from pathlib import Path
+
+    toy = Path(__file__).resolve().parents[1] / "docs" / "toy_binding.py"
+    monkeypatch.setattr(sys, "argv", [str(toy), "--steps", "2", "--patch-positions", "--colour-affinity"])
+    runpy.run_path(str(toy), run_name="__main__")
+    assert "turn sign accuracy" in capsys.readouterr().out

@@ -32,20 +32,21 @@ COLOUR_SRGB: dict[str, tuple[float, float, float]] = {
 class PatchColourAffinity(nn.Module):
     """Per image patch: how much of it looks like the colour the instruction names.
 
-    Measured on a toy (two coloured squares, one named; turn towards it): the plain model, and
-    the model with FiLM on its patches, stay at chance after 1,500 steps, while a one-square
-    "where" task learns in 400. A random frozen decoder does not learn to bind a colour word to
+    Measured on a toy (``docs/toy_binding.py``: two coloured squares, one named; turn towards
+    it): the plain model stays at chance after 1,000 steps (0.51), while a one-square "where"
+    task learns in 400 (0.97). A random frozen decoder does not learn to bind a colour word to
     an image region in the steps we can afford; a pretrained backbone knows it, so here it is
-    built in. Each pixel's colour, through a learnt affine map (identity at the start, for light
-    and shade), is compared with the named word's sRGB by a Gaussian at a few learnt widths; a
-    patch's features are the means of those over its pixels, mapped into the hidden size.
+    built in (with it and patch positions the toy reaches 1.00 in 1,000 steps). Each pixel's
+    colour, through a learnt affine map (identity at the start, for light and shade), is
+    compared with the named word's sRGB by a Gaussian at a few learnt widths; a patch's
+    features are the means of those over its pixels, mapped into the hidden size.
     Instructions without a colour word get no feature.
     """
 
     # A match is at most about 0.3 for a prop in a patch; the gain and a random (not zero) start
     # of the output map give the features the patch embeddings' scale (about 0.4 per dimension)
-    # from the first step. On the toy, a zero start stayed at chance after 1,000 steps (gain 1)
-    # and 400 (gain 10); this start reached 0.68 in 400.
+    # from the first step. In early runs of the toy a zero start stayed near chance (0.49-0.56
+    # after 400-1,000 steps).
     GAIN = 10.0
 
     def __init__(self, hidden: int, widths: tuple[float, ...] = (0.1, 0.2, 0.4)):
