@@ -11,6 +11,11 @@ def wrap_angle(angle_rad: float) -> float:
     return (angle_rad + math.pi) % (2 * math.pi) - math.pi
 
 
+def bearing(xy, origin_xy, yaw_rad: float) -> float:
+    """The direction of ``xy`` seen from ``origin_xy`` heading ``yaw_rad``: positive to the left."""
+    return wrap_angle(math.atan2(xy[1] - origin_xy[1], xy[0] - origin_xy[0]) - yaw_rad)
+
+
 def unit(angle_rad: float) -> np.ndarray:
     """The planar unit vector at ``angle_rad``."""
     return np.array([math.cos(angle_rad), math.sin(angle_rad)])

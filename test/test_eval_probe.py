@@ -8,6 +8,7 @@ import pytest
 
 from more_ros import command
 from more_ros.eval.probe import TURN, named_objects, ordered_pairs, probe_task
+from more_ros.geometry import bearing
 from more_ros.model.policy import MorePolicy
 from sim_bridge.go2_model import CAMERA_FOVY_DEG
 
@@ -45,7 +46,7 @@ class _LetterOracle:
         out = np.zeros((len(instructions), command.NUM_DIMS))
         for i, text in enumerate(instructions):
             bx, by = boxes[re.search(r"letter (\w)", text).group(1)]
-            out[i, TURN] = self.sign * math.remainder(math.atan2(by - y, bx - x) - yaw, math.tau)
+            out[i, TURN] = self.sign * bearing((bx, by), (x, y), yaw)
         return out
 
 
@@ -80,8 +81,7 @@ def test_probe_asks_only_about_props_in_the_cameras_view(sim_and_suite):
             props = named_objects("go_to", sim.privileged())
             for text in instructions:
                 xy = next(xy for c, o, xy in props if f"the {c} {o} " in text)
-                bearing = abs(math.remainder(math.atan2(xy[1] - y, xy[0] - x) - yaw, math.tau))
-                self.widest_asked_rad = max(self.widest_asked_rad, bearing)
+                self.widest_asked_rad = max(self.widest_asked_rad, abs(bearing(xy, (x, y), yaw)))
             return np.zeros((len(instructions), command.NUM_DIMS))
 
     recorder = Recorder()

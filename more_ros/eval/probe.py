@@ -34,6 +34,7 @@ import numpy as np
 
 from more_ros import command
 from more_ros.experts.base import DECISION_HZ, Policy
+from more_ros.geometry import bearing
 from sim_bridge.go2_model import CAMERA_FOVY_DEG
 
 PROBED_TASKS = ("distinguish", "go_to", "go_avoid")
@@ -98,7 +99,7 @@ class _ProbedWalk(Policy):
     def _ask(self) -> None:
         x, y, _ = self.sim.base_position()
         yaw = self.sim.base_yaw_rad()
-        bearings = [math.remainder(math.atan2(xy[1] - y, xy[0] - x) - yaw, math.tau) for _, _, xy in self.props]
+        bearings = [bearing(xy, (x, y), yaw) for _, _, xy in self.props]
         # only what the camera sees: a policy cannot rank a prop it has no pixels of
         in_view = [i for i, b in enumerate(bearings) if abs(b) < VIEW_HALF_ANGLE_RAD]
         if len(in_view) < 2:
