@@ -36,6 +36,9 @@ bench: $(STAMP)
 # that round, shorter: stage 2 drives 480 new DAgger episodes, and a fine-tune on those and the
 # 1,440 episodes gives the next stage. The last stage (more_colours) is that round once more,
 # driven by stage 3, with colour grounding and 960 episodes of the colour-augmentation suite.
+# The shipped stage (more_glyphs) adds glyph affinity and patch positions to more_colours, on
+# its data plus 1,200 paired-target episodes, 600 letter episodes and 480 letter DAgger episodes
+# driven by more_colours (about 40 min more: 10, 4 and 6 min of collection, 2 of conversion, 16 of training).
 # Measured on 2 CPU cores: collecting 1,440 episodes takes about 12 min (2 workers), 480 DAgger
 # episodes about 10-12 min, converting 1,920 episodes 1 min, training about 250 steps/min.
 CHECKPOINT_EPISODES ?= 720
@@ -48,6 +51,10 @@ STAGE3_STEPS ?= 6000
 STAGE4_STEPS ?= 3000
 COLOUR_EPISODES ?= 960
 COLOUR_CONFIG ?= config/train_colours_finetune.yaml
+PAIRED_EPISODES ?= 1200
+LETTER_EPISODES ?= 600
+LETTER_DAGGER_EPISODES ?= 480
+GLYPH_CONFIG ?= config/train_glyph_affinity.yaml
 COLLECT_FROM := $(VENV)/bin/more-ros collect --workers 2 --suite
 COLLECT := $(COLLECT_FROM) config/suite_train.yaml
 CONVERT := $(VENV)/bin/more-ros bag2dataset
@@ -103,7 +110,32 @@ $(DATA)/more_colours_ds/meta/info.json: $(DATA)/finetune_bags.done $(DATA)/more_
 $(RUNS)/more_colours/model.safetensors: $(DATA)/more_colours_ds/meta/info.json
 	$(TRAIN) --config $(COLOUR_CONFIG) --data $(DATA)/more_colours_ds \
 		--init-from $(RUNS)/more_stage3/model.safetensors --out $(RUNS)/more_colours
-checkpoint: $(RUNS)/more_colours/model.safetensors
+# The shipped stage: glyph affinity and patch positions added to more_colours, fine-tuned on its
+# data plus paired-target scenes (suite_paired.yaml) and letter scenes (suite_letters.yaml),
+# collected and DAgger-driven by more_colours.
+$(DATA)/paired_bags.done: | $(STAMP)
+	rm -rf $(DATA)/paired_bags
+	$(COLLECT_FROM) config/suite_paired.yaml --episodes $(PAIRED_EPISODES) --suboptimal-fraction 0 \
+		--out $(DATA)/paired_bags
+	touch $@
+$(DATA)/letter_bags.done: | $(STAMP)
+	rm -rf $(DATA)/letter_bags
+	$(COLLECT_FROM) config/suite_letters.yaml --episodes $(LETTER_EPISODES) --suboptimal-fraction 0.3 \
+		--out $(DATA)/letter_bags
+	touch $@
+$(DATA)/letter_dagger_bags.done: $(RUNS)/more_colours/model.safetensors
+	rm -rf $(DATA)/letter_dagger_bags
+	$(COLLECT_FROM) config/suite_letters.yaml --episodes $(LETTER_DAGGER_EPISODES) --suboptimal-fraction 0 \
+		--dagger $(RUNS)/more_colours/model.safetensors --out $(DATA)/letter_dagger_bags
+	touch $@
+$(DATA)/more_glyphs_ds/meta/info.json: $(DATA)/finetune_bags.done $(DATA)/more_stage4_dagger_bags.done \
+		$(DATA)/colour_bags.done $(DATA)/paired_bags.done $(DATA)/letter_bags.done $(DATA)/letter_dagger_bags.done
+	$(CONVERT) $(DATA)/finetune_bags $(DATA)/more_stage4_dagger_bags $(DATA)/colour_bags $(DATA)/paired_bags \
+		$(DATA)/letter_bags $(DATA)/letter_dagger_bags --out $(DATA)/more_glyphs_ds --overwrite
+$(RUNS)/more_glyphs/model.safetensors: $(DATA)/more_glyphs_ds/meta/info.json
+	$(TRAIN) --config $(GLYPH_CONFIG) --data $(DATA)/more_glyphs_ds \
+		--init-from $(RUNS)/more_colours/model.safetensors --out $(RUNS)/more_glyphs
+checkpoint: $(RUNS)/more_glyphs/model.safetensors
 	cp $< more_ros/assets/more_default.safetensors
 
 clean:

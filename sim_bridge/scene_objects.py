@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 
+from more_ros.glyphs import letter_mask
 from sim_bridge.go2_model import LOOSE_COLLISION, WORLD_COLLISION, xml_numbers
 
 # Prop dimensions (m).
@@ -127,29 +128,13 @@ def letter_box_xml(name: str, x: float, y: float, yaw: float) -> str:
                                   f'material="{name}_mat" {WORLD_COLLISION}/>')
 
 
-_LETTER_CACHE: dict[str, np.ndarray] = {}
-
-
-def letter_bitmap(letter: str, size_px: int = LETTER_TEXTURE_PX) -> np.ndarray:
-    """(size, size) float mask in [0, 1] of a lower-case letter (Pillow's bundled font)."""
-    key = f"{letter}:{size_px}"
-    if key not in _LETTER_CACHE:
-        from PIL import Image, ImageDraw, ImageFont
-
-        font = ImageFont.load_default(size=int(size_px * 1.1))
-        img = Image.new("L", (size_px, size_px), 0)
-        ImageDraw.Draw(img).text((size_px / 2, size_px / 2), letter, font=font, fill=255, anchor="mm")
-        _LETTER_CACHE[key] = np.asarray(img, dtype=np.float32) / 255.0
-    return _LETTER_CACHE[key]
-
-
 def paint_letter(model, texture_name: str, letter: str, rgba, letter_rgb=(0.05, 0.05, 0.05)) -> None:
     """Write ``letter`` onto every side face of a compiled cube texture (in place)."""
     import mujoco
 
     tid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TEXTURE, texture_name)
     w, nch, adr = model.tex_width[tid], model.tex_nchannel[tid], model.tex_adr[tid]
-    mask = letter_bitmap(letter, w)[..., None]
+    mask = letter_mask(letter, w)[..., None]
     bg = np.array(rgba[:3], dtype=np.float32)
     fg = np.array(letter_rgb, dtype=np.float32)
     faces = model.tex_data[adr:adr + 6 * w * w * nch].reshape(6, w, w, nch)

@@ -1,4 +1,5 @@
 """MoRE model: adapters, routing, the lean forward vs transformers', decoding, fuyu-8b shape."""
+import numpy as np
 import pytest
 import torch
 
@@ -354,6 +355,40 @@ def test_colour_affinity_marks_the_patches_of_the_named_colour_only():
     assert torch.all(none == 0)  # no colour word: no feature
     with pytest.raises(ValueError, match="colour_affinity needs colour_grounding"):
         ModelConfig(colour_affinity=True)
+
+
+def test_glyph_affinity_marks_the_patches_of_the_named_letter_only():
+    from PIL import Image, ImageDraw, ImageFont
+
+    model = MoreModel(ModelConfig(**TINY, glyph_affinity=True)).eval()
+    layout = model.layout
+    canvas = Image.new("RGB", (120, 120), (200, 200, 190))
+    draw, font = ImageDraw.Draw(canvas), ImageFont.load_default(size=15)
+    for letter, (row, col) in {"b": (3, 1), "e": (3, 6)}.items():  # dark letters on a light image
+        draw.text((col * 15 + 7, row * 15 + 7), letter, font=font, fill=(15, 15, 15), anchor="mm")
+    patches = patchify(torch.tensor(np.asarray(canvas))[None], 15)
+    scores, wheres, outputs = {}, {}, {}
+    for instruction in ("distinguish letter b slowly", "find the box marked e", "crawl under the bar"):
+        text_ids = layout.prefix_ids([instruction])[:, layout.num_patches:]
+        letter, named = model._named_letter(text_ids)
+        with torch.no_grad():
+            score, where = model.glyph_affinity.features(patches, letter)
+            scores[instruction], wheres[instruction] = score[0, :, 0], where[0]
+            outputs[instruction] = model.glyph_affinity(patches, letter, named)[0]
+    b, e, _ = scores.values()
+    at_b, at_e = 3 * 8 + 1, 3 * 8 + 6
+    assert b.argmax() == at_b and e.argmax() == at_e  # the named letter's place, not the other's
+    assert b[at_b] > 0.3 > 0.1 > b[at_e] and e[at_e] > 0.3 > 0.1 > e[at_b]
+    # the summary: b is on the left (x * c < 0), e on the right, each matched with confidence c > 0.3
+    (bx, bc), (ex, ec) = wheres["distinguish letter b slowly"], wheres["find the box marked e"]
+    assert bx < -0.1 and ex > 0.1 and bc > 0.3 and ec > 0.3
+    assert torch.all(outputs["crawl under the bar"] == 0)  # no one-letter word: no feature
+    # the rule is plain: an article "a" is the letter a
+    text_ids = layout.prefix_ids(["go to the red ball with a trotting gait"])[:, layout.num_patches:]
+    letter, named = model._named_letter(text_ids)
+    assert named.item() and letter.item() == 0
+    with pytest.raises(ValueError, match="glyph_affinity"):
+        ModelConfig(glyph_affinity=True, backbone_dir="/somewhere")
 
 
 def test_the_binding_toy_runs(monkeypatch, capsys):

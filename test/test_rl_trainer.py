@@ -217,7 +217,7 @@ def test_init_from_an_ungrounded_run_adds_colour_grounding_without_changing_its_
                 ModelConfig(**TINY), progress=False)
 
 
-def test_init_from_adds_patch_positions_and_colour_affinity(tmp_path):
+def test_init_from_adds_patch_positions_and_the_affinities(tmp_path):
     data = SyntheticDataset(40, seed=0)
     grounded = ModelConfig(**TINY, colour_grounding=True)
     Trainer(_config(steps=3), data, tmp_path / "first", grounded, progress=False).fit()
@@ -229,9 +229,11 @@ def test_init_from_adds_patch_positions_and_colour_affinity(tmp_path):
     prefix = first.layout.prefix_ids(["go to the red ball quickly with a trotting gait"])
     with torch.no_grad():  # positions start at zero: the same actions
         assert torch.allclose(first(patches, prefix), placed.model.eval()(patches, prefix), atol=1e-5)
-    run = Trainer(cfg, data, tmp_path / "third", replace(grounded, colour_affinity=True), progress=False)
-    with torch.no_grad():  # the trained weights are the source's; only the new part is fresh
+    run = Trainer(cfg, data, tmp_path / "third", replace(grounded, colour_affinity=True, glyph_affinity=True),
+                  progress=False)
+    with torch.no_grad():  # the trained weights are the source's; only the new parts are fresh
         assert torch.equal(run.model.colour_map.weight, first.colour_map.weight)
     run.fit()
     trained = MorePolicy.from_checkpoint(tmp_path / "third" / "model.safetensors").model
     assert trained.cfg.colour_affinity and trained.colour_affinity is not None
+    assert trained.cfg.glyph_affinity and trained.glyph_affinity is not None

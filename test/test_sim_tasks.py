@@ -8,6 +8,7 @@ import pytest
 from more_ros import go2
 from more_ros.command import CRAWL_BODY_HEIGHT_M, NOMINAL_BODY_HEIGHT_M
 from more_ros.control import kinematics
+from more_ros.glyphs import letter_mask
 from sim_bridge import go2_model
 from sim_bridge import scene_objects as so
 from sim_bridge.sim import Go2Sim, yaw_quaternion
@@ -231,7 +232,7 @@ def test_letters_read_upright_on_every_side_face(side):
     img = renderer.render_free(data, (0, 0, h), h / math.tan(fovy / 2) + h, azimuth, 0.0, 128, 128)
     renderer.close()
     dark = (img.mean(axis=2) < 128).astype(float)
-    ref = so.letter_bitmap(letter, 128)
+    ref = letter_mask(letter, 128)
     candidates = [np.rot90(ref, k) for k in range(4)] + [np.rot90(ref[:, ::-1], k) for k in range(4)]
     scores = [float(np.sum(dark * (c > 0.5)) / np.sqrt(dark.sum() * (c > 0.5).sum())) for c in candidates]
     assert int(np.argmax(scores)) == 0, scores

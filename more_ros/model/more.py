@@ -30,6 +30,7 @@ from torch import nn
 
 from more_ros import command
 from more_ros.model.colours import COLOUR_SRGB, PatchColourAffinity
+from more_ros.model.letters import LETTERS, PatchGlyphAffinity
 from more_ros.model.lora import DenseLoRAFFN, LoRALinear, MixLoRAFFN
 from more_ros.model.tokens import NUM_ACTION_TOKENS, PromptLayout, WordTokenizer
 
@@ -37,7 +38,7 @@ VARIANTS = ("more", "dense", "full")
 # Parts a fine-tune (--init-from) may add to a checkpoint trained without them: the ModelConfig
 # flag -> the prefix of the part's parameter names.
 ADDABLE_PARTS = {"colour_grounding": "colour_map.", "patch_positions": "patch_position",
-                 "colour_affinity": "colour_affinity."}
+                 "colour_affinity": "colour_affinity.", "glyph_affinity": "glyph_affinity."}
 
 
 @dataclass
@@ -70,6 +71,7 @@ class ModelConfig:
     colour_grounding: bool = False  # colour words embed as a learnt map of their sRGB (colours.py)
     patch_positions: bool = False   # a learnt position embedding per image patch (Fuyu has none)
     colour_affinity: bool = False   # per patch, its match to the named colour (colours.PatchColourAffinity)
+    glyph_affinity: bool = False    # per patch, its match to the named letter (letters.PatchGlyphAffinity)
 
     def __post_init__(self):
         if self.variant not in VARIANTS:
@@ -80,6 +82,8 @@ class ModelConfig:
             raise ValueError("colour_grounding needs the small model's word tokenizer (backbone_dir must be empty)")
         if self.colour_affinity and not self.colour_grounding:
             raise ValueError("colour_affinity needs colour_grounding (it reads the named colour's sRGB)")
+        if self.glyph_affinity and self.backbone_dir:
+            raise ValueError("glyph_affinity needs the small model's word tokenizer (backbone_dir must be empty)")
         self.extra_trainable = list(self.extra_trainable)
 
     @classmethod
@@ -251,6 +255,9 @@ class MoreModel(nn.Module):
         if cfg.patch_positions:
             self.patch_position = nn.Parameter(torch.zeros(cfg.num_patches, text.hidden_size))
         self.colour_affinity = PatchColourAffinity(text.hidden_size) if cfg.colour_affinity else None
+        self.glyph_affinity = None
+        if cfg.glyph_affinity:
+            self._add_glyph_affinity(text.vocab_size, text.hidden_size)
 
     def _add_colour_grounding(self, vocab_size: int, hidden: int) -> None:
         """Per token id: its colour word's sRGB and whether it is one (a lookup, so embed stays batched)."""
@@ -265,6 +272,16 @@ class MoreModel(nn.Module):
         self.colour_map = nn.Linear(3, hidden)
         # a from-scratch start: grounded vectors of the same scale as the frozen word embeddings
         self.fit_colour_map(sorted(COLOUR_SRGB))
+
+    def _add_glyph_affinity(self, vocab_size: int, hidden: int) -> None:
+        """Per token id: its index in letters.LETTERS if it is a one-letter word, else -1."""
+        letter_index = torch.full((vocab_size,), -1, dtype=torch.long)
+        for i, letter in enumerate(LETTERS):
+            token = self.layout.tokenizer.word_ids.get(letter)
+            if token is not None:
+                letter_index[token] = i
+        self.register_buffer("letter_index", letter_index, persistent=False)
+        self.glyph_affinity = PatchGlyphAffinity(hidden, self.cfg.image_size, self.cfg.patch_size)
 
     def fit_colour_map(self, words: list[str]) -> None:
         """Least-squares affine map from these colour words' sRGB to their frozen word embeddings.
@@ -318,6 +335,8 @@ class MoreModel(nn.Module):
             vision = vision + self.patch_position.to(vision.dtype)
         if self.colour_affinity is not None:
             vision = vision + self.colour_affinity(patches, *self._named_colour(text_ids)).to(vision.dtype)
+        if self.glyph_affinity is not None:
+            vision = vision + self.glyph_affinity(patches, *self._named_letter(text_ids)).to(vision.dtype)
         return torch.cat([vision, text], dim=1)
 
     def _named_colour(self, text_ids: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -326,6 +345,17 @@ class MoreModel(nn.Module):
         first = is_colour.to(torch.uint8).argmax(1)  # 0 where there is none: masked by has_colour
         named = text_ids.gather(1, first[:, None])[:, 0]
         return self.colour_srgb[named], is_colour.any(1)
+
+    def _named_letter(self, text_ids: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Each instruction's first one-letter word (B,) as an index into LETTERS, and whether it has one.
+
+        The rule is plain: in "... with a trotting gait" the article counts as the letter "a".
+        The policy learns from the instruction's other words when the feature is noise.
+        """
+        index = self.letter_index[text_ids]
+        is_letter = index >= 0
+        first = is_letter.to(torch.uint8).argmax(1)
+        return index.gather(1, first[:, None])[:, 0].clamp_min(0), is_letter.any(1)
 
     def _rotate(self, x: torch.Tensor, start: int) -> torch.Tensor:
         """Partial rotary embedding of x (B, H, T, head_dim) at positions [start, start+T).

@@ -89,10 +89,11 @@ class TrainConfig:
     # instructions name these four).
     colour_grounding: bool | None = None
     colour_fit_words: list = field(default_factory=lambda: ["red", "green", "blue", "yellow"])
-    # Patch position embeddings and colour affinity (MoreModel.embed) override the model
-    # config's flags unless None; a fine-tune from a checkpoint without them adds them.
+    # Patch position embeddings, colour affinity and glyph affinity (MoreModel.embed) override
+    # the model config's flags unless None; a fine-tune from a checkpoint without them adds them.
     patch_positions: bool | None = None
     colour_affinity: bool | None = None
+    glyph_affinity: bool | None = None
 
     def __post_init__(self):
         if self.objective not in ("rl", "il"):

@@ -1,0 +1,134 @@
+"""What the small model knows about letter words before any training: what the letter looks like.
+
+The paper's backbone reads text in images from web-scale pretraining; ours is a frozen random
+decoder that has to learn it from the Distinguish episodes, and every model we trained stayed
+at chance there (0.16-0.36 success, probe 0.49-0.53). With glyph affinity on
+(``ModelConfig.glyph_affinity``) each image patch gets, for the letter the instruction names,
+whether the image shows that letter there, and a summary of where in view that letter is.
+
+The shapes are lower-case glyphs of Pillow's bundled font (``more_ros.glyphs``). The simulator
+paints its letter boxes with the same glyphs, so this prior fits our scenes better than it
+would fit a real sign in another typeface: the same kind of built-in knowledge as the colour
+words' sRGB (``colours.py``), and closer to the scene than that.
+"""
+from __future__ import annotations
+
+import string
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from more_ros.glyphs import letter_mask
+
+LETTERS = string.ascii_lowercase
+TEMPLATE_PX = 11
+# The sizes (px) the image is resized to and matched at: a box's letter is about 8-12 px tall in
+# the 120-px camera image at the start of a Distinguish episode and about 25 px near the goal.
+MATCH_SIZES_PX = (96, 72, 54, 42)
+# A window's letter probabilities are a softmax of its 26 correlations at this temperature; it
+# counts as showing a letter at all by a sigmoid of its best correlation around LETTER_LEVEL.
+# Chosen on the first frames of 40 Distinguish scenes per suite (session 12): the patch with
+# the highest named-letter score is the target box's in 85 of 111 cases on the train suite and
+# 82 of 123 held out; averaged over those cases, the target box scores 0.53 (0.43 held out) and
+# the other boxes 0.04 (0.05).
+LETTER_TEMPERATURE = 0.02
+LETTER_LEVEL, LETTER_LEVEL_WIDTH = 0.6, 0.05
+# Added to a window's spread (per pixel) so that flat windows (floor, sky) do not score on noise.
+# The shipped weights were trained with 0.02; 0.005 matches dim (purple) boxes better (session 12).
+FLAT_FLOOR = 0.02
+
+
+def glyph_templates(size_px: int = TEMPLATE_PX) -> torch.Tensor:
+    """(26, 1, size, size) lower-case glyphs, each zero-mean with unit norm (for normalised correlation)."""
+    t = torch.tensor(np.stack([letter_mask(letter, size_px) for letter in LETTERS]))[:, None]
+    t = t - t.mean((2, 3), keepdim=True)
+    return t / t.norm(dim=(2, 3), keepdim=True)
+
+
+def named_letter_score(ink: torch.Tensor, templates: torch.Tensor, letter: torch.Tensor, grid: int) -> torch.Tensor:
+    """Ink (B, 1, H, W), letter indices (B,) -> (B, grid * grid) in [0, 1]: does the patch show that letter?
+
+    Per window: the normalised correlation with each glyph, a softmax over the 26 of them (which
+    letter is it), times whether it looks like a letter at all; the best window over every
+    place inside the patch and every size of MATCH_SIZES_PX.
+    """
+    k = templates.shape[-1]
+    window = torch.full((1, 1, k, k), 1.0 / (k * k), dtype=ink.dtype)
+    pick = letter[:, None, None, None]
+    best = None
+    for size in MATCH_SIZES_PX:
+        image = F.interpolate(ink, size=(size, size), mode="bilinear", align_corners=False,
+                              antialias=size < ink.shape[-1])
+        mean, mean_sq = F.conv2d(image, window), F.conv2d(image.square(), window)
+        spread = (mean_sq - mean.square()).clamp_min(0.0).sqrt() * k  # the window's centred norm
+        # the floor keeps flat windows (floor, sky) from scoring on noise
+        corr = F.conv2d(image, templates) / (spread + FLAT_FLOOR * k)  # (B, 26, h, w)
+        which = torch.softmax(corr / LETTER_TEMPERATURE, dim=1).gather(1, pick.expand(-1, 1, *corr.shape[2:]))
+        lettered = torch.sigmoid((corr.amax(1, keepdim=True) - LETTER_LEVEL) / LETTER_LEVEL_WIDTH)
+        score = F.pad(which * lettered, (k // 2, k - 1 - k // 2, k // 2, k - 1 - k // 2))
+        pooled = F.adaptive_max_pool2d(score, grid)
+        best = pooled if best is None else torch.maximum(best, pooled)
+    return best.flatten(1)
+
+
+def where_in_view(score: torch.Tensor, grid: int, temperature: float = 0.1) -> torch.Tensor:
+    """Per-patch scores (B, grid * grid) in [0, 1] -> (B, 2): (x * c, c).
+
+    x in [-1 (left), 1 (right)] is the score-weighted image column of the named letter (a
+    softmax over the columns' best scores) and c the best score: how sure the match is.
+    """
+    columns = score.view(-1, grid, grid).amax(1)  # (B, grid)
+    weights = torch.softmax(columns / temperature, dim=1)
+    x = (weights * torch.linspace(-1.0, 1.0, grid, dtype=score.dtype, device=score.device)).sum(1)
+    confidence = columns.amax(1)
+    return torch.stack([x * confidence, confidence], dim=1)
+
+
+class PatchGlyphAffinity(nn.Module):
+    """Per image patch: does it show the letter the instruction names, and where in view is it?
+
+    Fixed features, computed without gradients from ``named_letter_score`` on the image's
+    darkness (the letters are dark on lighter boxes): each patch's own score, and the
+    image-wide ``where_in_view`` summary added to every patch. Learnt linear maps take them into
+    the hidden size; instructions that name no letter get no feature.
+
+    Why the summary (session 12): in 400 expert Distinguish frames of the training data, where
+    the match is sure (c > 0.3, 39% of them), the sign of x agrees with the expert's turn in
+    98% of the turning frames. Yet a policy given only the per-patch scores (and one given the
+    named letter's correlation and its margin over the other letters) did not use them: its
+    output map stayed at its initial norm, and Distinguish did not rise. Turning towards the one
+    marked patch is the binding our small decoder does not learn in the steps we can afford
+    (``docs/toy_binding.py``); the summary hands it over as two numbers.
+    """
+
+    # The score is near 0.5 on the target box and near 0 elsewhere: with random output maps of
+    # std 0.1 the gain makes the target patch's feature a few times the patch embedding's scale.
+    GAIN = 6.0
+
+    def __init__(self, hidden: int, image_size: int, patch_size: int):
+        super().__init__()
+        self.patch_size, self.grid = patch_size, image_size // patch_size
+        self.register_buffer("templates", glyph_templates(), persistent=False)
+        self.out = nn.Linear(1, hidden)
+        self.where_out = nn.Linear(2, hidden)
+        for layer in (self.out, self.where_out):
+            nn.init.normal_(layer.weight, std=0.1)
+            nn.init.zeros_(layer.bias)
+
+    def features(self, patches: torch.Tensor, letter: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Patches (B, P, p * p * 3) in [-1, 1], letter indices (B,) into LETTERS -> scores (B, P, 1), where (B, 2)."""
+        b, g, p = patches.shape[0], self.grid, self.patch_size
+        with torch.no_grad():
+            image = patches.float().reshape(b, g, g, p, p, 3).permute(0, 1, 3, 2, 4, 5).reshape(b, g * p, g * p, 3)
+            luminance = (image.add(1.0).mul(0.5) * image.new_tensor([0.299, 0.587, 0.114])).sum(-1)
+            score = named_letter_score(1.0 - luminance[:, None], self.templates, letter, g)
+            return score[..., None], where_in_view(score, g)
+
+    def forward(self, patches: torch.Tensor, letter: torch.Tensor, has_letter: torch.Tensor) -> torch.Tensor:
+        """(B, P, hidden); zero where ``has_letter`` (B,) is false."""
+        named = has_letter[:, None, None].to(self.out.weight.dtype)
+        score, where = self.features(patches, letter)
+        mapped = self.out(score.to(named.dtype) * self.GAIN) + self.where_out(where.to(named.dtype) * self.GAIN)[:, None]
+        return mapped * named
