@@ -357,6 +357,15 @@ def test_colour_affinity_marks_the_patches_of_the_named_colour_only():
         ModelConfig(colour_affinity=True)
 
 
+def test_unpatchify_inverts_patchify():
+    from more_ros.model.tokens import unpatchify
+
+    images = torch.randint(0, 256, (2, 120, 120, 3), dtype=torch.uint8)
+    patches = patchify(images, 15)
+    assert torch.equal(unpatchify(patches, 15), images.float().div(127.5).sub(1.0))
+    assert torch.equal(unpatchify(patches, 15)[0, 15:30, 0:15], patches[0, 8].reshape(15, 15, 3))  # row 1, column 0
+
+
 def test_glyph_affinity_marks_the_patches_of_the_named_letter_only():
     from PIL import Image, ImageDraw, ImageFont
 

@@ -21,6 +21,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from more_ros.glyphs import letter_mask
+from more_ros.model.tokens import unpatchify
 
 LETTERS = string.ascii_lowercase
 TEMPLATE_PX = 11
@@ -63,7 +64,6 @@ def named_letter_score(ink: torch.Tensor, templates: torch.Tensor, letter: torch
                               antialias=size < ink.shape[-1])
         mean, mean_sq = F.conv2d(image, window), F.conv2d(image.square(), window)
         spread = (mean_sq - mean.square()).clamp_min(0.0).sqrt() * k  # the window's centred norm
-        # the floor keeps flat windows (floor, sky) from scoring on noise
         corr = F.conv2d(image, templates) / (spread + FLAT_FLOOR * k)  # (B, 26, h, w)
         which = torch.softmax(corr / LETTER_TEMPERATURE, dim=1).gather(1, pick.expand(-1, 1, *corr.shape[2:]))
         lettered = torch.sigmoid((corr.amax(1, keepdim=True) - LETTER_LEVEL) / LETTER_LEVEL_WIDTH)
@@ -119,12 +119,11 @@ class PatchGlyphAffinity(nn.Module):
 
     def features(self, patches: torch.Tensor, letter: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Patches (B, P, p * p * 3) in [-1, 1], letter indices (B,) into LETTERS -> scores (B, P, 1), where (B, 2)."""
-        b, g, p = patches.shape[0], self.grid, self.patch_size
         with torch.no_grad():
-            image = patches.float().reshape(b, g, g, p, p, 3).permute(0, 1, 3, 2, 4, 5).reshape(b, g * p, g * p, 3)
+            image = unpatchify(patches.float(), self.patch_size)
             luminance = (image.add(1.0).mul(0.5) * image.new_tensor([0.299, 0.587, 0.114])).sum(-1)
-            score = named_letter_score(1.0 - luminance[:, None], self.templates, letter, g)
-            return score[..., None], where_in_view(score, g)
+            score = named_letter_score(1.0 - luminance[:, None], self.templates, letter, self.grid)
+            return score[..., None], where_in_view(score, self.grid)
 
     def forward(self, patches: torch.Tensor, letter: torch.Tensor, has_letter: torch.Tensor) -> torch.Tensor:
         """(B, P, hidden); zero where ``has_letter`` (B,) is false."""

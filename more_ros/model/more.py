@@ -71,7 +71,7 @@ class ModelConfig:
     colour_grounding: bool = False  # colour words embed as a learnt map of their sRGB (colours.py)
     patch_positions: bool = False   # a learnt position embedding per image patch (Fuyu has none)
     colour_affinity: bool = False   # per patch, its match to the named colour (colours.PatchColourAffinity)
-    glyph_affinity: bool = False    # per patch, its match to the named letter (letters.PatchGlyphAffinity)
+    glyph_affinity: bool = False    # per patch, the named letter and where it is (letters.PatchGlyphAffinity)
 
     def __post_init__(self):
         if self.variant not in VARIANTS:

@@ -16,6 +16,8 @@ action ids are the last 12 x 256 ids of the vocabulary.
 """
 from __future__ import annotations
 
+import math
+
 import hashlib
 import re
 import warnings
@@ -181,6 +183,14 @@ def patchify(images: torch.Tensor, patch_size: int) -> torch.Tensor:
     x = images.float().div(127.5).sub(1.0)
     x = x.reshape(b, h // patch_size, patch_size, w // patch_size, patch_size, c)
     return x.permute(0, 1, 3, 2, 4, 5).reshape(b, (h // patch_size) * (w // patch_size), -1)
+
+
+def unpatchify(patches: torch.Tensor, patch_size: int) -> torch.Tensor:
+    """Square-image patches (B, P, p * p * 3), patchify's order and values -> images (B, H, W, 3)."""
+    b, n, _ = patches.shape
+    g = math.isqrt(n)
+    x = patches.reshape(b, g, g, patch_size, patch_size, 3)
+    return x.permute(0, 1, 3, 2, 4, 5).reshape(b, g * patch_size, g * patch_size, 3)
 
 
 def prepare_images(images, image_size: int) -> torch.Tensor:
