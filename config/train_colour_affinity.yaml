@@ -1,9 +1,11 @@
-# Session 11's a1 (not shipped): the shipped default's recipe (train_colours_finetune.yaml) with
+# Session 11's a1 (not shipped): the session-9 default's recipe (train_colours_finetune.yaml) with
 # two parts added to it by --init-from: a learnt position embedding per image patch and the
 # colour affinity feature (more_ros.model.colours.PatchColourAffinity). a1 was
 #   more-ros train --threads 2 --config config/train_colour_affinity.yaml --data DS \
-#     --init-from more_ros/assets/more_default.safetensors --out runs/ground11/train_a1
+#     --init-from C5 --out runs/ground11/train_a1
+# (C5: the session-9 default, `git show 268a422:more_ros/assets/more_default.safetensors`)
 # with DS the session-10 paired dataset's bags plus 4,000 episodes of suite_grounding.yaml.
+# a1 predates colour affinity's where-in-view summary (session 12): this config now trains both.
 more_train:
   ros__parameters:
     model_config: model_small.yaml

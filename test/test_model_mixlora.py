@@ -344,15 +344,20 @@ def test_colour_affinity_marks_the_patches_of_the_named_colour_only():
     image[0, 0:15, 0:15] = torch.tensor([int(255 * c) for c in COLOUR_SRGB["red"]], dtype=torch.uint8)
     image[0, 0:15, 105:120] = torch.tensor([int(255 * c) for c in COLOUR_SRGB["blue"]], dtype=torch.uint8)
     patches = patchify(image, 15)
-    features = {}
+    matches, wheres, outputs = {}, {}, {}
     for instruction in ("go to the red ball", "go to the blue ball", "crawl under the bar"):
         text_ids = layout.prefix_ids([instruction])[:, layout.num_patches:]
+        srgb, named = model._named_colour(text_ids)
         with torch.no_grad():
-            features[instruction] = model.colour_affinity(patches, *model._named_colour(text_ids))[0]
-    red, blue, none = (features[k].norm(dim=-1) for k in features)
+            matches[instruction] = model.colour_affinity.match(patches, srgb)[0]
+            wheres[instruction] = model.colour_affinity.where(matches[instruction][None])[0]
+            outputs[instruction] = model.colour_affinity(patches, srgb, named)[0]
+    red, blue = (matches[k].norm(dim=-1) for k in ("go to the red ball", "go to the blue ball"))
     assert red.argmax() == 0 and blue.argmax() == 7  # the first row's first and last patches
     assert red[7] < 0.01 * red[0] and blue[0] < 0.01 * blue[7]
-    assert torch.all(none == 0)  # no colour word: no feature
+    # where in view: red on the far left (x * c about -1), blue on the far right, both sure
+    assert wheres["go to the red ball"][0] < -0.9 < 0.9 < wheres["go to the blue ball"][0]
+    assert torch.all(outputs["crawl under the bar"] == 0)  # no colour word: no feature
     with pytest.raises(ValueError, match="colour_affinity needs colour_grounding"):
         ModelConfig(colour_affinity=True)
 

@@ -22,6 +22,7 @@ from torch import nn
 
 from more_ros.glyphs import letter_mask
 from more_ros.model.tokens import unpatchify
+from more_ros.model.where import where_in_view
 
 LETTERS = string.ascii_lowercase
 TEMPLATE_PX = 11
@@ -71,19 +72,6 @@ def named_letter_score(ink: torch.Tensor, templates: torch.Tensor, letter: torch
         pooled = F.adaptive_max_pool2d(score, grid)
         best = pooled if best is None else torch.maximum(best, pooled)
     return best.flatten(1)
-
-
-def where_in_view(score: torch.Tensor, grid: int, temperature: float = 0.1) -> torch.Tensor:
-    """Per-patch scores (B, grid * grid) in [0, 1] -> (B, 2): (x * c, c).
-
-    x in [-1 (left), 1 (right)] is the score-weighted image column of the named letter (a
-    softmax over the columns' best scores) and c the best score: how sure the match is.
-    """
-    columns = score.view(-1, grid, grid).amax(1)  # (B, grid)
-    weights = torch.softmax(columns / temperature, dim=1)
-    x = (weights * torch.linspace(-1.0, 1.0, grid, dtype=score.dtype, device=score.device)).sum(1)
-    confidence = columns.amax(1)
-    return torch.stack([x * confidence, confidence], dim=1)
 
 
 class PatchGlyphAffinity(nn.Module):
