@@ -16,9 +16,8 @@ action ids are the last 12 x 256 ids of the vocabulary.
 """
 from __future__ import annotations
 
-import math
-
 import hashlib
+import math
 import re
 import warnings
 from pathlib import Path
