@@ -339,12 +339,20 @@ class MoreModel(nn.Module):
             vision = vision + self.glyph_affinity(patches, *self._named_letter(text_ids)).to(vision.dtype)
         return torch.cat([vision, text], dim=1)
 
+    @staticmethod
+    def _first_marked(text_ids: torch.Tensor, marked: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Each instruction's first token id (B,) that ``marked`` (vocab,) flags, and whether it has one (B,).
+
+        Where there is none the first text token stands in; callers mask it with the second value.
+        """
+        is_marked = marked[text_ids]
+        first = is_marked.to(torch.uint8).argmax(1)
+        return text_ids.gather(1, first[:, None])[:, 0], is_marked.any(1)
+
     def _named_colour(self, text_ids: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The sRGB (B, 3) of each instruction's first colour word, and whether it has one (B,)."""
-        is_colour = self.is_colour[text_ids]
-        first = is_colour.to(torch.uint8).argmax(1)  # 0 where there is none: masked by has_colour
-        named = text_ids.gather(1, first[:, None])[:, 0]
-        return self.colour_srgb[named], is_colour.any(1)
+        token, named = self._first_marked(text_ids, self.is_colour)
+        return self.colour_srgb[token], named
 
     def _named_letter(self, text_ids: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Each instruction's first one-letter word (B,) as an index into LETTERS, and whether it has one.
@@ -352,10 +360,8 @@ class MoreModel(nn.Module):
         The rule is plain: in "... with a trotting gait" the article counts as the letter "a".
         The policy learns from the instruction's other words when the feature is noise.
         """
-        index = self.letter_index[text_ids]
-        is_letter = index >= 0
-        first = is_letter.to(torch.uint8).argmax(1)
-        return index.gather(1, first[:, None])[:, 0].clamp_min(0), is_letter.any(1)
+        token, named = self._first_marked(text_ids, self.letter_index >= 0)
+        return self.letter_index[token].clamp_min(0), named
 
     def _rotate(self, x: torch.Tensor, start: int) -> torch.Tensor:
         """Partial rotary embedding of x (B, H, T, head_dim) at positions [start, start+T).
