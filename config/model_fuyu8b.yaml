@@ -1,6 +1,8 @@
-# fuyu-8b backbone from a LOCAL directory (config.json, weights, tokenizer); nothing is
-# downloaded. Set backbone_dir to it. Sizes below document fuyu-8b; the directory's
-# config.json is what the model is built from.
+# MoRE on the full fuyu-8b backbone (the paper's), loaded from a local directory with its
+# config.json, weights and tokenizer; nothing is downloaded. Put a copy of adept/fuyu-8b at
+# backbone_dir (or point backbone_dir at one). The sizes below are fuyu-8b's; the directory's
+# config.json is what the model is built from. `more-ros train --config` takes a train config
+# whose model_config names this file.
 more_model:
   ros__parameters:
     variant: more
@@ -14,7 +16,7 @@ more_model:
     rope_theta: 25000.0
     init_std: 0.02
     backbone_seed: 0
-    backbone_dir: /path/to/local/fuyu-8b
+    backbone_dir: models/fuyu-8b   # relative to the working directory
     num_experts: 8
     top_k: 2
     lora_rank: 8

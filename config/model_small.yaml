@@ -14,7 +14,7 @@ more_model:
     init_std: 0.02
     backbone_seed: 0
     backbone_dir: ""
-    num_experts: 8           # MixLoRA (FACTS §5)
+    num_experts: 8           # MixLoRA's common defaults: 8 experts, top-2 (the paper's expert design)
     top_k: 2
     lora_rank: 8
     lora_alpha: 16.0

@@ -1,4 +1,4 @@
-# Held-out suite (QUART's out-of-distribution evaluation, FACTS §2): unseen colours
+# Held-out suite (after QUART's out-of-distribution evaluation): unseen colours
 # (gold, orange, pink, purple), more distractors, unseen phrasings, other start poses
 # (targets further to the side, so the robot must turn), seeds disjoint from training.
 suite:

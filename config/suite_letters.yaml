@@ -1,8 +1,9 @@
 # Letter-reading augmentation suite: the training suite's Distinguish task alone, its own seeds,
 # and boxes in any training colour but black (the letters are black), so box colour is no cue.
 # The held-out suite's box colours (gold, orange, pink, purple), phrasing, row bearings and
-# distractor counts stay unseen. Measured in session 10 (MODEL_CARD.md): 1,080 more letter
-# episodes did not lift Distinguish. Not part of `make checkpoint`.
+# distractor counts stay unseen. Measured (docs/experiments.md, "Grounding probe and
+# paired-target data"): 1,080 more letter episodes did not lift Distinguish. Not part of
+# `make checkpoint`.
 # A ROS 2 parameter file (one `suite` section); read by sim_bridge.suite.Suite.load.
 suite:
   ros__parameters:

@@ -4,8 +4,8 @@
 # and distractor counts are the training suite's; Go to has the colour suite's nine colours and
 # Distinguish's boxes every training colour but black (its letters are black). None of the
 # held-out suite's colours is here, and the seeds are apart from every other suite's.
-# Measured in session 10 (MODEL_CARD.md): 1,200 such episodes did not make the policy follow the
-# named prop. Not part of `make checkpoint`.
+# Measured (docs/experiments.md, "Grounding probe and paired-target data"): 1,200 such episodes
+# did not make the policy follow the named prop. Not part of `make checkpoint`.
 # A ROS 2 parameter file (one `suite` section); read by sim_bridge.suite.Suite.load.
 suite:
   ros__parameters:

@@ -1,4 +1,4 @@
-# Training suite: the six QUART task families (FACTS §2) with the seen colours and phrasings.
+# Training suite: the six task families of QUART's evaluation with the seen colours and phrasings.
 # A ROS 2 parameter file (one `suite` section); read by sim_bridge.suite.Suite.load.
 suite:
   ros__parameters:

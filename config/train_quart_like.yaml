@@ -1,28 +1,8 @@
-# QUART-like baseline: full fine-tuning (no adapters) by imitation on expert data (Table II, S-Data N).
+# QUART-like baseline: full fine-tuning (no adapters) by imitation on expert data (paper, Table II).
+base: train_base.yaml
 more_train:
   ros__parameters:
-    model_config: model_small.yaml
     variant: full
-    objective: il            # rl | il
-    data_filter: expert      # all | expert
-    steps: 3000
-    batch_size: 16           # per process
+    objective: il
+    data_filter: expert
     lr: 0.0001
-    lr_schedule: constant   # constant | cosine (warm-up, then cosine to min_lr)
-    warmup_steps: 0
-    min_lr: 0.0
-    init_from: ""           # a policy checkpoint to start from (--init-from)
-    weight_decay: 0.0
-    grad_clip: 1.0
-    target_tau: 0.01         # Polyak rate of the EMA target network
-    gamma: 0.98
-    alpha: 0.5               # conservative term (paper)
-    invalid_weight: 0.5      # suppression of invalid tokens
-    beta: 0.002              # load balancing (paper)
-    monte_carlo_bound: true
-    checkpoint_every: 250
-    keep_checkpoints: 3
-    log_every: 10
-    seed: 0
-    mixed_precision: auto    # bf16 autocast on CUDA, off on CPU
-    threads: 0

@@ -12,21 +12,24 @@ import sys
 
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "collect": ("more_ros.data.collect", "run experts and sub-optimal policies, record rosbag2 (MCAP)"),
+    "collect": ("more_ros.collect.cli", "run experts and sub-optimal policies, record rosbag2 (MCAP)"),
     "bag2dataset": ("more_ros.data.convert", "convert rosbag2 runs into a LeRobot-v3-layout dataset"),
     "dataset": ("more_ros.data.dataset", "inspect a converted dataset (more-ros dataset info DIR)"),
     "train": ("more_ros.rl.trainer", "train MoRE (offline RL / IL / ablations) from a dataset"),
     "eval": ("more_ros.eval.runner", "evaluate a checkpoint on a task suite, through the node graph"),
     "probe": ("more_ros.eval.probe", "does the policy turn towards the object its instruction names?"),
     "demo": ("more_ros.demo", "run the node graph on one instruction, write video and plots"),
+    "up": ("more_ros.deploy.up", "start the node graph as processes (config/graph.yaml); Ctrl-C stops all"),
+    "instruct": ("more_ros.deploy.instruct", "send the running graph an instruction, follow /task/status"),
+    "recipe": ("more_ros.recipe", "run a training recipe (config/recipe.yaml: make checkpoint), resumably"),
 }
 
 # more-ros bench NAME -> module
 BENCHES: dict[str, tuple[str, str]] = {
-    "sim": ("sim_bridge.bench", "physics steps/s and camera render time"),
-    "gait": ("more_ros.control.bench", "gait controller tick time and command tracking"),
-    "vla": ("more_ros.model.bench", "MoRE action latency, KV-cache and MoE overhead"),
-    "convert": ("more_ros.data.bench", "bag-to-dataset conversion speed"),
+    "sim": ("more_ros.bench.sim", "physics steps/s and camera render time"),
+    "gait": ("more_ros.bench.gait", "gait controller tick time and command tracking"),
+    "vla": ("more_ros.bench.vla", "MoRE action latency, KV-cache and MoE overhead"),
+    "convert": ("more_ros.bench.convert", "bag-to-dataset conversion speed"),
 }
 
 

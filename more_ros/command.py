@@ -4,7 +4,8 @@ MoRE (and QUART before it) predicts, per step, the command
 
     [vx, vy, wz, theta1, theta2, theta3, f, hz, phi, sy, hzf, T]
 
-(paper eq. 4; walk-these-ways semantics, FACTS §1). Each dimension is
+(paper eq. 4; each dimension means what its walk-these-ways namesake does,
+e.g. theta1..3 = phase, offset, bound; T has none). Each dimension is
 tokenised into ``NUM_BINS`` uniform bins over its [low, high] range. Bin ``i``
 decodes to ``low + i * (high - low) / (NUM_BINS - 1)``, so both range ends
 (and the gait presets' 0 / 0.5 phases, T in {0, 1}) are representable.
@@ -44,10 +45,6 @@ class Dimension:
     low: float
     high: float
     description: str
-
-    @property
-    def bin_width(self) -> float:
-        return (self.high - self.low) / (NUM_BINS - 1)
 
 
 DIMENSIONS: tuple[Dimension, ...] = (

@@ -5,6 +5,15 @@ The same ``config/*.yaml`` serves ``--ros-args --params-file`` and ``more-ros``:
     sim_node:
       ros__parameters:
         image_rate_hz: 5.0
+
+A file read by ``more-ros`` (not by a node) may state only what differs from another:
+
+    base: train_base.yaml          # a path relative to this file
+    more_train:
+      ros__parameters:
+        objective: il
+
+Mappings merge key by key (the file's own values win), anything else is replaced.
 """
 from __future__ import annotations
 
@@ -25,7 +34,7 @@ def config_path(name: str) -> Path:
     candidate = CONFIG_DIR / name
     if candidate.exists():
         return candidate
-    try:
+    try:  # ament_index_python exists only in a ROS 2 install (not a pip dependency)
         from ament_index_python.packages import get_package_share_directory
 
         shared = Path(get_package_share_directory("more_ros")) / "config" / name
@@ -36,8 +45,20 @@ def config_path(name: str) -> Path:
     raise ConfigError(f"config file {name!r} not found in {CONFIG_DIR}")
 
 
-def load_yaml(path: str | Path) -> dict[str, Any]:
+def find(name_or_path: str | Path) -> Path:
+    """A path as given if it is a file, else ``config/NAME`` (see :func:`config_path`)."""
+    path = Path(name_or_path)
+    return path if path.is_file() else config_path(str(name_or_path))
+
+
+BASE_KEY = "base"
+
+
+def load_yaml(path: str | Path, _chain: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """The mapping in ``path``, merged over its ``base:`` file (and that file's base, ...)."""
     path = Path(path)
+    if path.resolve() in _chain:
+        raise ConfigError(f"{path}: base files form a loop: {' -> '.join(str(p) for p in (*_chain, path))}")
     try:
         data = yaml.safe_load(path.read_text())
     except FileNotFoundError as exc:
@@ -46,7 +67,19 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a mapping at the top level")
-    return data
+    if BASE_KEY not in data:
+        return data
+    base = data.pop(BASE_KEY)
+    if not isinstance(base, str) or not base:
+        raise ConfigError(f"{path}: {BASE_KEY}: expected a file name, got {base!r}")
+    return _merge(load_yaml(path.parent / base, (*_chain, path.resolve())), data)
+
+
+def _merge(base: dict, delta: dict) -> dict:
+    out = dict(base)
+    for key, value in delta.items():
+        out[key] = _merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
 
 
 def load_params(path: str | Path, node_name: str) -> dict[str, Any]:

@@ -12,6 +12,9 @@ import json
 import sys
 from pathlib import Path
 
+from more_ros.config import config_path
+from more_ros.eval.media import plot_trajectory, write_video
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--task", default="go_to", help="task scene (go_to, go_avoid, go_through, crawl, "
@@ -24,14 +27,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
+    # rclpy, torch, MuJoCo (graph_episode) and imageio load when the demo runs: `more-ros demo --help` stays fast
     import rclpy
     import torch
-
-    from more_ros.config import config_path
-    from more_ros.eval.graph import run_graph_episode
-    from more_ros.eval.media import plot_trajectory, write_video
-    from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
     from imageio.v3 import imwrite
+
+    from more_ros.eval.graph_episode import run_graph_episode
+    from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
 
     torch.set_num_threads(2)
     checkpoint = args.checkpoint or str(DEFAULT_CHECKPOINT)

@@ -1,4 +1,4 @@
-"""Published Unitree Go2 parameters (FACTS §6): the one home of the joint order.
+"""Published Unitree Go2 parameters (as in MuJoCo Menagerie's go2.xml): the one home of the joint order.
 
 Both the MuJoCo model (``sim_bridge``) and the gait controller read these, so
 the simulated robot and the controller's kinematics cannot drift apart. A real

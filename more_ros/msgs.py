@@ -32,7 +32,7 @@ def image_to_array(msg) -> np.ndarray:
 
 
 def array_to_image(rgb: np.ndarray, stamp=None, frame_id: str = "camera"):
-    from sensor_msgs.msg import Image
+    from sensor_msgs.msg import Image  # ROS message packages: builders only (the readers work without ROS)
 
     rgb = np.ascontiguousarray(rgb, dtype=np.uint8)
     msg = Image()
@@ -52,7 +52,7 @@ def multiarray_to_command(msg) -> np.ndarray:
 
 
 def command_to_multiarray(command):
-    from std_msgs.msg import Float32MultiArray, MultiArrayDimension
+    from std_msgs.msg import Float32MultiArray, MultiArrayDimension  # ROS: builders only (see the docstring)
 
     values = cmd.validate(command)
     msg = Float32MultiArray()
@@ -63,7 +63,7 @@ def command_to_multiarray(command):
 
 def command_to_twist(command):
     """The vx, vy, wz mirror of a command as geometry_msgs/Twist."""
-    from geometry_msgs.msg import Twist
+    from geometry_msgs.msg import Twist  # ROS: builders only (see the docstring)
 
     values = cmd.validate(command)
     twist = Twist()

@@ -1,4 +1,4 @@
-"""The Unitree Go2 as an MJCF string, written from the published parameters (FACTS §6).
+"""The Unitree Go2 as an MJCF string, written from the published parameters (:mod:`more_ros.go2`).
 
 Everything numeric comes from :mod:`more_ros.go2` (joint names and order,
 ranges, torque limits, masses, leg geometry, joint dynamics); this module only
@@ -28,7 +28,8 @@ BODY_HALF_HEIGHT_M = BODY_HALF_SIZE_M[2]
 HEAD_HALF_SIZE_M = (0.035, 0.045, 0.04)
 HEAD_POS_M = (0.2181, 0.0, 0.01)
 
-# Front RGB camera (RealSense D435-like, FACTS §6): at the nose, looking forward, pitched down.
+# Front RGB camera (like the paper's RealSense D435, about 87 x 58 deg colour field of view): at the
+# nose, looking forward, pitched down.
 CAMERA_NAME = "front_camera"
 CAMERA_POS_M = (0.26, 0.0, 0.035)
 CAMERA_PITCH_DOWN_RAD = 0.20
@@ -259,6 +260,6 @@ def scene_xml(assets: str = "", world: str = "", with_tray: bool = False, loose_
 
 def build_model(**kwargs):
     """Compile :func:`scene_xml` (kwargs passed through) into an ``mujoco.MjModel``."""
-    import mujoco
+    import mujoco  # heavy: the MJCF text and the camera constants (read by the probe) need no MuJoCo
 
     return mujoco.MjModel.from_xml_string(scene_xml(**kwargs))

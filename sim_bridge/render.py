@@ -27,9 +27,9 @@ _OFF_FLAGS = (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION
 def _gl_context_class():
     """EGL unless MUJOCO_GL names another backend (works even if mujoco was imported first)."""
     if os.environ.get("MUJOCO_GL", "egl").lower() == "egl":
-        from mujoco.egl import GLContext
+        from mujoco.egl import GLContext  # the backend MUJOCO_GL names: EGL may be absent elsewhere
     else:
-        from mujoco.gl_context import GLContext
+        from mujoco.gl_context import GLContext  # the backend MUJOCO_GL names (glfw, osmesa)
     return GLContext
 
 

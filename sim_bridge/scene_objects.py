@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+import mujoco
 import numpy as np
 
 from more_ros.glyphs import letter_mask
@@ -130,8 +131,6 @@ def letter_box_xml(name: str, x: float, y: float, yaw: float) -> str:
 
 def paint_letter(model, texture_name: str, letter: str, rgba, letter_rgb=(0.05, 0.05, 0.05)) -> None:
     """Write ``letter`` onto every side face of a compiled cube texture (in place)."""
-    import mujoco
-
     tid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TEXTURE, texture_name)
     w, nch, adr = model.tex_width[tid], model.tex_nchannel[tid], model.tex_adr[tid]
     mask = letter_mask(letter, w)[..., None]

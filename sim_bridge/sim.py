@@ -20,7 +20,8 @@ import mujoco
 import numpy as np
 
 from more_ros import go2
-from sim_bridge import go2_model
+from sim_bridge import go2_model, tasks
+from sim_bridge.suite import Suite
 
 # Fall detection: the base below this height, or its up axis this far from vertical.
 FALL_BASE_HEIGHT_M = 0.12  # crawling (commanded 0.17 m) stays above it; a collapsed Go2 rests at ~0.10 m
@@ -45,7 +46,7 @@ def yaw_quaternion(yaw_rad: float) -> np.ndarray:
 
 
 class Go2Sim:
-    """The simulated Go2 (see the module docstring and COMMON.md for the API)."""
+    """The simulated Go2 (the module docstring shows the API)."""
 
     def __init__(self, image_width: int = 224, image_height: int = 224, suite=None):
         if image_width <= 0 or image_height <= 0:
@@ -74,11 +75,7 @@ class Go2Sim:
             new_task, model, start = None, self._flat_model, (0.0, 0.0, 0.0)
             info = TaskInfo(None, seed, "")
         else:
-            from sim_bridge import tasks
-
             if self.suite is None:
-                from sim_bridge.suite import Suite
-
                 self.suite = Suite.default()
             new_task = tasks.make(task, seed, suite=self.suite)
             model = new_task.build_model(image_size_px=self._buffer_px)
@@ -215,6 +212,7 @@ class Go2Sim:
 
     # ------------------------------------------------------------------ rendering
     def _ensure_renderer(self):
+        # render sets MUJOCO_GL (and LP_NUM_THREADS) on import: only a sim that draws picks a GL backend
         from sim_bridge.render import SceneRenderer
 
         if self._renderer is None:

@@ -32,10 +32,11 @@ from sensor_msgs.msg import CameraInfo, Image, Imu, JointState
 from std_msgs.msg import String
 
 from more_ros import go2, msgs, topics
+from more_ros.node_main import spin
 from sim_bridge import go2_model
 from sim_bridge.bridge import ODOM_RATE_HZ, Due, SimLoop, TorqueError, split_ns, torques_by_name
 from sim_bridge.sim import Go2Sim
-from more_ros.nodes import spin
+from sim_bridge.suite import Suite
 
 PARAMETERS = {
     "mode": "lockstep", "image_rate_hz": 5.0, "image_width": 224, "image_height": 224,
@@ -71,8 +72,6 @@ class SimNode(Node):
         self.p = p
         suite = None
         if p["suite"]:
-            from sim_bridge.suite import Suite
-
             suite = Suite.load(p["suite"])
         self.sim = Go2Sim(int(p["image_width"]), int(p["image_height"]), suite=suite)
         self.loop = SimLoop(self.sim, p["image_rate_hz"], p["odom_rate_hz"], p["status_rate_hz"], p["damping_kd"])

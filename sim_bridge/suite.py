@@ -23,8 +23,9 @@ Every error names the offending field (``tasks.go_to.colours[2]: unknown colour 
 """
 from __future__ import annotations
 
+import math
 import string
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -50,6 +51,29 @@ OBJECT_CHOICES: dict[str, tuple[str, ...]] = {
     "crawl": ("bar",),
     "distinguish": tuple(string.ascii_lowercase),
     "unload": ("traybox",),
+}
+
+# Each task family's parameters (a suite's ``tasks.NAME.params`` overrides them): defaults,
+# floats or (low, high) ranges drawn per episode. The task classes read them from here.
+TASK_PARAMS: dict[str, dict[str, Any]] = {
+    "go_to": {"target_distance_m": (2.0, 3.0), "target_bearing_rad": (-0.4, 0.4),
+        "distractor_distance_m": (1.5, 3.5), "distractor_bearing_rad": (-0.7, 0.7),
+        "success_radius_m": 1.0, "paired_targets": 0.0},
+    "go_avoid": {"target_distance_m": (3.0, 3.8), "target_bearing_rad": (-0.3, 0.3),
+        "distractor_distance_m": (2.0, 4.0), "distractor_bearing_rad": (-0.8, 0.8),
+        "obstacle_fraction": (0.42, 0.55), "obstacle_half_width_m": (0.3, 0.5),
+        "obstacle_offset_m": (-0.15, 0.15), "success_radius_m": 1.0},
+    "go_through": {"tunnel_distance_m": (1.6, 2.2), "tunnel_bearing_rad": (-0.3, 0.3), "tunnel_yaw_jitter_rad": (-0.3, 0.3),
+        "distractor_distance_m": (1.6, 2.6), "distractor_bearing_rad": (-0.9, 0.9),
+        "goal_beyond_m": 1.0, "success_radius_m": 1.0},
+    "crawl": {"bar_distance_m": (1.2, 1.8), "bar_bearing_rad": (-0.2, 0.2), "bar_yaw_jitter_rad": (-0.2, 0.2),
+        "bar_underside_m": (0.295, 0.31), "goal_beyond_m": 2.5, "success_radius_m": 1.0},
+    "distinguish": {"row_distance_m": (2.0, 2.8), "row_bearing_rad": (-0.2, 0.2), "box_spacing_m": (0.7, 0.9),
+        "reach_distance_m": 1.0, "lateral_tolerance_m": 0.2, "heading_tolerance_rad": math.radians(5.0),
+        "wrong_box_distance_m": 0.7, "paired_targets": 0.0},
+    "unload": {"traybox_distance_m": (1.6, 2.3), "traybox_bearing_rad": (-0.3, 0.3),
+        "traybox_yaw_jitter_rad": (-0.3, 0.3), "distractor_distance_m": (1.6, 3.0),
+        "distractor_bearing_rad": (-0.9, 0.9), "success_margin_m": 0.10},
 }
 
 # Template fields every task fills in ({object} is the shape, tunnel shape, letter, ...).
@@ -110,6 +134,11 @@ class Suite:
         except ConfigError as exc:
             raise SuiteError(str(exc)) from exc
         return cls.from_dict(params, source=str(path))
+
+    def with_time_limit(self, max_s: float) -> "Suite":
+        """This suite with every task's time limit capped at ``max_s`` (for quick trial collections)."""
+        tasks = {n: replace(t, time_limit_s=min(t.time_limit_s, float(max_s))) for n, t in self.tasks.items()}
+        return replace(self, tasks=tasks)
 
     @classmethod
     def default(cls) -> "Suite":
@@ -243,9 +272,7 @@ class _Validator:
         return TaskConfig(name, limit, templates, colours, objects, distractors, params)
 
     def _params(self, name: str, d: dict, prefix: str) -> dict:
-        from sim_bridge.tasks import TASK_CLASSES
-
-        defaults = TASK_CLASSES[name].PARAMS
+        defaults = TASK_PARAMS[name]
         self.known_keys(d, prefix, set(defaults))
         out = dict(defaults)
         for k, x in d.items():

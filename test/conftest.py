@@ -11,6 +11,13 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 import pytest  # noqa: E402
 
 
+def pytest_collection_modifyitems(items):
+    """Every test that takes an rclpy context talks over DDS: mark it ``ros``."""
+    for item in items:
+        if "ros_context" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.ros)
+
+
 @pytest.fixture
 def ros_context():
     """A fresh rclpy context, shut down after the test."""

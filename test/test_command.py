@@ -1,7 +1,11 @@
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from more_ros import command as cmd
+from more_ros.model import checkpoint as ckpt
+from more_ros.model.policy import DEFAULT_CHECKPOINT
 
 
 def test_twelve_dimensions_in_paper_order():
@@ -46,5 +50,11 @@ def test_make_command_by_name_and_gait():
     assert np.array_equal(cmd.from_dict(d), c)
 
 
-def test_spec_id_is_stable():
-    assert cmd.spec_id() == cmd.spec_id() and len(cmd.spec_id()) == 16
+def test_spec_id_matches_the_shipped_checkpoint_and_follows_the_ranges(monkeypatch):
+    # The shipped weights were trained against this spec: the id must not drift by accident.
+    _, meta = ckpt.read(DEFAULT_CHECKPOINT)
+    assert cmd.spec_id() == meta["spec_id"] and len(meta["spec_id"]) == 16
+    vy = cmd.DIMENSIONS[cmd.INDEX["vy"]]
+    narrower = tuple(replace(d, high=0.5) if d is vy else d for d in cmd.DIMENSIONS)
+    monkeypatch.setattr(cmd, "DIMENSIONS", narrower)
+    assert cmd.spec_id() != meta["spec_id"]

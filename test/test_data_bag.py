@@ -79,8 +79,7 @@ while True:
 def test_killed_writer_leaves_bag_readable_to_last_flush(tmp_path):
     proc = subprocess.Popen([sys.executable, "-c", KILLED_WRITER, str(tmp_path / "bag")],
                             stdout=subprocess.PIPE, text=True)
-    lines = [proc.stdout.readline() for _ in range(3)]
-    time.sleep(0.05)  # let it write past the third flush
+    lines = [proc.stdout.readline() for _ in range(4)]  # the fourth line: it wrote on past a flush
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     flushed = int(lines[-1])
@@ -141,7 +140,9 @@ def test_recorder_node_records_every_topic_raw(ros_context, tmp_path):
         for pub, msg in pubs:
             pub.publish(msg)
         _spin(executor, 0.05)
-    _spin(executor, 0.3)
+    deadline = time.monotonic() + 10  # until every message has arrived
+    while time.monotonic() < deadline and sum(recorder.recorder.written.values()) < 5 * len(pubs):
+        executor.spin_once(timeout_sec=0.01)
     recorder.destroy_node()
     source.destroy_node()
     assert read_counts(tmp_path / "rec") == {t: 5 for t in PUBLISHER_TOPICS}

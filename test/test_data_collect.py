@@ -3,10 +3,12 @@ import json
 from pathlib import Path
 
 import pyarrow.parquet as pq
+import pytest
 from rosbags.highlevel import AnyReader
 
 from more_ros.data import schema
-from more_ros.data.collect import collect_in_process, plan_episodes
+from more_ros.collect.in_process import collect_in_process
+from more_ros.collect.plan import plan_episodes
 from more_ros.data.convert import convert
 
 SUITE = str(Path(__file__).resolve().parent.parent / "config" / "suite_train.yaml")
@@ -21,8 +23,9 @@ def bag_schema(path: Path) -> dict:
         return {c.topic: (c.msgtype, counts.get(c.topic, 0) > 0) for c in reader.connections}
 
 
+@pytest.mark.ros
 def test_in_process_and_through_ros_give_the_same_schema(tmp_path):
-    from more_ros.data.collect_ros import collect_through_ros
+    from more_ros.collect.through_ros import collect_through_ros
 
     plan = plan_episodes(["go_to"], 0, 1, 0.0)
     fast = collect_in_process(plan, tmp_path / "fast", SUITE, image_size=32)
@@ -60,9 +63,9 @@ def test_dagger_driver_moves_the_robot_while_the_expert_labels(tmp_path):
     from more_ros import command as cmd
     from more_ros.control.controller import GaitController
     from more_ros.data.bagwriter import RunWriter, SplitBagWriter
-    from more_ros.data.rollout import run_episode
+    from more_ros.episode import run_episode
     from more_ros.experts.scripted import make_expert
-    from more_ros.vla_session import VlaSession
+    from more_ros.model.vla_session import VlaSession
     from sim_bridge.sim import Go2Sim
     from sim_bridge.suite import Suite
 

@@ -16,7 +16,8 @@ from more_ros import topics
 from more_ros.data import schema
 from more_ros.data.bagwriter import RunWriter, SplitBagWriter
 from more_ros.data.convert import ConversionError, convert
-from more_ros.data.synthetic import write_synthetic_bag
+from more_ros.data.lerobot import read_tasks
+from more_ros.data.synthetic_bags import write_synthetic_bag
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +44,7 @@ def test_layout_counts_rewards_and_tokens(bags, tmp_path):
                 "meta/episodes/chunk-000/file-000.parquet", "data/chunk-000/file-000.parquet"):
         assert (root / rel).is_file(), rel
     info = json.loads((root / "meta/info.json").read_text())
-    assert info["codebase_version"] == "v3.0" and info["fps"] == 5.0
+    assert info["codebase_version"] == "v3.0" and info["fps"] == 5 and isinstance(info["fps"], int)
     assert info["total_episodes"] == 3 and info["total_frames"] == 18
     assert info["command_spec_id"] == cmd.spec_id()
     assert info["features"]["action.tokens"]["shape"] == [cmd.NUM_DIMS]
@@ -64,8 +65,7 @@ def test_layout_counts_rewards_and_tokens(bags, tmp_path):
     assert np.allclose(actions[:6, cmd.INDEX["vx"]], 0.3 + 0.01 * np.arange(6), atol=1e-6)
     assert actions[5, cmd.INDEX["T"]] == 1.0 and actions[4, cmd.INDEX["T"]] == 0.0
     assert [e["quality"] for e in episodes] == ["expert", "suboptimal", "expert"]
-    tasks = pq.read_table(root / "meta/tasks.parquet").to_pylist()
-    assert {r["task"] for r in tasks} == {"go to the red ball quickly", "go to the red ball slowly"}
+    assert set(read_tasks(root / "meta/tasks.parquet")) == {"go to the red ball quickly", "go to the red ball slowly"}
 
 
 def test_bad_inputs_are_named_and_the_rest_converted(bags, tmp_path):

@@ -6,7 +6,7 @@ import pytest
 
 from more_ros.config import config_path
 from more_ros.eval import runner
-from more_ros.eval.graph import run_graph_episode
+from more_ros.eval.graph_episode import run_graph_episode
 from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
 
 SUITE = str(config_path("suite_train.yaml"))
@@ -41,6 +41,7 @@ def test_shipped_checkpoint_moves_the_robot_through_the_graph(ros_context, polic
     assert outcome.frames and outcome.frames[0].shape == (120, 120, 3)
 
 
+@pytest.mark.slow
 def test_graph_and_direct_agree(ros_context, policy):
     for task, seed in AGREEMENT_EPISODES:
         graph = run_graph_episode(ros_context, policy, task, seed, suite=SUITE)
@@ -63,6 +64,8 @@ def test_summary_and_table():
     assert "| go_to | crawl | average |" in runner.markdown_table(result)
 
 
+@pytest.mark.ros
+@pytest.mark.slow
 def test_workers_split_the_episodes_and_merge_them_in_order(tmp_path):
     import json
     import subprocess

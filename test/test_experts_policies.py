@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 
 from more_ros import command as cmd
-from more_ros.data.collect import plan_episodes
+from more_ros.collect.plan import plan_episodes
 from more_ros.experts.base import VELOCITY_GRID
-from more_ros.experts.session import ExpertSession
+from more_ros.experts.expert_session import ExpertSession
 from more_ros.experts.suboptimal import SUBOPTIMAL, make_policy
 
 TASKS = ("go_to", "go_avoid", "go_through", "crawl", "distinguish", "unload")
@@ -23,8 +23,8 @@ def sim_and_controller():
 
 @pytest.mark.parametrize("task", TASKS)
 def test_expert_succeeds_and_ends_with_t1(sim_and_controller, task):
-    from more_ros.data.collect import FINISH_S
-    from more_ros.data.rollout import run_episode
+    from more_ros.collect.plan import FINISH_S
+    from more_ros.episode import run_episode
 
     sim, controller = sim_and_controller
     expert = make_policy("expert", task)
@@ -41,7 +41,7 @@ def test_reaching_experts_stop_inside_the_radius_and_keep_the_target_in_view(sim
     obstacle (vy), inside the camera's field of view."""
     import math
 
-    from more_ros.data.rollout import run_episode
+    from more_ros.episode import run_episode
     from more_ros.experts.scripted import STOP_MARGIN_M
     from sim_bridge.go2_model import CAMERA_FOVY_DEG
 
@@ -74,7 +74,7 @@ def test_reaching_experts_stop_inside_the_radius_and_keep_the_target_in_view(sim
 def test_go_avoid_expert_passes_wide_and_runs_on_before_turning_in(sim_and_controller, seed):
     """A one-frame policy cannot see the obstacle beside it and turns in early; the expert's
     margins are what that early turn still clears, so they are kept in the sim, not only planned."""
-    from more_ros.data.rollout import run_episode
+    from more_ros.episode import run_episode
     from more_ros.experts.scripted import AVOID_RUN_ON_M, AVOID_SIDE_MARGIN_M, ROBOT_HALF_WIDTH_M
     from more_ros.geometry import to_local
 
@@ -101,7 +101,7 @@ def test_go_avoid_expert_passes_wide_and_runs_on_before_turning_in(sim_and_contr
 
 
 def test_wrong_target_fails_by_the_sims_rule(sim_and_controller):
-    from more_ros.data.rollout import run_episode
+    from more_ros.episode import run_episode
 
     sim, controller = sim_and_controller
     policy = make_policy("wrong_target", "distinguish")

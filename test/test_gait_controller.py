@@ -5,7 +5,7 @@ import pytest
 
 from more_ros import command as cmd
 from more_ros.control.controller import GaitController, GaitParams
-from more_ros.control.rollout import simulate
+from more_ros.control.closed_loop import simulate
 
 
 @pytest.fixture

@@ -14,7 +14,7 @@ from std_msgs.msg import Float32MultiArray
 from more_ros import command as cmd
 from more_ros import go2, topics
 from more_ros.config import config_path, load_params
-from more_ros.control.bench import GaitGraph
+from more_ros.nodes.graph import GaitGraph
 from more_ros.control.controller import NODE_NAME
 from more_ros.nodes.gait_controller_node import PARAMETERS, RELIABLE, GaitControllerNode
 
@@ -52,16 +52,16 @@ def test_walks_to_a_goal_through_the_nodes(ros_context):
 
     graph.commander.create_subscription(Odometry, topics.ODOM, on_odom, RELIABLE)
     try:
-        graph.start()
+        graph.begin()
         start = graph.sim.base_position()[:2].copy()
-        graph.spin_for(4.5, wall_limit_s=90.0)
+        graph.spin_sim(4.5, wall_limit_s=90.0)
         end = graph.sim.base_position()[:2]
         assert not graph.sim.fallen
         assert graph.sim.time_s > 4.0, "the lockstep loop stalled"
         progress = np.linalg.norm(goal - start) - np.linalg.norm(goal - end)
         assert progress >= 1.0
     finally:
-        graph.shutdown()
+        graph.close()
 
 
 def test_stale_command_stops_and_invalid_commands_are_dropped(ros_context):
@@ -69,24 +69,24 @@ def test_stale_command_stops_and_invalid_commands_are_dropped(ros_context):
     graph = GaitGraph(ros_context, lambda: walk if graph.sim.time_s < 2.0 else None)
     bad_pub = graph.commander.create_publisher(Float32MultiArray, topics.COMMAND, RELIABLE)
     try:
-        graph.start()
-        graph.spin_for(1.5, wall_limit_s=60.0)
+        graph.begin()
+        graph.spin_sim(1.5, wall_limit_s=60.0)
         for bad in ([1.0] * 5, [float("nan")] * 12, [float("inf")] + [0.0] * 11):
             m = Float32MultiArray()
             m.data = bad
             bad_pub.publish(m)
-        graph.spin_for(0.3, wall_limit_s=30.0)
+        graph.spin_sim(0.3, wall_limit_s=30.0)
         ctl = graph.gait_node.ctl
         assert graph.gait_node.dropped_commands == 3
         assert np.allclose(ctl.command, walk, atol=1e-6)  # the last valid command stays in force
         assert ctl.mode == "walk" and graph.sim_node.sim.base_linear_velocity_body()[0] > 0.2
         # no command after sim t = 2 s: stale after command_timeout_s, then it stands
-        graph.spin_for(2.5, wall_limit_s=60.0)
+        graph.spin_sim(2.5, wall_limit_s=60.0)
         assert ctl.mode == "stand"
         assert abs(graph.sim.base_linear_velocity_body()[0]) < 0.1
         assert not graph.sim.fallen
     finally:
-        graph.shutdown()
+        graph.close()
 
 
 class Prober(Node):

@@ -16,7 +16,7 @@ FL, FR, RL, RR = range(4)
 
 def stance_pattern(theta, ticks=200, f=3.0):
     sched = GaitScheduler(0.5)
-    sched.set_gait(*theta)
+    sched.offsets = foot_phase_offsets(*theta)
     pattern = []
     for _ in range(ticks):
         sched.advance(0.002, f)
@@ -40,7 +40,7 @@ def test_presets_move_the_right_feet_together(gait, pairs):
 def test_walk_these_ways_phase_formula():
     assert foot_phase_offsets(0.1, 0.2, 0.3) == pytest.approx([0.6, 0.2, 0.3, 0.1])
     sched = GaitScheduler(0.5)
-    sched.set_gait(0.25, 0.0, 0.0)
+    sched.offsets = foot_phase_offsets(0.25, 0.0, 0.0)
     sched.advance(0.1, 1.0)  # clock 0.1
     assert sched.phase == pytest.approx([0.35, 0.1, 0.1, 0.35])
     assert sched.in_stance == [True, True, True, True]
@@ -114,7 +114,8 @@ def test_jacobian_and_force_torques():
         numeric = (kinematics.forward(q + dq) - kinematics.forward(q - dq)) / (2 * eps)
         assert np.allclose(jac[:, :, j], numeric, atol=1e-7)
     force = rng.normal(size=(4, 3))
-    assert np.allclose(kinematics.force_to_torque(q, force), np.einsum("lij,li->lj", jac, force))
+    torques = [kinematics.leg_force_torque(*q[i], kinematics.THIGH_OFFSETS_Y[i], *force[i]) for i in range(4)]
+    assert np.allclose(torques, np.einsum("lij,li->lj", jac, force))  # tau = J^T F
 
 
 def test_unreachable_targets_give_a_stretched_leg_not_nan():

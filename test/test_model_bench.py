@@ -1,4 +1,5 @@
-"""`more-ros bench vla --json` prints the figures issue 5 names (behaviour only: no speed is asserted)."""
+"""`more-ros bench vla --json` prints the VLA speed figures its goals are stated in (action rate >= 50 Hz,
+KV-cache speed-up, MoE overhead) and the parameter counts; behaviour only: no speed is asserted."""
 import json
 
 import pytest

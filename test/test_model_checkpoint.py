@@ -127,3 +127,9 @@ def test_policy_input_handling(trained):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert policy.act_batch(_images(3), ["a", "b", "c"]).shape == (3, 12)
+
+
+def test_a_removed_experiment_loads_when_off_and_is_refused_by_name_when_on():
+    assert ModelConfig.from_dict({"colour_affinity": False}) == ModelConfig()
+    with pytest.raises(ValueError, match="colour_affinity"):
+        ModelConfig.from_dict({"colour_affinity": True})

@@ -335,33 +335,6 @@ def test_patch_positions_start_as_a_no_op_then_tell_patches_apart_by_place():
         assert not torch.allclose(placed.embed(swapped, prefix)[:, 1], placed.embed(patches, prefix)[:, 0])
 
 
-def test_colour_affinity_marks_the_patches_of_the_named_colour_only():
-    from more_ros.model.colours import COLOUR_SRGB
-
-    model = MoreModel(ModelConfig(**TINY, colour_grounding=True, colour_affinity=True)).eval()
-    layout = model.layout
-    image = torch.full((1, 120, 120, 3), 128, dtype=torch.uint8)
-    image[0, 0:15, 0:15] = torch.tensor([int(255 * c) for c in COLOUR_SRGB["red"]], dtype=torch.uint8)
-    image[0, 0:15, 105:120] = torch.tensor([int(255 * c) for c in COLOUR_SRGB["blue"]], dtype=torch.uint8)
-    patches = patchify(image, 15)
-    matches, wheres, outputs = {}, {}, {}
-    for instruction in ("go to the red ball", "go to the blue ball", "crawl under the bar"):
-        text_ids = layout.prefix_ids([instruction])[:, layout.num_patches:]
-        srgb, named = model._named_colour(text_ids)
-        with torch.no_grad():
-            matches[instruction] = model.colour_affinity.match(patches, srgb)[0]
-            wheres[instruction] = model.colour_affinity.where(matches[instruction][None])[0]
-            outputs[instruction] = model.colour_affinity(patches, srgb, named)[0]
-    red, blue = (matches[k].norm(dim=-1) for k in ("go to the red ball", "go to the blue ball"))
-    assert red.argmax() == 0 and blue.argmax() == 7  # the first row's first and last patches
-    assert red[7] < 0.01 * red[0] and blue[0] < 0.01 * blue[7]
-    # where in view: red on the far left (x * c about -1), blue on the far right, both sure
-    assert wheres["go to the red ball"][0] < -0.9 < 0.9 < wheres["go to the blue ball"][0]
-    assert torch.all(outputs["crawl under the bar"] == 0)  # no colour word: no feature
-    with pytest.raises(ValueError, match="colour_affinity needs colour_grounding"):
-        ModelConfig(colour_affinity=True)
-
-
 def test_unpatchify_inverts_patchify():
     from more_ros.model.tokens import unpatchify
 
@@ -403,14 +376,3 @@ def test_glyph_affinity_marks_the_patches_of_the_named_letter_only():
     assert named.item() and letter.item() == 0
     with pytest.raises(ValueError, match="glyph_affinity"):
         ModelConfig(glyph_affinity=True, backbone_dir="/somewhere")
-
-
-def test_the_binding_toy_runs(monkeypatch, capsys):
-    import runpy
-    import sys
-    from pathlib import Path
-
-    toy = Path(__file__).resolve().parents[1] / "docs" / "toy_binding.py"
-    monkeypatch.setattr(sys, "argv", [str(toy), "--steps", "2", "--patch-positions", "--colour-affinity"])
-    runpy.run_path(str(toy), run_name="__main__")
-    assert "turn sign accuracy" in capsys.readouterr().out

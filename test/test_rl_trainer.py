@@ -13,7 +13,7 @@ from more_ros.config import config_path
 from more_ros.model.more import ModelConfig
 from more_ros.model.policy import MorePolicy
 from more_ros.model.tokens import patchify
-from more_ros.rl.synthetic import SyntheticDataset
+from more_ros.rl.synthetic_dataset import SyntheticDataset
 from more_ros.rl.trainer import Trainer, TrainConfig, collate, training_indices
 
 TINY = dict(hidden_size=64, num_layers=2, num_heads=2, intermediate_size=256, max_text_tokens=32)
@@ -151,6 +151,7 @@ def test_ablation_configs():
         assert cfg.model().variant == variant
 
 
+@pytest.mark.slow
 def test_ddp_two_processes_with_torchrun(tmp_path):
     """2 gloo processes x batch 2 == 1 process x batch 4 (same draws; beta 0: every loss term is a mean)."""
     model_yaml = tmp_path / "model_tiny.yaml"
@@ -184,7 +185,7 @@ def test_trains_from_a_converted_dataset(tmp_path):
     """Recorded-schema bags -> bag2dataset -> MoreDataset -> two training steps."""
     from more_ros.data.convert import convert
     from more_ros.data.dataset import MoreDataset
-    from more_ros.data.synthetic import write_synthetic_bag
+    from more_ros.data.synthetic_bags import write_synthetic_bag
 
     bag = write_synthetic_bag(tmp_path / "bag", num_episodes=2, frames_per_episode=4)
     convert([bag], tmp_path / "ds", workers=1, progress=False)
@@ -217,23 +218,22 @@ def test_init_from_an_ungrounded_run_adds_colour_grounding_without_changing_its_
                 ModelConfig(**TINY), progress=False)
 
 
-def test_init_from_adds_patch_positions_and_the_affinities(tmp_path):
+def test_init_from_adds_patch_positions_and_glyph_affinity(tmp_path):
     data = SyntheticDataset(40, seed=0)
     grounded = ModelConfig(**TINY, colour_grounding=True)
     Trainer(_config(steps=3), data, tmp_path / "first", grounded, progress=False).fit()
     first = MorePolicy.from_checkpoint(tmp_path / "first" / "model.safetensors").model.eval()
-    assert _config(colour_grounding=True, colour_affinity=True).model().colour_affinity  # the override
+    assert _config(colour_grounding=True, glyph_affinity=True).model().glyph_affinity  # the override
     cfg = _config(steps=2, init_from=str(tmp_path / "first" / "model.safetensors"))
     placed = Trainer(cfg, data, tmp_path / "second", replace(grounded, patch_positions=True), progress=False)
     patches = patchify(collate([data[0]], grounded.image_size)["image"], grounded.patch_size)
     prefix = first.layout.prefix_ids(["go to the red ball quickly with a trotting gait"])
     with torch.no_grad():  # positions start at zero: the same actions
         assert torch.allclose(first(patches, prefix), placed.model.eval()(patches, prefix), atol=1e-5)
-    run = Trainer(cfg, data, tmp_path / "third", replace(grounded, colour_affinity=True, glyph_affinity=True),
+    run = Trainer(cfg, data, tmp_path / "third", replace(grounded, glyph_affinity=True),
                   progress=False)
     with torch.no_grad():  # the trained weights are the source's; only the new parts are fresh
         assert torch.equal(run.model.colour_map.weight, first.colour_map.weight)
     run.fit()
     trained = MorePolicy.from_checkpoint(tmp_path / "third" / "model.safetensors").model
-    assert trained.cfg.colour_affinity and trained.colour_affinity is not None
     assert trained.cfg.glyph_affinity and trained.glyph_affinity is not None

@@ -1,4 +1,4 @@
-"""The Go2 MJCF against the published parameters (FACTS §6), and the flat-arena sim core."""
+"""The Go2 MJCF against the published parameters (more_ros.go2), and the flat-arena sim core."""
 import math
 
 import mujoco

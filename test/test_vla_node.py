@@ -12,7 +12,7 @@ from geometry_msgs.msg import Twist
 from more_ros import command as cmd
 from more_ros import msgs, topics
 from more_ros.nodes.vla_node import VlaNode
-from more_ros.vla_session import TERMINAL_CONFIRMATIONS, VlaSession
+from more_ros.model.vla_session import TERMINAL_CONFIRMATIONS, VlaSession
 
 
 class ScriptedPolicy:

@@ -19,7 +19,8 @@ The pipeline of one tick (unitree_guide-style split, each step its own module):
 Body height ``hz`` is an offset from ``command.NOMINAL_BODY_HEIGHT_M``; stance
 width ``sy`` is the foot-to-foot lateral distance; the command's velocities
 ramp at ``accel_limit_mps2`` and a small integrator on the velocity error
-removes the steady-state lag (FACTS §7 describes the same recipe).
+removes the steady-state lag (the usual Raibert-trot recipe: with it a PD + analytic-IK trot
+tracks vx 0.3-0.8 m/s within a few per cent; ``more-ros bench gait`` measures this one).
 
 Feasibility limits on the command (the command space holds combinations the
 legs cannot do):
@@ -67,6 +68,7 @@ import numpy as np
 
 from more_ros import command as cmd
 from more_ros import go2
+from more_ros.config import config_path, load_params
 from more_ros.control import foot_placement, kinematics, swing
 from more_ros.control.gait_scheduler import GaitScheduler, foot_phase_offsets
 
@@ -136,8 +138,6 @@ class GaitParams:
     @classmethod
     def from_config(cls, path=None) -> "GaitParams":
         """The controller's entries of config/gait.yaml (the node's own entries are skipped)."""
-        from more_ros.config import config_path, load_params
-
         section = load_params(path or config_path(CONFIG_FILE), NODE_NAME)
         names = {f.name for f in fields(cls)}
         return cls.from_mapping({k: v for k, v in section.items() if k in names})

@@ -6,7 +6,7 @@ v = (vx, vy) and yaw rate wz, a point p fixed on the ground moves in H at
 
     dp/dt = -(v + wz x p) = -(vx - wz p_y, vy + wz p_x).
 
-Touchdown (Raibert's heuristic with velocity feedback, FACTS §7):
+Touchdown (Raibert's heuristic with velocity feedback):
 
     p_td = p_nominal + (v + wz x p_nominal) T_stance / 2 + k (v_measured - v_commanded)
 

@@ -1,4 +1,4 @@
-"""Gait phase clock and per-foot contact schedule (walk-these-ways semantics, FACTS §1).
+"""Gait phase clock and per-foot contact schedule (as walk-these-ways times its feet).
 
 A clock ``g`` in [0, 1) advances by ``dt * f`` each tick. The four foot phases
 (in :data:`more_ros.go2.LEGS` order FL, FR, RL, RR) are
@@ -43,10 +43,6 @@ class GaitScheduler:
         self.clock = float(clock) % 1.0
         self._update()
 
-    def set_gait(self, theta1: float, theta2: float, theta3: float) -> None:
-        self.offsets = foot_phase_offsets(theta1, theta2, theta3)
-        self._update()
-
     def advance(self, dt_s: float, frequency_hz: float) -> None:
         """Move the clock by ``dt_s * frequency_hz`` cycles and refresh the schedule."""
         self.clock = (self.clock + dt_s * frequency_hz) % 1.0
@@ -63,6 +59,3 @@ class GaitScheduler:
 
     def stance_duration_s(self, frequency_hz: float) -> float:
         return self.duty / frequency_hz
-
-    def swing_duration_s(self, frequency_hz: float) -> float:
-        return (1.0 - self.duty) / frequency_hz

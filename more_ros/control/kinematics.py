@@ -1,6 +1,6 @@
 """Analytic 3-DOF leg kinematics of the Go2.
 
-Geometry from :mod:`more_ros.go2` (FACTS §6). Per leg, in the base frame
+Geometry from :mod:`more_ros.go2` (Unitree's published Go2 parameters). Per leg, in the base frame
 (+x forward, +y left, +z up), relative to the hip (abduction) joint:
 
 * the hip joint rotates about x by q1;
@@ -116,7 +116,3 @@ def jacobian(q: np.ndarray) -> np.ndarray:
     jac[:, 2, 2] = c1 * dz3
     return jac
 
-
-def force_to_torque(q: np.ndarray, force_base: np.ndarray) -> np.ndarray:
-    """Joint torques (4, 3) that make each foot push with ``force_base`` (4, 3): tau = J^T F."""
-    return np.array([leg_force_torque(*q[i], THIGH_OFFSETS_Y[i], *force_base[i]) for i in range(4)])

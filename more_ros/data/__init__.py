@@ -3,8 +3,9 @@
 - schema: the recorded topics and message <-> numpy conversions (observation.state layout)
 - bagwriter: crash-safe split MCAP writing (SplitBagWriter) and core-side recording (RunWriter)
 - recorder: the recorder_node's core (throttling, monotonic stamps, periodic flush)
-- rollout / collect / collect_ros: ``more-ros collect`` (in-process and through the node graph)
 - episodes / lerobot / convert: ``more-ros bag2dataset``
 - dataset: MoreDataset and ``more-ros dataset info``
-- bench: ``more-ros bench convert``; synthetic: bags without the simulator (bench, tests)
+- synthetic_bags: bags in the recorded schema without the simulator (benchmark, tests)
+
+Collection (``more-ros collect``) is more_ros.collect; the episode loop is more_ros.episode.
 """

@@ -19,6 +19,10 @@ import shutil
 from io import StringIO
 from pathlib import Path
 
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+from ruamel.yaml import YAML
+
+from more_ros import topics
 from more_ros.data import schema
 
 STAGING = ".staging"
@@ -55,8 +59,6 @@ class SplitBagWriter:
 
     # -- writing ---------------------------------------------------------------------------
     def _open_split(self) -> None:
-        from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
-
         if self._staging.exists():
             shutil.rmtree(self._staging)
         self._writer = Writer(self._staging, version=9, storage_plugin=StoragePlugin.MCAP)
@@ -82,18 +84,11 @@ class SplitBagWriter:
     def write_message(self, topic: str, stamp_ns: int, msg) -> None:
         self.write(topic, stamp_ns, schema.serialize(msg, self.topics[topic]))
 
-    @property
-    def pending(self) -> int:
-        """Messages written since the last flush (lost if the process dies now)."""
-        return self._pending
-
     # -- flushing --------------------------------------------------------------------------
     def flush(self) -> None:
         """Finish the current split and publish it in metadata.yaml (no-op when empty)."""
         if self._writer is None or self._pending == 0:
             return
-        from ruamel.yaml import YAML
-
         self._writer.close()
         self._writer = None
         yaml = YAML(typ="safe")
@@ -107,8 +102,6 @@ class SplitBagWriter:
         self._write_metadata()
 
     def _write_metadata(self) -> None:
-        from ruamel.yaml import YAML
-
         first = self._splits[0]
         counts: dict[str, int] = {}
         topic_meta: dict[str, dict] = {}
@@ -170,8 +163,6 @@ class RunWriter:
     """
 
     def __init__(self, bag: SplitBagWriter):
-        from more_ros import topics
-
         self.bag = bag
         self._topics = topics
 

@@ -1,10 +1,11 @@
 """``more-ros bag2dataset BAG... --out DIR``: recorded runs -> a LeRobot-v3-layout dataset.
 
-    more-ros bag2dataset bags/train_0 bags/train_1 --out datasets/train
+    more-ros bag2dataset bags/train_0 bags/train_1 --out datasets/train [--videos]
 
 Each bag is read with rosbags' AnyReader and cut into episodes of 5 Hz frames
 (more_ros.data.episodes); the frames go to DIR in the LeRobot v3 layout
-(more_ros.data.lerobot). A bag that cannot be read (corrupt, truncated, a
+(more_ros.data.lerobot), images as PNG in the frame table or, with
+``--videos``, as MP4 files under ``videos/`` (LeRobot's two layouts). A bag that cannot be read (corrupt, truncated, a
 missing topic, a topic of an unexpected message type) or an empty episode is
 reported as ``error: FILE: PROBLEM`` on stderr and skipped; the others are
 converted, and the exit status is 1. The dataset is built in a temporary
@@ -22,7 +23,7 @@ import tempfile
 from pathlib import Path
 
 from more_ros.data.episodes import QUALITIES, BagError, episodes, read_bag
-from more_ros.data.lerobot import LeRobotWriter
+from more_ros.data.lerobot import VIDEO_CODECS, LeRobotWriter, check_options
 
 
 def expand_bags(paths) -> list[Path]:
@@ -42,20 +43,23 @@ class ConversionError(RuntimeError):
     """No dataset could be produced (no bag converted, or the output exists)."""
 
 
-def convert(bags, out: str | Path, fps: float = 5.0, overwrite: bool = False, default_quality: str = "expert",
-            workers: int = 2, progress: bool = True) -> tuple[dict, list[BagError]]:
+def convert(bags, out: str | Path, fps: int = 5, overwrite: bool = False, default_quality: str = "expert",
+            workers: int = 2, progress: bool = True, videos: bool = False,
+            vcodec: str = "libsvtav1") -> tuple[dict, list[BagError]]:
     """Convert ``bags`` into the dataset ``out``; returns (info.json dict, errors of skipped input)."""
     from tqdm import tqdm
 
     out = Path(out)
     bags = expand_bags(bags)
+    fps = check_options(fps, videos, vcodec)  # before any work
+    writer_args = dict(fps=fps, workers=workers, videos=videos, vcodec=vcodec)
     if out.exists() and not overwrite:
         raise ConversionError(f"{out} exists already (use --overwrite to replace it)")
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
     errors: list[BagError] = []
     try:
-        writer = LeRobotWriter(tmp, fps=fps, workers=workers)
+        writer = LeRobotWriter(tmp, **writer_args)
         converted = 0
         bar = tqdm(total=len(bags), unit="bag", desc="bag2dataset", disable=not progress, file=sys.stderr)
         for bag in bags:
@@ -92,11 +96,15 @@ def convert(bags, out: str | Path, fps: float = 5.0, overwrite: bool = False, de
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("bags", nargs="+", help="rosbag2 directories, .mcap files, or folders of bags")
     parser.add_argument("--out", required=True, help="dataset folder to create")
-    parser.add_argument("--fps", type=float, default=5.0, help="frame rate of the dataset (default 5)")
+    parser.add_argument("--fps", type=int, default=5, help="frame rate of the dataset, an integer (default 5)")
     parser.add_argument("--overwrite", action="store_true", help="replace DIR if it exists")
     parser.add_argument("--default-quality", choices=QUALITIES, default="expert",
                         help="quality of episodes whose bag does not label them (default expert)")
     parser.add_argument("--workers", type=int, default=2, help="threads encoding PNG (default 2)")
+    parser.add_argument("--videos", action="store_true",
+                        help="store the images as MP4 under videos/ (LeRobot's video layout) instead of PNG")
+    parser.add_argument("--vcodec", choices=sorted(VIDEO_CODECS), default="libsvtav1",
+                        help="video codec with --videos (default libsvtav1, as LeRobot)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -104,8 +112,8 @@ def run(args) -> int:
     try:
         info, errors = convert(args.bags, args.out, fps=args.fps, overwrite=args.overwrite,
                                default_quality=args.default_quality, workers=args.workers,
-                               progress=not args.no_progress)
-    except ConversionError as exc:
+                               progress=not args.no_progress, videos=args.videos, vcodec=args.vcodec)
+    except (ConversionError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     for err in errors:

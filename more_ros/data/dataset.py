@@ -4,13 +4,17 @@
     item = ds[0]   # dict, see MoreDataset
 
 Reads the LeRobot v3 layout that ``more-ros bag2dataset`` writes
-(more_ros.data.lerobot). Images stay PNG-encoded in memory and are decoded
-per item, so a dataset of 100k frames costs its compressed size in RAM.
+(more_ros.data.lerobot), with images as PNG or as video. PNG images stay
+encoded in memory and are decoded per item, so a dataset of 100k frames costs
+its compressed size in RAM; video frames are decoded per item from the MP4
+files (PyAV: a seek to the keyframe before the frame, at most a keyframe
+interval of frames decoded), each process opening its own files.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -18,7 +22,7 @@ import numpy as np
 
 from more_ros import command as cmd
 from more_ros.data.episodes import QUALITIES
-from more_ros.data.lerobot import IMAGE_KEY, decode_png
+from more_ros.data.lerobot import IMAGE_KEY, decode_png, read_tasks
 
 try:
     from torch.utils.data import Dataset as _TorchDataset
@@ -47,8 +51,57 @@ def read_episodes(root: str | Path) -> list[dict]:
     import pyarrow.parquet as pq
 
     files = sorted((Path(root) / "meta" / "episodes").glob("chunk-*/file-*.parquet"))
-    rows = [row for f in files for row in pq.read_table(f).to_pylist()]
+    rows = []
+    for f in files:  # the per-episode stats/... columns are LeRobot's business, not read here
+        names = [n for n in pq.read_schema(f).names if not n.startswith("stats/")]
+        rows.extend(pq.read_table(f, columns=names).to_pylist())
     return sorted(rows, key=lambda r: r["episode_index"])
+
+
+class VideoFrames:
+    """Frames of MP4 files by time, decoded with PyAV; files open lazily, per process."""
+
+    def __init__(self, tolerance_s: float = 1e-4):
+        self.tolerance_s = tolerance_s
+        self._pid, self._open, self._ahead = None, {}, {}
+
+    def _container(self, path: Path):
+        import av
+
+        if self._pid != os.getpid():  # a forked DataLoader worker must not share the parent's decoders
+            self._pid, self._open, self._ahead = os.getpid(), {}, {}
+        if path not in self._open:
+            self._open[path] = av.open(str(path))
+        return self._open[path]
+
+    def frame(self, path: Path, t_s: float) -> np.ndarray:
+        """The RGB frame of ``path`` at ``t_s`` seconds (within tolerance_s), uint8 (H, W, 3)."""
+        container = self._container(path)
+        stream = container.streams.video[0]
+        key = (path, round(t_s / self.tolerance_s))
+        if key in self._ahead:  # decoded just after the frame asked for last
+            return self._ahead.pop(key)
+        self._ahead.clear()
+        container.seek(max(0, int(t_s / stream.time_base) - 1), stream=stream, backward=True)
+        found = None
+        for frame in container.decode(stream):
+            t = float(frame.pts * stream.time_base)
+            if found is not None:  # keep the next frame: items also want the following one
+                self._ahead[(path, round(t / self.tolerance_s))] = frame.to_ndarray(format="rgb24")
+                break
+            if t > t_s + self.tolerance_s:
+                break
+            if abs(t - t_s) <= self.tolerance_s:
+                found = frame.to_ndarray(format="rgb24")
+        if found is None:
+            raise DatasetError(f"{path}: no frame at {t_s:.4f} s")
+        return found
+
+    def __getstate__(self):
+        return {"tolerance_s": self.tolerance_s}
+
+    def __setstate__(self, state):
+        self.__init__(**state)
 
 
 class MoreDataset(_TorchDataset):
@@ -82,7 +135,26 @@ class MoreDataset(_TorchDataset):
         if not files:
             raise DatasetError(f"{self.root}: no data/chunk-*/file-*.parquet")
         table = pa.concat_tables([pq.read_table(f) for f in files]).sort_by("index")
-        self._images = table.column(IMAGE_KEY).combine_chunks().field("bytes")
+        feature = self.info.get("features", {}).get(IMAGE_KEY, {})
+        self.videos = feature.get("dtype") == "video"
+        self.episodes = read_episodes(self.root)
+        by_episode = {e["episode_index"]: e for e in self.episodes}
+        if self.videos:
+            self._images, self._video = None, VideoFrames()
+            self._frame_paths, self._frame_times = [], np.zeros(len(table))
+            template, fps = self.info["video_path"], self.info["fps"]
+            key = f"videos/{IMAGE_KEY}"
+            for row, (e, k) in enumerate(zip(table.column("episode_index").to_pylist(),
+                                             table.column("frame_index").to_pylist())):
+                ep = by_episode[e]
+                self._frame_paths.append(self.root / template.format(
+                    video_key=IMAGE_KEY, chunk_index=ep[f"{key}/chunk_index"], file_index=ep[f"{key}/file_index"]))
+                self._frame_times[row] = ep[f"{key}/from_timestamp"] + k / fps
+        elif feature.get("dtype", "image") == "image":
+            self._images = table.column(IMAGE_KEY).combine_chunks().field("bytes")
+        else:
+            raise DatasetError(f"{self.root}: {IMAGE_KEY} is stored as {feature.get('dtype')!r}, "
+                               "not as image or video")
 
         def matrix(name, dtype):
             col = table.column(name).combine_chunks()
@@ -97,12 +169,10 @@ class MoreDataset(_TorchDataset):
         self.episode_index = table.column("episode_index").to_numpy().astype(np.int64)
         self.frame_index = table.column("frame_index").to_numpy().astype(np.int64)
         task_index = table.column("task_index").to_numpy().astype(np.int64)
-        tasks = pq.read_table(self.root / "meta" / "tasks.parquet").to_pylist()
-        task_text = {row["task_index"]: row["task"] for row in tasks}
+        task_text = read_tasks(self.root / "meta" / "tasks.parquet")
         self.instructions = [task_text[int(i)] for i in task_index]
-        self.episodes = read_episodes(self.root)
-        by_episode = {e["episode_index"]: e for e in self.episodes}
-        self.qualities = [by_episode[int(e)]["quality"] for e in self.episode_index]
+        # an episode appended by LeRobot's own tools has no quality: "unknown" (no training filter keeps it)
+        self.qualities = [by_episode[int(e)].get("quality") or "unknown" for e in self.episode_index]
         lengths = np.array([by_episode[int(e)]["length"] for e in self.episode_index], dtype=np.int64)
         self.steps_to_end = lengths - 1 - self.frame_index
         if isinstance(image_size, int):
@@ -113,7 +183,10 @@ class MoreDataset(_TorchDataset):
         return len(self.actions)
 
     def image(self, index: int) -> np.ndarray:
-        rgb = decode_png(self._images[index].as_py())
+        if self.videos:
+            rgb = self._video.frame(self._frame_paths[index], float(self._frame_times[index]))
+        else:
+            rgb = decode_png(self._images[index].as_py())
         if self.image_size is not None and rgb.shape[:2] != self.image_size:
             from PIL import Image
 
@@ -150,7 +223,9 @@ class MoreDataset(_TorchDataset):
 def summary(root: str | Path) -> dict:
     """Episodes, frames, tasks, success fraction and quality split of a dataset."""
     info = read_info(root)
-    eps = read_episodes(root)
+    # episodes that LeRobot's own tools appended lack our columns: "unknown", not a success
+    eps = [dict(r, task_name=r.get("task_name") or "unknown", policy=r.get("policy") or "unknown",
+                quality=r.get("quality") or "unknown", success=bool(r.get("success"))) for r in read_episodes(root)]
 
     def split(rows):
         n = len(rows)

@@ -1,12 +1,12 @@
 """One episode in-process (``more-ros eval --direct``): the same sim, controller and VLA session
-as the node graph, called directly in one loop (more_ros.data.rollout)."""
+as the node graph, called directly in one loop (more_ros.episode)."""
 from __future__ import annotations
 
 import numpy as np
 
 from more_ros import command as cmd
 from more_ros.experts.base import Policy
-from more_ros.vla_session import TERMINAL_CONFIRMATIONS, VlaSession
+from more_ros.model.vla_session import TERMINAL_CONFIRMATIONS, VlaSession
 
 
 class VlaRolloutPolicy(Policy):

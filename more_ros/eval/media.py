@@ -8,7 +8,7 @@ import numpy as np
 
 def write_video(frames: list[np.ndarray], path: str | Path, fps: float = 5.0) -> Path:
     """Camera frames (uint8 HxWx3) -> an H.264 mp4 (imageio + PyAV)."""
-    import imageio.v3 as iio
+    import imageio.v3 as iio  # heavy (and PyAV behind it): only the video needs it
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -26,10 +26,10 @@ def _even(frame: np.ndarray) -> np.ndarray:
 def plot_trajectory(topdown: np.ndarray, extent: tuple[float, float, float, float], trajectory, path: str | Path,
                     title: str = "") -> Path:
     """The base's (t, x, y) path over a top-down render covering ``extent`` = (x0, x1, y0, y1) metres."""
-    import matplotlib
+    import matplotlib  # heavy: only the plots need it
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # after use("Agg"): no display needed
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -49,10 +49,10 @@ def plot_trajectory(topdown: np.ndarray, extent: tuple[float, float, float, floa
 
 def plot_success(tasks: dict[str, dict], path: str | Path, title: str) -> Path:
     """Bar plot of per-task success rates (the paper's Table I as a picture)."""
-    import matplotlib
+    import matplotlib  # heavy: only the plots need it
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # after use("Agg"): no display needed
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -69,7 +69,7 @@ def plot_success(tasks: dict[str, dict], path: str | Path, title: str) -> Path:
 
 
 def _save(fig, path) -> Path:
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # heavy: loaded (on Agg) by the plot that made ``fig``
 
     fig.tight_layout()
     fig.savefig(path, dpi=100)

@@ -33,9 +33,13 @@ import sys
 import numpy as np
 
 from more_ros import command
+from more_ros.control.controller import GaitController
+from more_ros.episode import run_episode
 from more_ros.experts.base import DECISION_HZ, Policy
+from more_ros.experts.suboptimal import make_policy
 from more_ros.geometry import bearing
 from sim_bridge.go2_model import CAMERA_FOVY_DEG
+from sim_bridge.suite import Suite
 
 PROBED_TASKS = ("distinguish", "go_to", "go_avoid")
 TURN = command.INDEX["wz"]
@@ -80,8 +84,6 @@ class _ProbedWalk(Policy):
         self.ordered = self.pairs = self.frames = 0
 
     def reset(self, privileged: dict, rng: np.random.Generator) -> None:
-        from more_ros.experts.suboptimal import make_policy
-
         super().reset(privileged, rng)
         self.expert = make_policy("expert", privileged["task"])
         self.expert.reset(privileged, rng)
@@ -113,9 +115,6 @@ class _ProbedWalk(Policy):
 
 def probe_task(policy, sim, suite, task: str, seeds, at_s=(0.0, 1.0, 2.0), min_separation_rad: float = 0.2) -> dict:
     """The probe on one task over ``seeds`` (a sim of ``suite``): counts and score."""
-    from more_ros.control.controller import GaitController
-    from more_ros.data.rollout import run_episode
-
     template = suite.task(task).templates[0]
     speed, gait = next(iter(suite.speeds)), next(iter(suite.gaits))
     controller = GaitController()
@@ -147,9 +146,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
+    # torch (the policy) and MuJoCo (the sim) load when the probe runs, not for `more-ros probe --help`
     from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
     from sim_bridge.sim import Go2Sim
-    from sim_bridge.suite import Suite
 
     suite = Suite.load(args.suite)
     tasks = args.tasks or [t for t in PROBED_TASKS if t in suite.tasks]

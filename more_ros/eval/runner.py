@@ -26,7 +26,12 @@ import numpy as np
 from tqdm import tqdm
 
 from more_ros.config import config_path
-from more_ros.vla_session import TERMINAL_CONFIRMATIONS
+from more_ros.control.controller import GaitController
+from more_ros.episode import run_episode
+from more_ros.eval.direct import VlaRolloutPolicy
+from more_ros.eval.media import plot_success, write_video
+from more_ros.model.vla_session import TERMINAL_CONFIRMATIONS
+from sim_bridge.suite import Suite
 
 # The paper's column order (Table I).
 TASK_ORDER = ("distinguish", "go_to", "go_avoid", "go_through", "crawl", "unload")
@@ -58,10 +63,10 @@ def _episode_row(outcome) -> dict:
 
 
 def run(args) -> int:
+    # torch loads when an evaluation runs, not for `more-ros eval --help`
     import torch
 
     from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
-    from sim_bridge.suite import Suite
 
     torch.set_num_threads(max(1, args.threads))
     suite = Suite.load(args.suite)
@@ -87,8 +92,6 @@ def run(args) -> int:
     result = summarise(rows, suite.name, checkpoint, mode, args.episodes)
     result["terminal_confirmations"] = args.terminal_confirmations
     (out / "eval.json").write_text(json.dumps(result, indent=2))
-    from more_ros.eval.media import plot_success
-
     plot_success(result["tasks"], out / "success.png",
                  f"{Path(checkpoint).name} on {suite.name} ({mode}), average {result['average']:.2f}")
     table = markdown_table(result)
@@ -111,8 +114,6 @@ def _run_episodes(args, policy, episodes, out: Path, progress: bool, log=None) -
                 log.write(json.dumps(rows[-1]) + "\n")
                 log.flush()
             if args.videos and outcome.frames:
-                from more_ros.eval.media import write_video
-
                 write_video(outcome.frames, out / "videos" / f"{task}-{seed}.mp4")
     finally:
         runner.close()
@@ -195,10 +196,7 @@ def markdown_table(result: dict) -> str:
 
 class _DirectRunner:
     def __init__(self, policy, args):
-        from more_ros.control.controller import GaitController
-        from more_ros.eval.direct import VlaRolloutPolicy
-        from sim_bridge.suite import Suite
-        from sim_bridge.sim import Go2Sim
+        from sim_bridge.sim import Go2Sim  # MuJoCo: loaded when episodes run
 
         self.sim = Go2Sim(args.image_size, args.image_size, suite=Suite.load(args.suite))
         self.controller = GaitController()
@@ -206,8 +204,7 @@ class _DirectRunner:
                                        terminal_confirmations=args.terminal_confirmations)
 
     def run(self, task: str, seed: int):
-        from more_ros.data.rollout import run_episode
-        from more_ros.eval.graph import EpisodeOutcome
+        from more_ros.eval.graph_episode import EpisodeOutcome  # its module pulls rclpy and MuJoCo
 
         start = time.monotonic()
         r = run_episode(self.sim, self.controller, self.policy, task, seed, np.random.default_rng(seed))
@@ -220,14 +217,14 @@ class _DirectRunner:
 
 class _GraphRunner:
     def __init__(self, policy, args):
-        import rclpy
+        import rclpy  # only the node-graph mode needs ROS
 
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.policy, self.args = policy, args
 
     def run(self, task: str, seed: int):
-        from more_ros.eval.graph import run_graph_episode
+        from more_ros.eval.graph_episode import run_graph_episode  # rclpy and MuJoCo: graph mode only
 
         return run_graph_episode(self.context, self.policy, task, seed, suite=self.args.suite,
                                  image_size=self.args.image_size, record=self.args.videos,

@@ -40,12 +40,13 @@ STOP_MARGIN_M = 0.3  # reaching experts stand this far inside the success radius
 # go_avoid: the expert passes the obstacle this far outside the robot's half-width, and runs on
 # past it this far beyond its far face before turning in. Once alongside, the obstacle has left the
 # camera's view, so a one-frame policy cannot see when it has passed and turns in early; the
-# margins are what its early turn still clears (session 7: 0.3 / 0.55 -> 0.5 / 0.8). It steps out
-# to its side line AVOID_RUN_UP_M before the obstacle's near face, which the camera still shows.
+# margins are what its early turn still clears (were 0.3 / 0.55: docs/experiments.md, "Expert
+# fixes for Go avoid and the passages"). It steps out to its side line AVOID_RUN_UP_M before the
+# obstacle's near face, which the camera still shows.
 AVOID_SIDE_MARGIN_M = 0.5
 AVOID_RUN_ON_M = 0.8
 AVOID_RUN_UP_M = 0.55
-# The distinguish success rule (FACTS §2, QUART): lateral offset or heading error within these.
+# The distinguish success rule (QUART's evaluation): lateral offset or heading error within these.
 LATERAL_TOLERANCE_M = 0.2
 HEADING_TOLERANCE_RAD = math.radians(5.0)
 

@@ -27,6 +27,7 @@ from safetensors import SafetensorError, safe_open
 from safetensors.torch import save_file
 
 from more_ros import command
+from more_ros.model.more import ModelConfig, MoreModel
 
 FORMAT = "more_ros.checkpoint/1"
 
@@ -87,8 +88,6 @@ def header(path: str | Path) -> tuple[dict[str, torch.Tensor], dict[str, str], d
 
 def load_model(path: str | Path, backbone_dir: str | None = None):
     """Build the MoreModel a checkpoint describes and load its trainable weights."""
-    from more_ros.model.more import ModelConfig, MoreModel
-
     tensors, meta, config = header(path)
     if backbone_dir is not None:
         config["backbone_dir"] = str(backbone_dir)

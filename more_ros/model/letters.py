@@ -31,15 +31,12 @@ TEMPLATE_PX = 11
 MATCH_SIZES_PX = (96, 72, 54, 42)
 # A window's letter probabilities are a softmax of its 26 correlations at this temperature; it
 # counts as showing a letter at all by a sigmoid of its best correlation around LETTER_LEVEL.
-# Chosen on the first frames of 40 Distinguish scenes per suite (session 12): the patch with
+# Chosen on the first frames of 40 Distinguish scenes per suite: the patch with
 # the highest named-letter score is the target box's in 85 of 111 cases on the train suite and
 # 82 of 123 held out; averaged over those cases, the target box scores 0.53 (0.43 held out) and
 # the other boxes 0.04 (0.05).
 LETTER_TEMPERATURE = 0.02
 LETTER_LEVEL, LETTER_LEVEL_WIDTH = 0.6, 0.05
-# Added to a window's spread (per pixel) so that flat windows (floor, sky) do not score on noise.
-# The shipped weights were trained with 0.02; 0.005 matches dim (purple) boxes better (session 12).
-FLAT_FLOOR = 0.02
 
 
 def glyph_templates(size_px: int = TEMPLATE_PX) -> torch.Tensor:
@@ -49,12 +46,15 @@ def glyph_templates(size_px: int = TEMPLATE_PX) -> torch.Tensor:
     return t / t.norm(dim=(2, 3), keepdim=True)
 
 
-def named_letter_score(ink: torch.Tensor, templates: torch.Tensor, letter: torch.Tensor, grid: int) -> torch.Tensor:
+def named_letter_score(ink: torch.Tensor, templates: torch.Tensor, letter: torch.Tensor, grid: int,
+                       flat_floor: float) -> torch.Tensor:
     """Ink (B, 1, H, W), letter indices (B,) -> (B, grid * grid) in [0, 1]: does the patch show that letter?
 
     Per window: the normalised correlation with each glyph, a softmax over the 26 of them (which
     letter is it), times whether it looks like a letter at all; the best window over every
-    place inside the patch and every size of MATCH_SIZES_PX.
+    place inside the patch and every size of MATCH_SIZES_PX. ``flat_floor`` is added to a
+    window's spread (per pixel) so that flat windows (floor, sky) do not score on noise
+    (``ModelConfig.glyph_flat_floor``).
     """
     k = templates.shape[-1]
     window = torch.full((1, 1, k, k), 1.0 / (k * k), dtype=ink.dtype)
@@ -65,7 +65,7 @@ def named_letter_score(ink: torch.Tensor, templates: torch.Tensor, letter: torch
                               antialias=size < ink.shape[-1])
         mean, mean_sq = F.conv2d(image, window), F.conv2d(image.square(), window)
         spread = (mean_sq - mean.square()).clamp_min(0.0).sqrt() * k  # the window's centred norm
-        corr = F.conv2d(image, templates) / (spread + FLAT_FLOOR * k)  # (B, 26, h, w)
+        corr = F.conv2d(image, templates) / (spread + flat_floor * k)  # (B, 26, h, w)
         which = torch.softmax(corr / LETTER_TEMPERATURE, dim=1).gather(1, pick.expand(-1, 1, *corr.shape[2:]))
         lettered = torch.sigmoid((corr.amax(1, keepdim=True) - LETTER_LEVEL) / LETTER_LEVEL_WIDTH)
         score = F.pad(which * lettered, (k // 2, k - 1 - k // 2, k // 2, k - 1 - k // 2))
@@ -82,22 +82,22 @@ class PatchGlyphAffinity(nn.Module):
     image-wide ``where_in_view`` summary added to every patch. Learnt linear maps take them into
     the hidden size; instructions that name no letter get no feature.
 
-    Why the summary (session 12): in 400 expert Distinguish frames of the training data, where
+    Why the summary: in 400 expert Distinguish frames of the training data, where
     the match is sure (c > 0.3, 39% of them), the sign of x agrees with the expert's turn in
     98% of the turning frames. Yet a policy given only the per-patch scores (and one given the
     named letter's correlation and its margin over the other letters) did not use them: its
     output map stayed at its initial norm, and Distinguish did not rise. Turning towards the one
     marked patch is the binding our small decoder does not learn in the steps we can afford
-    (``docs/toy_binding.py``); the summary hands it over as two numbers.
+    (measured on a two-square toy, docs/experiments.md); the summary hands it over as two numbers.
     """
 
     # The score is near 0.5 on the target box and near 0 elsewhere: with random output maps of
     # std 0.1 the gain makes the target patch's feature a few times the patch embedding's scale.
     GAIN = 6.0
 
-    def __init__(self, hidden: int, image_size: int, patch_size: int):
+    def __init__(self, hidden: int, image_size: int, patch_size: int, flat_floor: float):
         super().__init__()
-        self.patch_size, self.grid = patch_size, image_size // patch_size
+        self.patch_size, self.grid, self.flat_floor = patch_size, image_size // patch_size, float(flat_floor)
         self.register_buffer("templates", glyph_templates(), persistent=False)
         self.out = nn.Linear(1, hidden)
         self.where_out = nn.Linear(2, hidden)
@@ -110,7 +110,8 @@ class PatchGlyphAffinity(nn.Module):
         with torch.no_grad():
             image = unpatchify(patches.float(), self.patch_size)
             luminance = (image.add(1.0).mul(0.5) * image.new_tensor([0.299, 0.587, 0.114])).sum(-1)
-            score = named_letter_score(1.0 - luminance[:, None], self.templates, letter, self.grid)
+            score = named_letter_score(1.0 - luminance[:, None], self.templates, letter, self.grid,
+                                       self.flat_floor)
             return score[..., None], where_in_view(score, self.grid)
 
     def forward(self, patches: torch.Tensor, letter: torch.Tensor, has_letter: torch.Tensor) -> torch.Tensor:

@@ -9,7 +9,8 @@ The weights live in a stock ``FuyuForCausalLM`` (so fuyu-8b loads with
 The forward below walks the same modules (layer norms, fused QKV, q/k layer
 norm, partial rotary, causal attention, FFN) as transformers' Persimmon code,
 but with a preallocated KV cache and nothing else per token: transformers'
-per-token overhead dominates at the small size (FACTS §7). A test checks
+per-token overhead dominates at the small size (through its forward, the 12 action tokens of a
+4-layer, 256-wide model took about 35 ms with the cache on 2 threads: under 30 Hz). A test checks
 that it matches ``FuyuForCausalLM.forward``.
 
 Variants (``ModelConfig.variant``):
@@ -29,7 +30,8 @@ import torch.nn.functional as F
 from torch import nn
 
 from more_ros import command
-from more_ros.model.colours import COLOUR_SRGB, PatchColourAffinity
+from more_ros.config import load_params
+from more_ros.model.colours import COLOUR_SRGB
 from more_ros.model.letters import LETTERS, PatchGlyphAffinity
 from more_ros.model.lora import DenseLoRAFFN, LoRALinear, MixLoRAFFN
 from more_ros.model.tokens import NUM_ACTION_TOKENS, PromptLayout, WordTokenizer
@@ -38,7 +40,9 @@ VARIANTS = ("more", "dense", "full")
 # Parts a fine-tune (--init-from) may add to a checkpoint trained without them: the ModelConfig
 # flag -> the prefix of the part's parameter names.
 ADDABLE_PARTS = {"colour_grounding": "colour_map.", "patch_positions": "patch_position",
-                 "colour_affinity": "colour_affinity.", "glyph_affinity": "glyph_affinity."}
+                 "glyph_affinity": "glyph_affinity."}
+# Config keys of removed experiments: a checkpoint that has one switched off still loads.
+RETIRED_OFF_KEYS = ("colour_affinity",)
 
 
 @dataclass
@@ -70,8 +74,10 @@ class ModelConfig:
     extra_trainable: list = field(default_factory=list)  # backbone parameter name prefixes to train too
     colour_grounding: bool = False  # colour words embed as a learnt map of their sRGB (colours.py)
     patch_positions: bool = False   # a learnt position embedding per image patch (Fuyu has none)
-    colour_affinity: bool = False   # per patch, its match to the named colour (colours.PatchColourAffinity)
     glyph_affinity: bool = False    # per patch, the named letter and where it is (letters.PatchGlyphAffinity)
+    # Added to a glyph window's spread per pixel, so flat windows (floor, sky) do not score on noise.
+    # The shipped weights were trained with 0.02; 0.005 matched dim (purple) boxes better.
+    glyph_flat_floor: float = 0.02
 
     def __post_init__(self):
         if self.variant not in VARIANTS:
@@ -80,8 +86,6 @@ class ModelConfig:
             raise ValueError(f"image_size {self.image_size} is not a multiple of patch_size {self.patch_size}")
         if self.colour_grounding and self.backbone_dir:
             raise ValueError("colour_grounding needs the small model's word tokenizer (backbone_dir must be empty)")
-        if self.colour_affinity and not self.colour_grounding:
-            raise ValueError("colour_affinity needs colour_grounding (it reads the named colour's sRGB)")
         if self.glyph_affinity and self.backbone_dir:
             raise ValueError("glyph_affinity needs the small model's word tokenizer (backbone_dir must be empty)")
         self.extra_trainable = list(self.extra_trainable)
@@ -89,6 +93,11 @@ class ModelConfig:
     @classmethod
     def from_dict(cls, values: dict) -> "ModelConfig":
         known = {f.name for f in fields(cls)}
+        values = dict(values)
+        switched_on = [key for key in RETIRED_OFF_KEYS if values.pop(key, False)]
+        if switched_on:
+            raise ValueError(f"model config uses {switched_on}, an experiment removed from more_ros "
+                             "(it lives in the git history before 2026-12-18)")
         unknown = set(values) - known
         if unknown:
             raise ValueError(f"unknown model config keys {sorted(unknown)}")
@@ -96,8 +105,6 @@ class ModelConfig:
 
     @classmethod
     def from_yaml(cls, path: str | Path, **overrides) -> "ModelConfig":
-        from more_ros.config import load_params
-
         return cls.from_dict({**load_params(path, "more_model"), **overrides})
 
     def to_json(self) -> str:
@@ -109,7 +116,7 @@ class ModelConfig:
 
 
 def _small_fuyu_config(cfg: ModelConfig, tok: WordTokenizer):
-    from transformers import FuyuConfig
+    from transformers import FuyuConfig  # heavy (about 1 s): only building a backbone needs the Fuyu classes
 
     vocab = tok.vocab_size + NUM_ACTION_TOKENS
     return FuyuConfig(
@@ -150,6 +157,7 @@ def file_hash(path: Path) -> str:
 
 def build_backbone(cfg: ModelConfig):
     """-> (FuyuForCausalLM, PromptLayout, identity dict). Never downloads."""
+    # heavy (seconds): ModelConfig and checkpoint headers are read without the Fuyu model classes
     from transformers import FuyuForCausalLM
 
     if not cfg.backbone_dir:
@@ -164,7 +172,7 @@ def build_backbone(cfg: ModelConfig):
                     "config_hash": hashlib.sha256(fuyu_cfg.to_json_string().encode()).hexdigest()[:16],
                     "fingerprint": weights_fingerprint(dict(model.state_dict()))}
         return model, layout, identity
-    from transformers import AutoTokenizer
+    from transformers import AutoTokenizer  # a local fuyu-8b directory only
 
     local = Path(cfg.backbone_dir)
     if not (local / "config.json").is_file():
@@ -254,7 +262,6 @@ class MoreModel(nn.Module):
         self.patch_position = None
         if cfg.patch_positions:
             self.patch_position = nn.Parameter(torch.zeros(cfg.num_patches, text.hidden_size))
-        self.colour_affinity = PatchColourAffinity(text.hidden_size) if cfg.colour_affinity else None
         self.glyph_affinity = None
         if cfg.glyph_affinity:
             self._add_glyph_affinity(text.vocab_size, text.hidden_size)
@@ -281,7 +288,8 @@ class MoreModel(nn.Module):
             if token is not None:
                 letter_index[token] = i
         self.register_buffer("letter_index", letter_index, persistent=False)
-        self.glyph_affinity = PatchGlyphAffinity(hidden, self.cfg.image_size, self.cfg.patch_size)
+        self.glyph_affinity = PatchGlyphAffinity(hidden, self.cfg.image_size, self.cfg.patch_size,
+                                                 self.cfg.glyph_flat_floor)
 
     def fit_colour_map(self, words: list[str]) -> None:
         """Least-squares affine map from these colour words' sRGB to their frozen word embeddings.
@@ -333,8 +341,6 @@ class MoreModel(nn.Module):
         vision = self.backbone.model.vision_embed_tokens(patches.to(text.dtype))
         if self.patch_position is not None:
             vision = vision + self.patch_position.to(vision.dtype)
-        if self.colour_affinity is not None:
-            vision = vision + self.colour_affinity(patches, *self._named_colour(text_ids)).to(vision.dtype)
         if self.glyph_affinity is not None:
             vision = vision + self.glyph_affinity(patches, *self._named_letter(text_ids)).to(vision.dtype)
         return torch.cat([vision, text], dim=1)
@@ -348,11 +354,6 @@ class MoreModel(nn.Module):
         is_marked = marked[text_ids]
         first = is_marked.to(torch.uint8).argmax(1)
         return text_ids.gather(1, first[:, None])[:, 0], is_marked.any(1)
-
-    def _named_colour(self, text_ids: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """The sRGB (B, 3) of each instruction's first colour word, and whether it has one (B,)."""
-        token, named = self._first_marked(text_ids, self.is_colour)
-        return self.colour_srgb[token], named
 
     def _named_letter(self, text_ids: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Each instruction's first one-letter word (B,) as an index into LETTERS, and whether it has one.

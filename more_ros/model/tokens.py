@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from PIL import Image
 
 from more_ros import command
 
@@ -207,8 +208,6 @@ def prepare_images(images, image_size: int) -> torch.Tensor:
     if arr.shape[1] < 1 or arr.shape[2] < 1:
         raise ValueError(f"image has an empty side: {tuple(arr.shape)}")
     if arr.shape[1:3] != (image_size, image_size):
-        from PIL import Image
-
         arr = np.stack([np.asarray(Image.fromarray(a).resize((image_size, image_size), Image.BILINEAR))
                         for a in arr])
     arr = np.ascontiguousarray(arr)

@@ -1,8 +1,8 @@
-"""Where in view a built-in match is: the summary both affinities hand to the decoder.
+"""Where in view a built-in match is: the summary glyph affinity hands to the decoder.
 
-Session 12 measured that our small decoder does not learn to turn towards the one patch a
-per-patch feature marks, but uses an image-wide summary of where that patch is at once
-(``letters.PatchGlyphAffinity``: Distinguish 0.20 -> 0.80 through the graph).
+Our small decoder does not learn to turn towards the one patch a per-patch feature marks, but
+it uses an image-wide summary of where that patch is at once (``letters.PatchGlyphAffinity``:
+Distinguish success 0.20 -> 0.80 through the graph, docs/experiments.md).
 """
 from __future__ import annotations
 

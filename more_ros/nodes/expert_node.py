@@ -19,8 +19,8 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Float32MultiArray, String
 
 from more_ros import msgs, topics
-from more_ros.experts.session import ExpertSession
-from more_ros.nodes import spin
+from more_ros.experts.expert_session import ExpertSession
+from more_ros.node_main import spin
 
 PARAMETERS = {
     "policy": "expert",  # or a more_ros.experts.suboptimal name

@@ -37,7 +37,7 @@ from std_msgs.msg import Float32MultiArray
 from more_ros import command as cmd
 from more_ros import go2, msgs, topics
 from more_ros.control.controller import NODE_NAME, GaitController, GaitParams
-from more_ros.nodes import spin
+from more_ros.node_main import spin
 
 NODE_PARAMETERS = {
     "command_timeout_s": 0.5, "joint_state_timeout_s": 0.1, "odom_timeout_s": 0.2, "watchdog_rate_hz": 50.0,

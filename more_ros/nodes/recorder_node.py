@@ -18,7 +18,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from more_ros import topics
 from more_ros.data.recorder import Recorder, resolve_topics
-from more_ros.nodes import spin
+from more_ros.node_main import spin
 
 PARAMETERS = {
     "bag_path": "bags/recording",

@@ -5,15 +5,15 @@
 """
 from __future__ import annotations
 
+from geometry_msgs.msg import Twist
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
-from geometry_msgs.msg import Twist
 from sensor_msgs.msg import Image
 from std_msgs.msg import Float32MultiArray, String
 
 from more_ros import msgs, topics
-from more_ros.vla_session import TERMINAL_CONFIRMATIONS, VlaSession
-from more_ros.nodes import spin
+from more_ros.model.vla_session import TERMINAL_CONFIRMATIONS, VlaSession
+from more_ros.node_main import spin
 
 PARAMETERS = {
     "checkpoint": "",  # empty: the shipped default checkpoint
@@ -28,6 +28,7 @@ PARAMETERS = {
 
 
 def load_policy(checkpoint: str, num_threads: int):
+    # torch and the model: only a node that loads its own policy needs them (an in-process graph passes one)
     import torch
 
     from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy

@@ -1,4 +1,4 @@
-"""MoRE's training objectives (paper eqs. 7-10; FACTS §4).
+"""MoRE's training objectives (paper eqs. 7-10; the per-dimension backup as in Q-Transformer).
 
 Equation numbers follow the paper's order: (7) the per-dimension autoregressive
 Bellman backup, (8) the conservative RL loss L_RL, (9) the load-balancing loss

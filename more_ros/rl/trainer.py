@@ -38,8 +38,10 @@ from pathlib import Path
 import torch
 import torch.distributed as dist
 from torch.func import functional_call
+from tqdm import tqdm
 
-from more_ros.config import config_path, load_params
+from more_ros.config import config_path, find, load_params
+from more_ros.data.dataset import MoreDataset
 from more_ros.data.episodes import QUALITIES
 from more_ros.model import checkpoint as ckpt
 from more_ros.model.colours import COLOUR_SRGB
@@ -47,6 +49,7 @@ from more_ros.model.more import ADDABLE_PARTS, ModelConfig, MoreModel
 from more_ros.model.tokens import patchify, prepare_images
 from more_ros.rl.losses import (LossWeights, bellman_targets, conservative_q_loss, imitation_loss,
                                 switch_load_balancing_loss)
+from more_ros.rl.synthetic_dataset import SyntheticDataset
 
 SECTION = "more_train"
 CHECKPOINT_RE = re.compile(r"step_(\d+)\.safetensors$")
@@ -89,10 +92,9 @@ class TrainConfig:
     # instructions name these four).
     colour_grounding: bool | None = None
     colour_fit_words: list = field(default_factory=lambda: ["red", "green", "blue", "yellow"])
-    # Patch position embeddings, colour affinity and glyph affinity (MoreModel.embed) override
-    # the model config's flags unless None; a fine-tune from a checkpoint without them adds them.
+    # Patch position embeddings and glyph affinity (MoreModel.embed) override the model
+    # config's flags unless None; a fine-tune from a checkpoint without them adds them.
     patch_positions: bool | None = None
-    colour_affinity: bool | None = None
     glyph_affinity: bool | None = None
 
     def __post_init__(self):
@@ -121,7 +123,7 @@ class TrainConfig:
 
     @classmethod
     def from_yaml(cls, path: str | Path, **overrides) -> "TrainConfig":
-        values = {**load_params(path, SECTION), **{k: v for k, v in overrides.items() if v is not None}}
+        values = {**load_params(find(path), SECTION), **{k: v for k, v in overrides.items() if v is not None}}
         known = {f.name for f in fields(cls)}
         unknown = set(values) - known
         if unknown:
@@ -129,9 +131,7 @@ class TrainConfig:
         return cls(**values)
 
     def model(self) -> ModelConfig:
-        path = Path(self.model_config)
-        if not path.is_file():
-            path = config_path(self.model_config)
+        path = find(self.model_config)
         overrides = {flag: getattr(self, flag) for flag in ADDABLE_PARTS if getattr(self, flag) is not None}
         return ModelConfig.from_yaml(path, variant=self.variant, **overrides)
 
@@ -280,8 +280,6 @@ class Trainer:
     # -- the loop ------------------------------------------------------------------
     def fit(self, on_step=None) -> list[dict]:
         """Train up to cfg.steps; ``on_step(trainer, metrics)`` after each step (may raise to stop)."""
-        from tqdm import tqdm
-
         history, writer, rows = [], None, None
         if self.rank == 0:
             writer, rows = self._open_logs()
@@ -403,7 +401,7 @@ class Trainer:
 
     # -- logs ----------------------------------------------------------------------
     def _open_logs(self):
-        from torch.utils.tensorboard import SummaryWriter
+        from torch.utils.tensorboard import SummaryWriter  # heavy (tensorboard): only rank 0 writes logs
 
         self.out.mkdir(parents=True, exist_ok=True)
         path = self.out / "metrics.csv"
@@ -431,13 +429,9 @@ class Trainer:
 
 def load_dataset(args, image_size: int):
     if args.synthetic:
-        from more_ros.rl.synthetic import SyntheticDataset
-
         return SyntheticDataset(args.synthetic, seed=args.seed or 0, image_size=image_size)
     if not args.data:
         raise SystemExit("more-ros train: give --data DIR (a converted dataset) or --synthetic N")
-    from more_ros.data.dataset import MoreDataset
-
     return MoreDataset(args.data, image_size=image_size)
 
 

@@ -1,6 +1,7 @@
-"""The six task families (FACTS §2), one class each, and ``make(name, seed, suite)``."""
+"""The six task families (the paper's six task families), one class each, and ``make(name, seed, suite)``."""
 from __future__ import annotations
 
+from sim_bridge.suite import Suite
 from sim_bridge.tasks.base import Task
 from sim_bridge.tasks.distinguish import DistinguishTask
 from sim_bridge.tasks.navigation import CrawlTask, GoAvoidTask, GoThroughTask, GoToTask
@@ -16,8 +17,6 @@ def make(name: str, seed: int, suite=None) -> Task:
 
     Raises SuiteError for a task name that is unknown or not in the suite.
     """
-    from sim_bridge.suite import Suite
-
     suite = suite if suite is not None else Suite.default()
     config = suite.task(name)
     return TASK_CLASSES[config.name](config, suite, seed)

@@ -1,7 +1,7 @@
 """Distinguish: walk up to the box that carries the named letter (others are distractors).
 
 Boxes stand in a row across the robot's view, their lettered faces towards
-the start. Success (FACTS §2): the base is within ``reach_distance_m`` of the
+the start. Success (QUART's rule): the base is within ``reach_distance_m`` of the
 target box and either its lateral offset from the box's facing axis is below
 ``lateral_tolerance_m`` or its heading points at the box within
 ``heading_tolerance_rad``. Failure: the robot gets closer than
@@ -15,14 +15,13 @@ import numpy as np
 
 from more_ros.geometry import unit, wrap_angle
 from sim_bridge import scene_objects as so
+from sim_bridge.suite import TASK_PARAMS
 from sim_bridge.tasks.base import Task
 
 
 class DistinguishTask(Task):
     NAME = "distinguish"
-    PARAMS = {"row_distance_m": (2.0, 2.8), "row_bearing_rad": (-0.2, 0.2), "box_spacing_m": (0.7, 0.9),
-              "reach_distance_m": 1.0, "lateral_tolerance_m": 0.2, "heading_tolerance_rad": math.radians(5.0),
-              "wrong_box_distance_m": 0.7, "paired_targets": 0.0}
+    PARAMS = TASK_PARAMS[NAME]
 
     def layout(self) -> None:
         p, rng = self.p, self.rng

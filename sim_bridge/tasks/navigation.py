@@ -1,4 +1,4 @@
-"""Go to, Go avoid, Go through and Crawl (FACTS §2 success rules, QUART evaluation).
+"""Go to, Go avoid, Go through and Crawl (success rules of QUART's evaluation).
 
 Props are placed relative to the start pose: a distance and a bearing (from
 the robot's heading) drawn from the suite's ranges, so the target starts in
@@ -13,6 +13,7 @@ import numpy as np
 from more_ros.command import CRAWL_BODY_HEIGHT_M
 from more_ros.geometry import to_local, unit
 from sim_bridge import scene_objects as so
+from sim_bridge.suite import TASK_PARAMS
 from sim_bridge.tasks.base import Task
 
 OBSTACLE_RGBA = (0.45, 0.45, 0.5, 1.0)
@@ -26,9 +27,7 @@ class GoToTask(Task):
     """
 
     NAME = "go_to"
-    PARAMS = {"target_distance_m": (2.0, 3.0), "target_bearing_rad": (-0.4, 0.4),
-              "distractor_distance_m": (1.5, 3.5), "distractor_bearing_rad": (-0.7, 0.7),
-              "success_radius_m": 1.0, "paired_targets": 0.0}
+    PARAMS = TASK_PARAMS[NAME]
 
     def layout(self) -> None:
         p, yaw0 = self.p, self.start_pose[2]
@@ -81,10 +80,7 @@ class GoAvoidTask(GoToTask):
     """
 
     NAME = "go_avoid"
-    PARAMS = {"target_distance_m": (3.0, 3.8), "target_bearing_rad": (-0.3, 0.3),
-              "distractor_distance_m": (2.0, 4.0), "distractor_bearing_rad": (-0.8, 0.8),
-              "obstacle_fraction": (0.42, 0.55), "obstacle_half_width_m": (0.3, 0.5),
-              "obstacle_offset_m": (-0.15, 0.15), "success_radius_m": 1.0}
+    PARAMS = TASK_PARAMS[NAME]
 
     def layout(self) -> None:
         p, rng = self.p, self.rng
@@ -172,9 +168,7 @@ class GoThroughTask(_PassTask):
     """
 
     NAME = "go_through"
-    PARAMS = {"tunnel_distance_m": (1.6, 2.2), "tunnel_bearing_rad": (-0.3, 0.3), "tunnel_yaw_jitter_rad": (-0.3, 0.3),
-              "distractor_distance_m": (1.6, 2.6), "distractor_bearing_rad": (-0.9, 0.9),
-              "goal_beyond_m": 1.0, "success_radius_m": 1.0}
+    PARAMS = TASK_PARAMS[NAME]
 
     def layout(self) -> None:
         p = self.p
@@ -217,8 +211,7 @@ class CrawlTask(_PassTask):
     """
 
     NAME = "crawl"
-    PARAMS = {"bar_distance_m": (1.2, 1.8), "bar_bearing_rad": (-0.2, 0.2), "bar_yaw_jitter_rad": (-0.2, 0.2),
-              "bar_underside_m": (0.295, 0.31), "goal_beyond_m": 2.5, "success_radius_m": 1.0}
+    PARAMS = TASK_PARAMS[NAME]
 
     def layout(self) -> None:
         p = self.p

@@ -6,7 +6,7 @@ back wall; pitching the body nose-down (command phi of about 0.3-0.4 rad)
 rolls it forward over the head, so the robot must stand facing the traybox,
 its nose over or just before the near wall.
 
-Success (FACTS §2, "the ball ends within 0.10 m of the tray"): the ball is
+Success (QUART's rule, "the ball ends within 0.10 m of the tray"): the ball is
 down (centre below the traybox rim) and horizontally inside the traybox's
 inner square grown by ``success_margin_m``. Failure: the ball is down
 anywhere else (dropped), or in a traybox of another colour.
@@ -19,6 +19,7 @@ import numpy as np
 from more_ros.geometry import to_local
 from sim_bridge import go2_model
 from sim_bridge import scene_objects as so
+from sim_bridge.suite import TASK_PARAMS
 from sim_bridge.tasks.base import Task
 
 BALL_RGBA = (0.95, 0.95, 0.95, 1.0)
@@ -35,9 +36,7 @@ UNLOAD_PITCH_RAD = 0.35
 
 class UnloadTask(Task):
     NAME = "unload"
-    PARAMS = {"traybox_distance_m": (1.6, 2.3), "traybox_bearing_rad": (-0.3, 0.3),
-              "traybox_yaw_jitter_rad": (-0.3, 0.3), "distractor_distance_m": (1.6, 3.0),
-              "distractor_bearing_rad": (-0.9, 0.9), "success_margin_m": 0.10}
+    PARAMS = TASK_PARAMS[NAME]
 
     def layout(self) -> None:
         p, yaw0 = self.p, self.start_pose[2]

@@ -1,4 +1,7 @@
-"""How every ``more-ros bench NAME`` reports: one JSON object with --json, else aligned lines."""
+"""The benchmarks, one module each (``more-ros bench NAME``): sim, gait, vla, convert.
+
+:func:`report` is how every one prints: one JSON object with --json, else aligned lines.
+"""
 from __future__ import annotations
 
 import json

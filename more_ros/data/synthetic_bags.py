@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from more_ros import command as cmd
-from more_ros import go2
+from more_ros import go2, topics
 from more_ros.data.bagwriter import RunWriter, SplitBagWriter
 from more_ros.data.episodes import POLICIES_KEY
 
@@ -32,8 +32,6 @@ def synthetic_image(step: int, size: int = 120) -> np.ndarray:
 def write_synthetic_bag(path: str | Path, num_episodes: int = 3, frames_per_episode: int = 10,
                         image_size: int = 120, skip_topics=(), empty_episode: int | None = None) -> Path:
     """Write a bag of ``num_episodes``; ``skip_topics`` are left out, ``empty_episode`` gets no images."""
-    from more_ros import topics
-
     rng = np.random.default_rng(0)
     bag = SplitBagWriter(path)
     out = RunWriter(bag)

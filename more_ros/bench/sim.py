@@ -1,6 +1,7 @@
 """``more-ros bench sim``: physics steps per second and camera render time of the Go2 sim.
 
-Goals (issue 2, on a 2-core CPU): physics >= 20x real time, a 224x224 frame <= 10 ms.
+Goals on a 2-core CPU, so that lockstep episodes with the camera run faster
+than real time: physics >= 20x real time, a 224x224 frame <= 10 ms.
 Physics is timed in a task scene with a PD stand controller in the loop (the
 cost a lockstep episode pays per tick, ROS transport excluded).
 """
@@ -13,7 +14,8 @@ import time
 import numpy as np
 
 from more_ros import go2
-from more_ros.benchmark import report
+from more_ros.bench import report
+from sim_bridge.sim import Go2Sim
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -32,8 +34,6 @@ def _physics(sim, ticks: int) -> float:
 
 
 def measure(task: str = "go_to", seconds: float = 4.0, frames: int = 100, image_rate_hz: float = 5.0) -> dict:
-    from sim_bridge.sim import Go2Sim
-
     sim = Go2Sim(224, 224)
     ticks = int(round(seconds / go2.CONTROL_DT_S))
     sim.reset(task, 0)

@@ -21,13 +21,16 @@ import argparse
 import json
 import os
 import sys
-import time
 
 import numpy as np
+import rclpy
+from tqdm import tqdm
 
 from more_ros import command as cmd
+from more_ros.control.closed_loop import simulate
 from more_ros.control.controller import GaitController, GaitParams
-from more_ros.control.rollout import simulate
+from more_ros.nodes.graph import GaitGraph, private_domain_id
+from sim_bridge.sim import Go2Sim
 
 TRACKING_GRID = [{"vx": v} for v in (-0.5, 0.3, 0.6, 1.0)] + [{"vy": v} for v in (-0.3, 0.3)] \
     + [{"wz": v} for v in (-0.8, 0.8)]
@@ -47,8 +50,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _new_sim():
-    from sim_bridge.sim import Go2Sim
-
     sim = Go2Sim(image_width=64, image_height=64)
     sim.reset(None, 0)
     return sim
@@ -110,8 +111,6 @@ def height_rows(params: GaitParams, progress) -> list[dict]:
 
 def unload_pitch(params: GaitParams) -> dict:
     """Unload scene: walk 2 s with the ball, stand 1 s, then pitch to the top of the phi range."""
-    from sim_bridge.sim import Go2Sim
-
     sim = Go2Sim(image_width=64, image_height=64)
     sim.reset("unload", 0)
     ctl = GaitController(params)
@@ -152,97 +151,18 @@ def soak(params: GaitParams, seed: int) -> dict:
     return out
 
 
-class GaitGraph:
-    """sim_node (lockstep) + gait_controller_node + a /more/command publisher in one executor.
-
-    ``command_fn()`` gives the command the publisher sends every ``command_period_s``
-    of wall time (None: send nothing). The controller runs on sim time
-    (use_sim_time, from sim_node's /clock), so command staleness is judged in
-    sim seconds; the publisher's wall timer keeps commands fresh up to a graph
-    speed of command_timeout_s / command_period_s (5x real time). rclpy is
-    imported here, not at module level: the rest of this module needs no ROS.
-    """
-
-    def __init__(self, context, command_fn, command_period_s: float = 0.1, sim_overrides=None,
-                 gait_overrides=None):
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
-        from rclpy.parameter import Parameter
-        from std_msgs.msg import Float32MultiArray
-
-        from more_ros import msgs, topics
-        from more_ros.nodes.gait_controller_node import RELIABLE, GaitControllerNode
-        from sim_bridge.sim_node import SimNode
-
-        def overrides(values):
-            return [Parameter(k, value=v) for k, v in (values or {}).items()]
-
-        sim_params = {"mode": "lockstep", "image_width": 64, "image_height": 64, **(sim_overrides or {})}
-        self.sim_node = SimNode(context=context, parameter_overrides=overrides(sim_params))
-        self.gait_node = GaitControllerNode(
-            context=context, parameter_overrides=overrides({"use_sim_time": True, **(gait_overrides or {})}))
-        self.commander = Node("gait_commander", context=context)
-        self.command_fn = command_fn
-        self.command_pub = self.commander.create_publisher(Float32MultiArray, topics.COMMAND, RELIABLE)
-        self.commander.create_timer(command_period_s, self._publish_command)
-        self._to_msg = msgs.command_to_multiarray
-        self.executor = SingleThreadedExecutor(context=context)
-        for node in (self.sim_node, self.gait_node, self.commander):
-            self.executor.add_node(node)
-
-    @property
-    def sim(self):
-        return self.sim_node.sim
-
-    def _publish_command(self) -> None:
-        command = self.command_fn()
-        if command is not None:
-            self.command_pub.publish(self._to_msg(command))
-
-    def start(self, wall_limit_s: float = 10.0) -> None:
-        """Wait until the nodes see each other, then reset the sim so tick 0 reaches the controller."""
-        deadline = time.monotonic() + wall_limit_s
-        while not (self.sim_node.pub_joints.get_subscription_count() > 0
-                   and self.gait_node.pub.get_subscription_count() > 0
-                   and self.command_pub.get_subscription_count() > 0):
-            if time.monotonic() > deadline:
-                raise RuntimeError("gait graph: nodes did not discover each other")
-            self.executor.spin_once(timeout_sec=0.01)
-        self.sim_node.reset(None, 0)
-
-    def spin_for(self, sim_seconds: float, wall_limit_s: float = 60.0) -> float:
-        """Spin until ``sim_seconds`` more sim time passed; returns the wall seconds it took."""
-        end = self.sim.time_s + sim_seconds
-        start = time.monotonic()
-        while self.sim.time_s < end - 1e-9:
-            if time.monotonic() - start > wall_limit_s:
-                break
-            self.executor.spin_once(timeout_sec=0.05)
-        return time.monotonic() - start
-
-    def shutdown(self) -> None:
-        self.executor.shutdown()
-        for node in (self.sim_node, self.gait_node, self.commander):
-            node.destroy_node()
-
-
 def ros_realtime_factor(sim_seconds: float) -> tuple[float | None, str]:
     """Sim seconds per wall second of the lockstep graph walking at 0.5 m/s (after a 1 s warm-up)."""
-    try:
-        import rclpy
-    except ImportError as exc:
-        return None, f"rclpy unavailable: {exc}"
     context = rclpy.Context()
-    rclpy.init(context=context)
+    rclpy.init(context=context, domain_id=private_domain_id())
     try:
-        graph = GaitGraph(context, lambda: cmd.make_command(vx=0.5))
-        graph.start()
-        graph.spin_for(1.0)
-        t0 = graph.sim.time_s
-        wall = graph.spin_for(sim_seconds, wall_limit_s=10 * sim_seconds)
-        factor = (graph.sim.time_s - t0) / wall
-        fell = graph.sim.fallen
-        graph.shutdown()
+        with GaitGraph(context, lambda: cmd.make_command(vx=0.5)) as graph:
+            graph.begin()
+            graph.spin_sim(1.0)
+            t0 = graph.sim.time_s
+            wall = graph.spin_sim(sim_seconds, wall_limit_s=10 * sim_seconds)
+            factor = (graph.sim.time_s - t0) / wall
+            fell = graph.sim.fallen
     finally:
         context.try_shutdown()
     return round(factor, 3), (f"sim_node lockstep (64x64 camera at its default rate, /clock on) + "
@@ -251,8 +171,6 @@ def ros_realtime_factor(sim_seconds: float) -> tuple[float | None, str]:
 
 
 def run(args) -> int:
-    from tqdm import tqdm
-
     params = GaitParams.from_config(args.config) if args.config else GaitParams.from_config()
     progress = tqdm(total=len(TRACKING_GRID) + 4 + 5 + args.soak_runs + 2, file=sys.stderr, desc="bench gait")
     tick = tick_time_us(params)

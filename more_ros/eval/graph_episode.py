@@ -1,6 +1,6 @@
 """One episode through the real node graph: sim_node (lockstep) + gait_controller_node + vla_node.
 
-All three nodes and a monitor run in one in-process SingleThreadedExecutor and
+All three nodes and a monitor run in one in-process graph (more_ros.nodes.graph) and
 talk over DDS exactly as separate processes would. A fresh graph is built per
 episode (sim time restarts at 0 on a reset, so a fresh graph avoids time
 jumping backwards under the nodes' use_sim_time clocks).
@@ -13,14 +13,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from nav_msgs.msg import Odometry
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image
 from std_msgs.msg import String
 
 from more_ros import msgs, topics
+from more_ros.nodes.gait_controller_node import GaitControllerNode
+from more_ros.nodes.graph import InProcessGraph, params
+from more_ros.nodes.vla_node import VlaNode
+from sim_bridge.sim_node import SimNode
 
 
 @dataclass
@@ -68,15 +70,6 @@ class EpisodeMonitor(Node):
         return self.status is not None and self.status.get("phase") not in (None, "running")
 
 
-def _wait_until(executor, predicate, timeout_s: float) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        executor.spin_once(timeout_sec=0.01)
-    return True
-
-
 def run_graph_episode(context, policy, task: str, seed: int, *, suite: str = "", image_size: int = 120,
                       instruction: str | None = None, record: bool = False,
                       terminal_confirmations: int | None = None, wall_timeout_s: float = 300.0) -> EpisodeOutcome:
@@ -84,38 +77,22 @@ def run_graph_episode(context, policy, task: str, seed: int, *, suite: str = "",
 
     ``terminal_confirmations``: the vla_node parameter (None: its default).
     """
-    from more_ros.nodes.gait_controller_node import GaitControllerNode
-    from more_ros.nodes.vla_node import VlaNode
-    from sim_bridge.sim_node import SimNode
-
-    sim_time = [Parameter("use_sim_time", value=True)]
-    sim = SimNode(context=context, parameter_overrides=[
-        Parameter("mode", value="lockstep"), Parameter("suite", value=suite),
-        Parameter("image_width", value=image_size), Parameter("image_height", value=image_size),
-        Parameter("publish_instruction", value=instruction is None)])
-    gait = GaitControllerNode(context=context, parameter_overrides=sim_time)
-    vla_params = sim_time if terminal_confirmations is None else \
-        sim_time + [Parameter("terminal_confirmations", value=int(terminal_confirmations))]
-    vla = VlaNode(policy=policy, context=context, parameter_overrides=vla_params)
-    monitor = EpisodeMonitor(record, context=context)
-    nodes = [sim, gait, vla, monitor]
-    executor = SingleThreadedExecutor(context=context)
-    for node in nodes:
-        executor.add_node(node)
-    wall_start = time.monotonic()
-    try:
-        # Reset only once every link of the loop is matched, so no tick's message is lost to discovery.
-        linked = _wait_until(executor, lambda: sim.pub_joints.get_subscription_count() > 0
-                             and sim.pub_image.get_subscription_count() > 0
-                             and monitor.instruction_pub.get_subscription_count() > 0
-                             and sim.pub_status.get_subscription_count() > 0, 20.0)
-        if not linked:
-            raise RuntimeError("node graph did not connect within 20 s (DDS discovery)")
+    with InProcessGraph(context) as graph:
+        sim = graph.add(SimNode(context=context, parameter_overrides=params(
+            mode="lockstep", suite=suite, image_width=image_size, image_height=image_size,
+            publish_instruction=instruction is None)))
+        graph.add(GaitControllerNode(context=context, parameter_overrides=params(use_sim_time=True)))
+        vla_params = {} if terminal_confirmations is None else {"terminal_confirmations": int(terminal_confirmations)}
+        graph.add(VlaNode(policy=policy, context=context, parameter_overrides=params(use_sim_time=True, **vla_params)))
+        monitor = graph.add(EpisodeMonitor(record, context=context))
+        wall_start = time.monotonic()
+        graph.wait_linked([(sim.pub_joints, 1), (sim.pub_image, 1), (monitor.instruction_pub, 1),
+                           (sim.pub_status, 1)], timeout_s=20.0)
         sim.reset(task, seed)
         text = sim.sim.info.instruction if instruction is None else instruction
         if instruction is not None:
             monitor.instruction_pub.publish(String(data=instruction))
-        _wait_until(executor, lambda: monitor.decided, wall_timeout_s)
+        graph.spin_until(lambda: monitor.decided, wall_timeout_s)
         status = monitor.status or {}
         outcome = EpisodeOutcome(task, seed, text, bool(status.get("success")),
                                  str(status.get("reason", "wall-clock timeout")), float(sim.sim.time_s),
@@ -123,7 +100,3 @@ def run_graph_episode(context, policy, task: str, seed: int, *, suite: str = "",
         if record:
             outcome.topdown, outcome.extent = sim.sim.render_topdown_with_extent()
         return outcome
-    finally:
-        executor.shutdown()
-        for node in nodes:
-            node.destroy_node()

@@ -61,7 +61,7 @@ def run_episode(sim, controller, policy, task: str, seed: int, rng: np.random.Ge
                 t0_ns: int = 0, driver=None, finish_s: float = 0.0) -> EpisodeResult:
     """Run ``policy`` on ``task``/``seed`` until the sim decides; record to ``writer`` (a RunWriter).
 
-    ``driver`` (a more_ros.vla_session.VlaSession), if given, drives instead of ``policy``,
+    ``driver`` (a more_ros.model.vla_session.VlaSession), if given, drives instead of ``policy``,
     which then only labels the frames; ``finish_s``: how long a success may be followed
     until the policy's T = 1 (see the module docstring).
     """

@@ -6,7 +6,7 @@ takes to read and deserialize every message of the bag (no processing);
 (alignment, PNG encoding, parquet, stats, meta). ``ratio`` = the first /
 the second; the goal is >= 0.5. Without ``--bag`` it measures the sample
 bag (bags/sample, collected by ``more-ros collect``) if the source tree has
-it, else a synthetic bag (more_ros.data.synthetic) of the collector's rates.
+it, else a synthetic bag (more_ros.data.synthetic_bags) of the collector's rates.
 """
 from __future__ import annotations
 
@@ -16,14 +16,16 @@ import tempfile
 import time
 from pathlib import Path
 
-from more_ros.benchmark import report
+from rosbags.highlevel import AnyReader
+
+from more_ros.bench import report
+from more_ros.data.convert import convert, expand_bags
+from more_ros.data.synthetic_bags import write_synthetic_bag
 
 SAMPLE_BAG = Path(__file__).resolve().parents[2] / "bags" / "sample"
 
 
 def raw_read_seconds(bags: list[Path]) -> tuple[float, int]:
-    from rosbags.highlevel import AnyReader
-
     start = time.perf_counter()
     count = 0
     for bag in bags:
@@ -35,8 +37,6 @@ def raw_read_seconds(bags: list[Path]) -> tuple[float, int]:
 
 
 def convert_seconds(bags: list[Path], workers: int) -> tuple[float, int]:
-    from more_ros.data.convert import convert
-
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
         info, errors = convert(bags, Path(tmp) / "ds", workers=workers, progress=False)
@@ -57,9 +57,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
-    from more_ros.data.convert import expand_bags
-    from more_ros.data.synthetic import write_synthetic_bag
-
     with tempfile.TemporaryDirectory() as tmp:
         if args.bag or (SAMPLE_BAG.exists() and not args.synthetic):
             source = args.bag or str(SAMPLE_BAG)

@@ -23,8 +23,14 @@ import time
 
 import numpy as np
 import torch
+from transformers import FuyuConfig, FuyuForCausalLM
 
-from more_ros.benchmark import report
+from more_ros.bench import report
+from more_ros.model.more import ModelConfig, add_adapters
+from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
+from more_ros.model.tokens import patchify
+from more_ros.rl.synthetic_dataset import SyntheticDataset
+from more_ros.rl.trainer import TrainConfig, Trainer
 
 INSTRUCTION = "go to the red cube and avoid the obstacle"
 
@@ -50,10 +56,6 @@ def _interleaved_ms(fns: dict, repeats: int) -> dict[str, float]:
 
 def fuyu8b_params() -> dict[str, int]:
     """Parameter counts of the fuyu-8b-shaped MoRE (meta device: no memory, no weights)."""
-    from transformers import FuyuConfig, FuyuForCausalLM
-
-    from more_ros.model.more import ModelConfig, add_adapters
-
     with torch.device("meta"):
         model = FuyuForCausalLM(FuyuConfig())
         base = sum(p.numel() for p in model.parameters())
@@ -63,9 +65,6 @@ def fuyu8b_params() -> dict[str, int]:
 
 
 def train_samples_per_s(steps: int, batch_size: int) -> float:
-    from more_ros.rl.synthetic import SyntheticDataset
-    from more_ros.rl.trainer import Trainer, TrainConfig
-
     with tempfile.TemporaryDirectory() as out:
         cfg = TrainConfig(steps=steps + 1, batch_size=batch_size, checkpoint_every=10 ** 9, log_every=10 ** 9)
         trainer = Trainer(cfg, SyntheticDataset(200), out, progress=False)
@@ -78,10 +77,6 @@ def train_samples_per_s(steps: int, batch_size: int) -> float:
 
 def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, train_steps: int = 5,
             train_batch: int = 8) -> dict:
-    from more_ros.model.more import ModelConfig
-    from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
-    from more_ros.model.tokens import patchify
-
     torch.set_num_threads(threads)
     load_before = os.getloadavg()[0]
     path = checkpoint or (DEFAULT_CHECKPOINT if DEFAULT_CHECKPOINT.exists() else None)

@@ -18,7 +18,7 @@ bag's raw messages at a time). Both paths write the same schema:
 in-process (sim + GaitController + policy in a Python loop, the fast path)
 and ``--through-ros`` (sim_node, gait_controller_node, expert_node and
 recorder_node in one executor, lockstep). In-process, a success is recorded on
-until the expert stands (``--finish-s``, more_ros.data.rollout); through ROS an
+until the expert stands (``--finish-s``, more_ros.episode); through ROS an
 episode ends at the sim's decision.
 
 ``--dagger CKPT`` (DAgger, Ross et al. 2011, in-process only): in the episodes
@@ -32,112 +32,34 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing as mp
+import os
 import sys
+import threading
 import time
+from functools import partial
 from pathlib import Path
+from queue import Queue
 
 import numpy as np
+from tqdm import tqdm
 
-POLICY_STREAM = 7919  # keeps policy draws apart from the task's own seeded stream
-# After a success, record on for up to this long until the expert stands: go_to / go_avoid experts
-# stop inside the success radius, past the point where the sim decides (experts/scripted.py).
-FINISH_S = 3.0
-
-
-DAGGER = "dagger"  # plan policy name: the learner drives, the task's expert labels
+from more_ros.collect.plan import FINISH_S, plan_episodes, summarise, worker_jobs
+from more_ros.config import ConfigError, config_path, load_params
+from sim_bridge.suite import Suite
 
 
-def plan_episodes(task_names, base_seed: int, episodes: int, suboptimal_fraction: float,
-                  shard_index: int = 0, num_shards: int = 1, policies=None, dagger: bool = False) -> list[dict]:
-    """This shard's episodes: dicts of index, task, seed, policy (``dagger``: "dagger" for "expert")."""
-    from more_ros.experts.suboptimal import SUBOPTIMAL
-
-    if not 0 <= shard_index < num_shards:
-        raise ValueError(f"shard index {shard_index} outside [0, {num_shards})")
-    if not 0.0 <= suboptimal_fraction <= 1.0:
-        raise ValueError(f"suboptimal fraction {suboptimal_fraction} outside [0, 1]")
-    names = list(policies or SUBOPTIMAL)
-    tasks = list(task_names)
-    plan = []
-    for i in range(episodes):
-        if i % num_shards != shard_index:
-            continue
-        rng = np.random.default_rng([POLICY_STREAM, i])
-        policy = "expert" if rng.random() >= suboptimal_fraction else names[int(rng.integers(len(names)))]
-        if dagger and policy == "expert":
-            policy = DAGGER
-        plan.append({"index": i, "task": tasks[i % len(tasks)], "seed": base_seed + i // len(tasks),
-                     "policy": policy})
-    return plan
-
-
-def learner_driver(checkpoint: str):
-    """A MoRE checkpoint as the VLA node runs it (a VlaSession), on one CPU thread."""
-    import torch
-
-    from more_ros.model.policy import MorePolicy
-    from more_ros.vla_session import VlaSession
-
-    torch.set_num_threads(1)  # one per worker process: the workers already fill the cores
-    return VlaSession(MorePolicy.from_checkpoint(checkpoint))
-
-
-def collect_in_process(plan: list[dict], bag_path: Path, suite_path: str, image_size: int, report=None,
-                       compress: bool = True, dagger: str | None = None, finish_s: float = FINISH_S) -> list:
-    """Run ``plan`` in this process, recording to ``bag_path``; returns the EpisodeResults.
-
-    ``dagger``: the checkpoint that drives the plan's "dagger" episodes; ``finish_s``: how long
-    a success is recorded on until the expert stands (more_ros.data.rollout.run_episode).
-    """
-    from more_ros.control.controller import GaitController
-    from more_ros.data.bagwriter import RunWriter, SplitBagWriter
-    from more_ros.data.episodes import POLICIES_KEY
-    from more_ros.data.rollout import run_episode
-    from more_ros.experts.suboptimal import make_policy
-    from sim_bridge.sim import Go2Sim
-    from sim_bridge.suite import Suite
-
-    suite = Suite.load(suite_path)
-    sim = Go2Sim(image_width=image_size, image_height=image_size, suite=suite)
-    controller = GaitController()
-    bag = SplitBagWriter(bag_path, compress=compress)
-    writer = RunWriter(bag)
-    driver = learner_driver(dagger) if any(item["policy"] == DAGGER for item in plan) else None
-    labels, results, t0 = {}, [], 0
-    try:
-        for item in plan:
-            relabel = item["policy"] == DAGGER
-            policy = make_policy("expert" if relabel else item["policy"], item["task"])
-            rng = np.random.default_rng([POLICY_STREAM, item["index"], 1])
-            result = run_episode(sim, controller, policy, item["task"], item["seed"], rng, writer, t0_ns=t0,
-                                 driver=driver if relabel else None, finish_s=finish_s)
-            if relabel:
-                result.policy, result.quality = DAGGER, "relabelled"
-            t0 = result.end_ns + 1_000_000_000
-            labels[f"{item['task']}:{item['seed']}"] = {"policy": result.policy, "quality": result.quality}
-            bag.custom_data[POLICIES_KEY] = json.dumps(labels, sort_keys=True)
-            bag.flush()
-            results.append(result)
-            if report is not None:
-                report(result)
-    finally:
-        bag.close()
-        sim.close()
-    return results
-
-
-def _worker(jobs, suite_path, image_size, through_ros, compress, queue, dagger=None, finish_s=FINISH_S):
-    """One worker process: each job is (plan chunk, bag path)."""
-    import os
-
+def _worker(jobs, suite_path, image_size, through_ros, compress, queue, dagger=None, finish_s=FINISH_S,
+            max_episode_s=None):
+    """One worker (a process, or a thread when there is only one): each job is (plan chunk, bag path)."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     try:
-        from functools import partial
-
+        # Imported in the worker, after MUJOCO_GL is set: the parent process needs neither MuJoCo nor rclpy.
         if through_ros:
-            from more_ros.data.collect_ros import collect_through_ros as run
+            from more_ros.collect.through_ros import collect_through_ros as run  # MuJoCo and rclpy
         else:
-            run = partial(collect_in_process, dagger=dagger, finish_s=finish_s)
+            from more_ros.collect.in_process import collect_in_process  # MuJoCo
+
+            run = partial(collect_in_process, dagger=dagger, finish_s=finish_s, max_episode_s=max_episode_s)
         for plan, bag_path in jobs:
             run(plan, Path(bag_path), suite_path, image_size,
                 report=lambda r: queue.put(("episode", r.__dict__)), compress=compress)
@@ -146,39 +68,12 @@ def _worker(jobs, suite_path, image_size, through_ros, compress, queue, dagger=N
         queue.put(("error", f"{type(exc).__name__}: {exc}"))
 
 
-def worker_jobs(plan: list[dict], out: Path, shard_index: int, workers: int, episodes_per_bag: int) -> list:
-    """Per worker, its episodes cut into bags ``OUT/part-SSS-WW-BBB`` of at most ``episodes_per_bag``."""
-    jobs = []
-    for k in range(workers):
-        mine = plan[k::workers]
-        jobs.append([(mine[b:b + episodes_per_bag],
-                      str(out / f"part-{shard_index:03d}-{k:02d}-{b // episodes_per_bag:03d}"))
-                     for b in range(0, len(mine), episodes_per_bag)])
-    return jobs
-
-
-def summarise(results: list[dict]) -> dict:
-    table: dict[str, dict] = {}
-    for r in results:
-        for key in (f"task/{r['task']}", f"policy/{r['policy']}", f"{r['quality']}/{r['task']}"):
-            row = table.setdefault(key, {"episodes": 0, "successes": 0, "sim_s": 0.0})
-            row["episodes"] += 1
-            row["successes"] += int(r["success"])
-            row["sim_s"] += r["duration_s"]
-    for row in table.values():
-        row["success_rate"] = round(row["successes"] / row["episodes"], 3)
-        row["mean_duration_s"] = round(row.pop("sim_s") / row["episodes"], 2)
-    return dict(sorted(table.items()))
-
-
 CONFIG_FILE = "collect.yaml"
 CONFIG_SECTION = "collect"
 
 
 def config_defaults() -> dict:
     """The ``collect`` section of config/collect.yaml (empty if the file is absent)."""
-    from more_ros.config import ConfigError, config_path, load_params
-
     try:
         return load_params(config_path(CONFIG_FILE), CONFIG_SECTION)
     except ConfigError:
@@ -209,6 +104,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--finish-s", type=float, default=float(d.get("finish_s", FINISH_S)),
                         help="after a success, record on for up to this many seconds until the expert "
                              f"stands (in-process; default {FINISH_S:g}; 0: stop at the sim's decision)")
+    parser.add_argument("--max-episode-s", type=float, metavar="S",
+                        help="cap every task's time limit at S sim seconds (in-process; for quick trial runs)")
     parser.add_argument("--compression", choices=("zstd", "none"), default=d.get("compression", "zstd"),
                         help="MCAP chunk compression (default zstd, about 10x smaller)")
     parser.add_argument("--episodes-per-bag", type=int, default=int(d.get("episodes_per_bag", 100)),
@@ -217,19 +114,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
-    from tqdm import tqdm
-
-    from sim_bridge.suite import Suite
-
     suite = Suite.load(args.suite)
     tasks = args.tasks.split(",") if args.tasks else list(suite.tasks)
     unknown = [t for t in tasks if t not in suite.tasks]
     if unknown:
         print(f"error: {args.suite}: no task(s) {', '.join(unknown)}", file=sys.stderr)
         return 2
-    if args.dagger and args.through_ros:
-        print("error: --dagger runs in-process only (drop --through-ros)", file=sys.stderr)
-        return 2
+    for flag, value in (("--dagger", args.dagger), ("--max-episode-s", args.max_episode_s)):
+        if value is not None and args.through_ros:
+            print(f"error: {flag} runs in-process only (drop --through-ros)", file=sys.stderr)
+            return 2
     if args.dagger and not Path(args.dagger).is_file():
         print(f"error: --dagger {args.dagger}: no such checkpoint", file=sys.stderr)
         return 2
@@ -249,10 +143,13 @@ def run(args) -> int:
         print(f"error: {', '.join(existing)} exist already", file=sys.stderr)
         return 2
     out.mkdir(parents=True, exist_ok=True)
-    ctx = mp.get_context("spawn")
-    queue = ctx.Queue()
-    procs = [ctx.Process(target=_worker, args=(j, args.suite, args.image_size, args.through_ros,
-                                               args.compression == "zstd", queue, args.dagger, args.finish_s))
+    if len(jobs) == 1:  # one worker runs on a thread here: no process to spawn, no second torch import
+        queue, make = Queue(), lambda **kw: threading.Thread(daemon=True, **kw)
+    else:
+        ctx = mp.get_context("spawn")
+        queue, make = ctx.Queue(), ctx.Process
+    procs = [make(target=_worker, args=(j, args.suite, args.image_size, args.through_ros, args.compression == "zstd",
+                                        queue, args.dagger, args.finish_s, args.max_episode_s))
              for j in jobs]
     start = time.monotonic()
     for p in procs:

@@ -1,4 +1,4 @@
-"""An in-memory stand-in for MoreDataset with the same item contract (COMMON.md).
+"""An in-memory stand-in for MoreDataset with the same item contract (more_ros/data/dataset.py).
 
 Each episode shows one coloured shape on a grey floor that grows as the robot
 "approaches" it over ``EPISODE_FRAMES`` frames; the instruction names it.

@@ -1,0 +1,202 @@
+"""``more-ros recipe``: run a declarative training recipe (``config/recipe.yaml``), resumably.
+
+    more-ros recipe run config/recipe.yaml                 # what `make checkpoint` runs
+    more-ros recipe run config/recipe.yaml --tiny          # every stage at toy scale (a test)
+    more-ros recipe plan config/recipe.yaml                # the commands it would run now
+
+A recipe is a list of stages, each making one output from the outputs of earlier ones:
+
+- ``collect``: ``more-ros collect`` into DATA/NAME (``dagger: STAGE``: that run drives);
+- ``convert``: ``more-ros bag2dataset`` of the named collections into DATA/NAME;
+- ``train``: ``more-ros train`` into RUNS/NAME (``init_from: STAGE``: start from that run).
+
+A stage is done when its output's marker exists and is newer than every input's marker (as make
+decides): a collection's ``NAME.done`` stamp, a dataset's ``meta/info.json``, a run's
+``model.safetensors``. Each is written only once the output is complete, so a killed recipe goes
+on where it stopped: an unfinished collection is deleted and collected again, a conversion
+replaces its dataset in one rename, and training resumes from its last checkpoint.
+"""
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from more_ros import cli
+from more_ros.config import ConfigError, find, load_params
+
+SECTION = "recipe"
+KINDS = ("collect", "convert", "train")
+SHIPPED = Path(__file__).resolve().parent / "assets" / "more_default.safetensors"
+
+
+@dataclass
+class Stage:
+    name: str
+    kind: str
+    spec: dict | list
+    inputs: list[str] = field(default_factory=list)  # names of the stages it reads
+
+
+@dataclass
+class Recipe:
+    stages: list[Stage]
+    ship: str
+    tiny: dict
+
+    @classmethod
+    def load(cls, path: str | Path) -> "Recipe":
+        path = find(path)
+        p = load_params(path, SECTION)
+        raw = p.get("stages")
+        if not isinstance(raw, list) or not raw:
+            raise ConfigError(f"{path}: recipe.stages: expected a non-empty list")
+        stages: dict[str, Stage] = {}
+        for i, item in enumerate(raw):
+            where = f"{path}: recipe.stages[{i}]"
+            kinds = [k for k in KINDS if isinstance(item, dict) and k in item]
+            if not isinstance(item, dict) or not isinstance(item.get("name"), str) or len(kinds) != 1:
+                raise ConfigError(f"{where}: expected {{name: ..., one of {'/'.join(KINDS)}: ...}}")
+            name, kind = item["name"], kinds[0]
+            if name in stages:
+                raise ConfigError(f"{where}: stage {name!r} is defined twice")
+            spec = item[kind]
+            inputs = _inputs(kind, spec, where)
+            for ref in inputs:
+                if ref not in stages:
+                    raise ConfigError(f"{where}: {name} reads {ref!r}, which no earlier stage makes")
+            stages[name] = Stage(name, kind, spec, inputs)
+        ship = str(p.get("ship", ""))
+        if ship and (ship not in stages or stages[ship].kind != "train"):
+            raise ConfigError(f"{path}: recipe.ship: {ship!r} is not a train stage")
+        return cls(list(stages.values()), ship, dict(p.get("tiny") or {}))
+
+
+def _inputs(kind: str, spec, where: str) -> list[str]:
+    if kind == "convert":
+        if not isinstance(spec, list) or not spec or not all(isinstance(s, str) for s in spec):
+            raise ConfigError(f"{where}: convert: expected a list of collect stage names")
+        return list(spec)
+    if not isinstance(spec, dict):
+        raise ConfigError(f"{where}: {kind}: expected a mapping")
+    if kind == "collect":
+        for key in ("suite", "episodes"):
+            if key not in spec:
+                raise ConfigError(f"{where}: collect: {key} is required")
+        return [spec["dagger"]] if spec.get("dagger") else []
+    for key in ("config", "data"):
+        if key not in spec:
+            raise ConfigError(f"{where}: train: {key} is required")
+    return [spec["data"]] + ([spec["init_from"]] if spec.get("init_from") else [])
+
+
+class Runner:
+    """Where a recipe's outputs go and the command each stage runs."""
+
+    def __init__(self, recipe: Recipe, data_dir: Path, runs_dir: Path, tiny: bool = False, workers: int = 2,
+                 threads: int = 2):
+        self.recipe, self.data, self.runs, self.tiny = recipe, Path(data_dir), Path(runs_dir), tiny
+        self.workers = int(recipe.tiny.get("workers", 1)) if tiny else workers
+        self.threads = threads
+        self.by_name = {s.name: s for s in recipe.stages}
+
+    def output(self, stage: Stage) -> Path:
+        return (self.runs if stage.kind == "train" else self.data) / stage.name
+
+    def marker(self, stage: Stage) -> Path:
+        out = self.output(stage)
+        return {"collect": out.with_name(out.name + ".done"), "convert": out / "meta" / "info.json",
+                "train": out / "model.safetensors"}[stage.kind]
+
+    def done(self, stage: Stage) -> bool:
+        marker = self.marker(stage)
+        if not marker.exists():
+            return False
+        mtime = marker.stat().st_mtime
+        return all(self.done(self.by_name[i]) and self.marker(self.by_name[i]).stat().st_mtime <= mtime
+                   for i in stage.inputs)
+
+    def argv(self, stage: Stage) -> list[str]:
+        """The ``more-ros`` arguments of the stage (its command line, minus ``more-ros``)."""
+        spec, out = stage.spec, str(self.output(stage))
+        if stage.kind == "convert":
+            return ["bag2dataset", *(str(self.output(self.by_name[n])) for n in spec), "--out", out, "--overwrite"]
+        if stage.kind == "collect":
+            episodes = int(self.recipe.tiny.get("episodes", 2)) if self.tiny else int(spec["episodes"])
+            argv = ["collect", "--workers", str(self.workers), "--suite", str(spec["suite"]), "--episodes",
+                    str(episodes), "--suboptimal-fraction", str(spec.get("suboptimal_fraction", 0.0)), "--out", out]
+            if spec.get("dagger"):
+                argv += ["--dagger", str(self.marker(self.by_name[spec["dagger"]]))]
+            if self.tiny:
+                argv += ["--max-episode-s", str(self.recipe.tiny.get("max_episode_s", 2.0)), "--no-progress"]
+            return argv
+        argv = ["train", "--threads", str(self.threads), "--config", str(spec["config"]), "--data",
+                str(self.output(self.by_name[spec["data"]])), "--out", out]
+        if spec.get("init_from"):
+            argv += ["--init-from", str(self.marker(self.by_name[spec["init_from"]]))]
+        steps = self.recipe.tiny.get("steps", 2) if self.tiny else spec.get("steps")
+        if steps is not None:
+            argv += ["--steps", str(int(steps))]
+        if self.tiny:
+            argv += ["--batch-size", str(int(self.recipe.tiny.get("batch_size", 4))), "--no-progress"]
+        return argv
+
+    def pending(self) -> list[Stage]:
+        return [s for s in self.recipe.stages if not self.done(s)]
+
+    def run_stage(self, stage: Stage) -> None:
+        out, marker = self.output(stage), self.marker(stage)
+        if stage.kind == "collect":  # a collection is whole or not at all
+            shutil.rmtree(out, ignore_errors=True)
+            marker.unlink(missing_ok=True)
+        argv = self.argv(stage)
+        print(f"[recipe] {stage.name}: more-ros {' '.join(argv)}", file=sys.stderr, flush=True)
+        rc = cli.main(argv)
+        if rc != 0:
+            raise RuntimeError(f"stage {stage.name} failed (exit {rc}): more-ros {' '.join(argv)}")
+        if stage.kind == "collect":
+            marker.touch()
+        if not marker.exists():
+            raise RuntimeError(f"stage {stage.name} finished without writing {marker}")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("action", choices=("run", "plan"), help="run the pending stages, or list their commands")
+    parser.add_argument("recipe", nargs="?", default="recipe.yaml", help="recipe file (default config/recipe.yaml)")
+    parser.add_argument("--data-dir", default="runs/data", help="where collections and datasets go")
+    parser.add_argument("--runs-dir", default="runs/train", help="where training runs go")
+    parser.add_argument("--tiny", action="store_true",
+                        help="every stage at the recipe's toy scale (a few episodes, a few steps)")
+    parser.add_argument("--workers", type=int, default=2, help="collection worker processes")
+    parser.add_argument("--threads", type=int, default=2, help="torch threads of training")
+    parser.add_argument("--ship", action="store_true",
+                        help=f"copy the recipe's ship stage's model.safetensors to {SHIPPED.name} at the end")
+
+
+def run(args) -> int:
+    try:
+        recipe = Recipe.load(args.recipe)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    runner = Runner(recipe, args.data_dir, args.runs_dir, tiny=args.tiny, workers=args.workers,
+                    threads=args.threads)
+    pending = runner.pending()
+    if args.action == "plan":
+        for stage in pending:
+            print("more-ros " + " ".join(runner.argv(stage)))
+        return 0
+    print(f"[recipe] {len(recipe.stages) - len(pending)} of {len(recipe.stages)} stages done; "
+          f"running {len(pending)}", file=sys.stderr)
+    for stage in recipe.stages:  # in order: a stage may depend on one redone before it
+        if not runner.done(stage):
+            runner.run_stage(stage)
+    if args.ship and recipe.ship:
+        source = runner.marker(runner.by_name[recipe.ship])
+        tmp = SHIPPED.with_suffix(".tmp")
+        shutil.copyfile(source, tmp)
+        tmp.replace(SHIPPED)
+        print(f"[recipe] shipped {source} -> {SHIPPED}", file=sys.stderr)
+    return 0
