@@ -1,17 +1,14 @@
 """ament_python package more_ros (also a plain pip package: `pip install -e .[dev]`)."""
+import runpy
 from glob import glob
+from pathlib import Path
 
 from setuptools import find_packages, setup
 
 PACKAGE = "more_ros"
 
-NODES = {
-    "sim_node": "sim_bridge.sim_node:main",
-    "gait_controller_node": "more_ros.nodes.gait_controller_node:main",
-    "vla_node": "more_ros.nodes.vla_node:main",
-    "expert_node": "more_ros.nodes.expert_node:main",
-    "recorder_node": "more_ros.nodes.recorder_node:main",
-}
+# The node executables' one table (read, not imported: the package is not installed yet).
+NODES = runpy.run_path(str(Path(__file__).resolve().parent / "more_ros" / "node_main.py"))["NODES"]
 
 setup(
     name=PACKAGE,

@@ -12,13 +12,13 @@ options override. ROS_DOMAIN_ID comes from the environment, as for any launch.
 from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
-from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable
 from launch.conditions import IfCondition
 from launch.substitutions import EnvironmentVariable, LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 
+from launch import LaunchDescription
 from more_ros.deploy.up import RECORDER, SIM, VLA, load_graph
 
 PACKAGE = "more_ros"

@@ -1,4 +1,17 @@
-"""The ``main()`` every node executable shares (a leaf module: sim_bridge's node uses it too)."""
+"""The node executables: their entry points and the ``main()`` they share.
+
+A leaf module (sim_bridge's node uses it too) that imports nothing at the top, so that setup.py
+can read ``NODES`` from it before the package is installed.
+"""
+
+# executable -> entry point (setup.py's console scripts; `more-ros up` runs them from a source tree)
+NODES = {
+    "sim_node": "sim_bridge.sim_node:main",
+    "gait_controller_node": "more_ros.nodes.gait_controller_node:main",
+    "vla_node": "more_ros.nodes.vla_node:main",
+    "expert_node": "more_ros.nodes.expert_node:main",
+    "recorder_node": "more_ros.nodes.recorder_node:main",
+}
 
 
 def spin(node_class, args=None) -> None:

@@ -188,7 +188,7 @@ def test_killed_recorder_node_bag_reads_back_to_last_flush(ros_context, tmp_path
 
 
 def test_recorder_core_throttles_and_keeps_stamps_monotonic_across_resets(tmp_path):
-    from more_ros.data.recorder import RecorderError, Recorder, resolve_topics
+    from more_ros.data.recorder import Recorder, RecorderError, resolve_topics
 
     with pytest.raises(RecorderError, match="unknown message type"):
         resolve_topics(["/x"], ["foo_msgs/msg/Bar"])

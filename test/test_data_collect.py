@@ -6,9 +6,9 @@ import pyarrow.parquet as pq
 import pytest
 from rosbags.highlevel import AnyReader
 
-from more_ros.data import schema
 from more_ros.collect.in_process import collect_in_process
 from more_ros.collect.plan import plan_episodes
+from more_ros.data import schema
 from more_ros.data.convert import convert
 
 SUITE = str(Path(__file__).resolve().parent.parent / "config" / "suite_train.yaml")

@@ -4,8 +4,8 @@ import math
 import pytest
 
 from more_ros import command as cmd
-from more_ros.control.controller import GaitController, GaitParams
 from more_ros.control.closed_loop import simulate
+from more_ros.control.controller import GaitController, GaitParams
 
 
 @pytest.fixture

@@ -14,9 +14,9 @@ from std_msgs.msg import Float32MultiArray
 from more_ros import command as cmd
 from more_ros import go2, topics
 from more_ros.config import config_path, load_params
-from more_ros.nodes.graph import GaitGraph
 from more_ros.control.controller import NODE_NAME
 from more_ros.nodes.gait_controller_node import PARAMETERS, RELIABLE, GaitControllerNode
+from more_ros.nodes.graph import GaitGraph
 
 
 def test_declared_parameters_match_the_config_file(ros_context):

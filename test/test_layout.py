@@ -112,7 +112,6 @@ def test_subpackage_imports_form_a_dag():
 
 
 def test_the_core_never_reaches_rclpy():
-    edges = _edges()
     offenders = []
     for module in MODULES:
         if _in(module, ROS_LAYER):

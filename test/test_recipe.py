@@ -52,7 +52,8 @@ def test_a_finished_recipe_skips_everything_and_a_deleted_output_redoes_what_fol
         pending = [s.name for s in runner.pending()]
         names = [s.name for s in runner.recipe.stages]
         assert pending[0] == "more_stage3_dagger_bags"
-        assert {"more_stage3_ds", "more_stage3", "more_stage4_dagger_bags", "more_colours", "more_glyphs"} <= set(pending)
+        after = {"more_stage3_ds", "more_stage3", "more_stage4_dagger_bags", "more_colours", "more_glyphs"}
+        assert after <= set(pending)
         assert not set(pending) & set(names[:names.index("more_stage3_dagger_bags")])
         assert {"colour_bags", "paired_bags", "letter_bags"}.isdisjoint(pending)  # they read no earlier stage
     finally:

@@ -14,7 +14,7 @@ from more_ros.model.more import ModelConfig
 from more_ros.model.policy import MorePolicy
 from more_ros.model.tokens import patchify
 from more_ros.rl.synthetic_dataset import SyntheticDataset
-from more_ros.rl.trainer import Trainer, TrainConfig, collate, training_indices
+from more_ros.rl.trainer import TrainConfig, Trainer, collate, training_indices
 
 TINY = dict(hidden_size=64, num_layers=2, num_heads=2, intermediate_size=256, max_text_tokens=32)
 
@@ -158,9 +158,8 @@ def test_ddp_two_processes_with_torchrun(tmp_path):
     model_yaml.write_text("more_model:\n  ros__parameters:\n"
                           + "".join(f"    {k}: {v}\n" for k, v in TINY.items()))
     train_yaml = tmp_path / "train_tiny.yaml"
-    train_yaml.write_text(config_path("train_more.yaml").read_text()
-                          .replace("model_config: model_small.yaml", f"model_config: {model_yaml}")
-                          .replace("beta: 0.002", "beta: 0.0"))
+    train_yaml.write_text(f"base: {config_path('train_more.yaml')}\nmore_train:\n  ros__parameters:\n"
+                          f"    model_config: {model_yaml}\n    beta: 0.0\n")
     out = tmp_path / "run"
     env = dict(os.environ, OMP_NUM_THREADS="1")
     proc = subprocess.run(

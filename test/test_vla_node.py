@@ -3,16 +3,16 @@ import time
 
 import numpy as np
 import pytest
+from geometry_msgs.msg import Twist
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import Image
 from std_msgs.msg import Float32MultiArray, String
-from geometry_msgs.msg import Twist
 
 from more_ros import command as cmd
 from more_ros import msgs, topics
-from more_ros.nodes.vla_node import VlaNode
 from more_ros.model.vla_session import TERMINAL_CONFIRMATIONS, VlaSession
+from more_ros.nodes.vla_node import VlaNode
 
 
 class ScriptedPolicy:

@@ -17,7 +17,6 @@ from pathlib import Path
 from more_ros.data import schema
 from more_ros.data.bagwriter import SplitBagWriter
 
-
 RESET_GAP_NS = 1_000_000
 
 

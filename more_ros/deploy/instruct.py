@@ -25,6 +25,13 @@ import os
 import sys
 import time
 
+import rclpy
+from rclpy.duration import Duration
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
+
 from more_ros import topics
 
 EXIT_SUCCESS, EXIT_FAILURE, EXIT_NO_OUTCOME, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -77,11 +84,6 @@ class Instructor:
     """One instruction: the node, its endpoints, and the steps of the module docstring."""
 
     def __init__(self, context, args, out=sys.stdout, err=sys.stderr):
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-        from std_msgs.msg import String
-
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -164,8 +166,6 @@ class Instructor:
                                  f"{current.get('reason')}); start a fresh one with --task "
                                  f"{_task_text(current.get('task'))} --seed {current.get('seed', 0)}")
         self.instruction_pub.publish(self.String(data=self.args.instruction))
-        from rclpy.duration import Duration
-
         left = max(0.1, self.deadline - time.monotonic())
         acked = self.instruction_pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
         subscribers = self.instruction_pub.get_subscription_count()
@@ -231,9 +231,6 @@ def run(args) -> int:
     if args.timeout <= 0:
         print("more-ros instruct: error: --timeout must be positive", file=sys.stderr)
         return EXIT_NO_OUTCOME
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=args.domain_id)
     instructor = None

@@ -33,16 +33,9 @@ from pathlib import Path
 import yaml
 
 from more_ros.config import ConfigError, config_path, load_yaml
+from more_ros.node_main import NODES
 
 SIM, VLA, RECORDER = "sim_node", "vla_node", "recorder_node"  # nodes that options of `up` address
-# setup.py's NODES: the entry point that runs a node when its console script is not installed
-ENTRY_POINTS = {
-    "sim_node": "sim_bridge.sim_node:main",
-    "gait_controller_node": "more_ros.nodes.gait_controller_node:main",
-    "vla_node": "more_ros.nodes.vla_node:main",
-    "expert_node": "more_ros.nodes.expert_node:main",
-    "recorder_node": "more_ros.nodes.recorder_node:main",
-}
 NODE_KEYS = {"executable", "params_file", "parameters", "enabled"}
 STOP_TIMEOUT_S = 5.0  # SIGINT grace period (--stop-timeout)
 TERM_WAIT_S = 2.0  # then SIGTERM, and this long before SIGKILL
@@ -205,11 +198,11 @@ def executable_argv(spec: NodeSpec) -> list[str]:
         script = folder / exe
         if script.is_file() and os.access(script, os.X_OK):
             return [str(script)]
-    if exe in ENTRY_POINTS:  # an uninstalled source tree: the node modules have no __main__ block
-        module, func = ENTRY_POINTS[exe].split(":")
+    if exe in NODES:  # an uninstalled source tree: the node modules have no __main__ block
+        module, func = NODES[exe].split(":")
         return [sys.executable, "-c", f"import sys; from {module} import {func}; sys.exit({func}())"]
     raise GraphError(f"{spec.name}: no executable {exe!r} next to {sys.executable}, and it is not a node of "
-                     f"this package ({', '.join(ENTRY_POINTS)})")
+                     f"this package ({', '.join(NODES)})")
 
 
 def node_command(spec: NodeSpec) -> list[str]:
