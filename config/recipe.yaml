@@ -3,9 +3,9 @@
 # Each stage makes one output: `collect` a folder of bags (DATA/NAME), `convert` a dataset
 # (DATA/NAME) from the bags of earlier stages, `train` a run (RUNS/NAME/model.safetensors),
 # optionally from an earlier run's weights. A stage is skipped when its output exists and is newer
-# than its inputs; a killed run goes on where it stopped (collections restart, conversions replace
-# their dataset in one rename, training resumes from its last checkpoint). Delete an output to redo
-# it and what follows.
+# than its inputs; a killed run goes on where it stopped (a collection keeps its complete bags,
+# a conversion replaces its dataset in one rename, training resumes from its last checkpoint).
+# Delete an output (and its NAME.done stamp) to redo it and what follows.
 #
 # The recipe: imitation ("w/o RL") on expert and sub-optimal episodes, then three DAgger rounds
 # (the last policy drives, the scripted expert labels every frame), then colour grounding with the

@@ -13,8 +13,8 @@ A recipe is a list of stages, each making one output from the outputs of earlier
 A stage is done when its output's marker exists and is newer than every input's marker (as make
 decides): a collection's ``NAME.done`` stamp, a dataset's ``meta/info.json``, a run's
 ``model.safetensors``. Each is written only once the output is complete, so a killed recipe goes
-on where it stopped: an unfinished collection is deleted and collected again, a conversion
-replaces its dataset in one rename, and training resumes from its last checkpoint.
+on where it stopped: a collection keeps its complete bags and redoes the unfinished one, a
+conversion replaces its dataset in one rename, and training resumes from its last checkpoint.
 """
 from __future__ import annotations
 
@@ -147,10 +147,10 @@ class Runner:
         return [s for s in self.recipe.stages if not self.done(s)]
 
     def run_stage(self, stage: Stage) -> None:
-        out, marker = self.output(stage), self.marker(stage)
-        if stage.kind == "collect":  # a collection is whole or not at all
-            shutil.rmtree(out, ignore_errors=True)
-            marker.unlink(missing_ok=True)
+        marker = self.marker(stage)
+        if stage.kind == "collect" and marker.exists():  # finished, but an input was redone since: start over
+            shutil.rmtree(self.output(stage), ignore_errors=True)
+            marker.unlink()
         argv = self.argv(stage)
         print(f"[recipe] {stage.name}: more-ros {' '.join(argv)}", file=sys.stderr, flush=True)
         rc = cli.main(argv)

@@ -1,11 +1,16 @@
 """Both collection paths (in-process and the real node graph) write the same schema."""
 import json
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
 from rosbags.highlevel import AnyReader
 
+from more_ros import cli
 from more_ros.collect.in_process import collect_in_process
 from more_ros.collect.plan import plan_episodes
 from more_ros.data import schema
@@ -102,3 +107,38 @@ def test_dagger_collection_labels_its_episodes_relabelled(tmp_path):
     assert errors == []
     episode = pq.read_table(tmp_path / "ds/meta/episodes/chunk-000/file-000.parquet").to_pylist()[0]
     assert (episode["policy"], episode["quality"]) == ("dagger", "relabelled")
+
+
+KILLED_COLLECTION = """
+import sys
+from more_ros import cli
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
+@pytest.mark.slow
+def test_a_killed_collection_resumes_to_the_uninterrupted_result(tmp_path):
+    """kill -9 after the first bag, run again: the same dataset, byte for byte, and no half bag named as whole."""
+    args = ["collect", "--suite", "suite_train.yaml", "--tasks", "go_to", "--episodes", "3", "--episodes-per-bag",
+            "1", "--workers", "1", "--suboptimal-fraction", "0.5", "--max-episode-s", "2.5", "--no-progress"]
+    assert cli.main(args + ["--out", str(tmp_path / "straight")]) == 0
+    killed = tmp_path / "killed"
+    proc = subprocess.Popen([sys.executable, "-c", KILLED_COLLECTION, *args, "--out", str(killed)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not (killed / "part-000-00-001.partial" / "metadata.yaml").exists():
+        time.sleep(0.01)  # until the second bag has its first episode on disk
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert (killed / "part-000-00-000").is_dir() and not (killed / "part-000-00-001").exists()
+    assert (killed / "part-000-00-001.partial").is_dir()
+    other_plan = [a if a != "3" else "4" for a in args]  # 4 episodes: refused, the folder holds a 3-episode plan
+    assert cli.main(other_plan + ["--out", str(killed)]) == 2
+    assert cli.main(args + ["--out", str(killed)]) == 0  # the same arguments: it goes on
+    assert sorted(p.name for p in killed.iterdir()) == sorted(p.name for p in (tmp_path / "straight").iterdir())
+    for name in ("straight", "killed"):
+        convert([tmp_path / name], tmp_path / f"{name}_ds", progress=False)
+    for path in (tmp_path / "straight_ds").rglob("*"):
+        if path.is_file():
+            twin = tmp_path / "killed_ds" / path.relative_to(tmp_path / "straight_ds")
+            assert path.read_bytes() == twin.read_bytes(), path

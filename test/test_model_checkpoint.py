@@ -66,6 +66,19 @@ def test_refuses_missing_and_corrupt_files(tmp_path, trained):
         MorePolicy.from_checkpoint(pickled)
 
 
+def test_a_flipped_bit_in_the_weights_or_header_is_refused_by_name(tmp_path, trained):
+    _, path = trained
+    data = bytearray(path.read_bytes())
+    header_len = int.from_bytes(data[:8], "little")
+    for name, offset in (("weights", 8 + header_len + (len(data) - 8 - header_len) // 2), ("header", 20)):
+        flipped = bytearray(data)
+        flipped[offset] ^= 0x10
+        bad = tmp_path / f"{name}.safetensors"
+        bad.write_bytes(bytes(flipped))
+        with pytest.raises(ckpt.CheckpointError, match=f"checkpoint {bad} is"):
+            MorePolicy.from_checkpoint(bad)
+
+
 def _rewrite(src, dst, **meta_changes):
     tensors, meta = ckpt.read(src)
     meta.update(meta_changes)

@@ -11,10 +11,14 @@ so the plan is fixed by the arguments alone. Shard ``s`` of ``S`` takes the
 episodes ``i % S == s``: machines running different shards of one plan never
 repeat an episode, and their bags merge in ``bag2dataset``. Within a shard,
 ``--workers`` processes take turns; each writes its own bags
-``OUT/part-SSS-WW-BBB`` of at most ``--episodes-per-bag`` episodes (flushed
-after every episode, so an interrupted collection keeps its finished
-episodes; bounded bags keep ``bag2dataset``'s memory bounded, as it holds one
-bag's raw messages at a time). Both paths write the same schema:
+``OUT/part-SSS-WW-BBB`` of at most ``--episodes-per-bag`` episodes (bounded
+bags keep ``bag2dataset``'s memory bounded, as it holds one bag's raw messages
+at a time). A bag is written as ``NAME.partial`` (flushed after every episode)
+and renamed to NAME when complete, so a bag under its final name is always
+whole. Run a killed collection again with the same arguments and it goes on:
+complete bags are kept, partial ones collected again, and since every episode
+is fixed by the plan the result is the uninterrupted run's. ``OUT/collect.json``
+records the arguments; other arguments into the same OUT are refused. Both paths write the same schema:
 in-process (sim + GaitController + policy in a Python loop, the fast path)
 and ``--through-ros`` (sim_node, gait_controller_node, expert_node and
 recorder_node in one executor, lockstep). In-process, a success is recorded on
@@ -30,9 +34,11 @@ own mistakes lead to, which expert-driven episodes never show it.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import multiprocessing as mp
 import os
+import shutil
 import sys
 import threading
 import time
@@ -48,6 +54,14 @@ from more_ros.config import ConfigError, config_path, load_params
 from sim_bridge.suite import Suite
 
 
+PARTIAL = ".partial"
+MANIFEST = "collect.json"
+# The arguments that fix what a collection's bags hold (a rerun must repeat them to resume).
+PLAN_ARGS = ("suite", "episodes", "suboptimal_fraction", "policies", "shard_index", "num_shards", "tasks",
+             "image_size", "through_ros", "dagger", "finish_s", "max_episode_s", "compression", "episodes_per_bag",
+             "workers")
+
+
 def _worker(jobs, suite_path, image_size, through_ros, compress, queue, dagger=None, finish_s=FINISH_S,
             max_episode_s=None):
     """One worker (a process, or a thread when there is only one): each job is (plan chunk, bag path)."""
@@ -61,8 +75,10 @@ def _worker(jobs, suite_path, image_size, through_ros, compress, queue, dagger=N
 
             run = partial(collect_in_process, dagger=dagger, finish_s=finish_s, max_episode_s=max_episode_s)
         for plan, bag_path in jobs:
-            run(plan, Path(bag_path), suite_path, image_size,
+            unfinished = Path(bag_path + PARTIAL)
+            run(plan, unfinished, suite_path, image_size,
                 report=lambda r: queue.put(("episode", r.__dict__)), compress=compress)
+            os.replace(unfinished, bag_path)  # whole: only now under its final name
         queue.put(("done", None))
     except BaseException as exc:  # report, never hang the parent
         queue.put(("error", f"{type(exc).__name__}: {exc}"))
@@ -70,6 +86,26 @@ def _worker(jobs, suite_path, image_size, through_ros, compress, queue, dagger=N
 
 CONFIG_FILE = "collect.yaml"
 CONFIG_SECTION = "collect"
+
+
+def _claim(out: Path, plan_args: dict, dagger: str | None) -> None:
+    """Record ``plan_args`` in OUT/collect.json, or check that a collection there used the same."""
+    if dagger:  # the driving weights decide the DAgger episodes, not only the path
+        plan_args = dict(plan_args, dagger_sha256=hashlib.sha256(Path(dagger).read_bytes()).hexdigest())
+    manifest = out / MANIFEST
+    if manifest.is_file():
+        before = json.loads(manifest.read_text())
+        changed = sorted(k for k in set(before) | set(plan_args) if before.get(k) != plan_args.get(k))
+        if changed:
+            raise ValueError(f"{out} holds a collection made with other arguments ({', '.join(changed)}); "
+                             "use another --out or the same arguments to resume it")
+        return
+    if out.is_dir() and any(out.iterdir()):
+        raise ValueError(f"{out} is not empty and holds no {MANIFEST}: not a collection to resume")
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = manifest.with_name(MANIFEST + PARTIAL)
+    tmp.write_text(json.dumps(plan_args, indent=1, sort_keys=True))
+    os.replace(tmp, manifest)
 
 
 def config_defaults() -> dict:
@@ -138,11 +174,20 @@ def run(args) -> int:
     workers = max(1, min(args.workers, len(plan)))
     jobs = worker_jobs(plan, out, args.shard_index, workers, max(1, args.episodes_per_bag))
     paths = [Path(path) for worker in jobs for _, path in worker]
-    existing = [str(p) for p in paths if p.exists()]
-    if existing:
-        print(f"error: {', '.join(existing)} exist already", file=sys.stderr)
+    try:
+        _claim(out, {k: getattr(args, k) for k in PLAN_ARGS}, args.dagger)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
         return 2
-    out.mkdir(parents=True, exist_ok=True)
+    done = [path for worker in jobs for _, path in worker if Path(path).is_dir()]
+    for worker in jobs:
+        for _, path in worker:
+            shutil.rmtree(path + PARTIAL, ignore_errors=True)
+    jobs = [[(chunk, path) for chunk, path in worker if path not in done] for worker in jobs]
+    jobs = [worker for worker in jobs if worker]
+    if done:
+        print(f"resuming: {len(done)} of {len(paths)} bags are complete", file=sys.stderr)
+    plan = [item for worker in jobs for chunk, _ in worker for item in chunk]
     if len(jobs) == 1:  # one worker runs on a thread here: no process to spawn, no second torch import
         queue, make = Queue(), lambda **kw: threading.Thread(daemon=True, **kw)
     else:
@@ -156,7 +201,7 @@ def run(args) -> int:
         p.start()
     results, errors, finished = [], [], 0
     bar = tqdm(total=len(plan), unit="ep", desc="collect", disable=args.no_progress, file=sys.stderr)
-    while finished < len(procs):
+    while finished < len(procs):  # (no jobs left: nothing to wait for)
         kind, payload = queue.get()
         if kind == "episode":
             results.append(payload)

@@ -31,7 +31,8 @@ def expand_bags(paths) -> list[Path]:
     out = []
     for path in map(Path, paths):
         if path.is_dir() and not (path / "metadata.yaml").exists():
-            inner = sorted(p for p in path.iterdir() if (p / "metadata.yaml").exists())
+            # NAME.partial: a bag an interrupted `more-ros collect` has not finished (it redoes it)
+            inner = sorted(p for p in path.iterdir() if (p / "metadata.yaml").exists() and p.suffix != ".partial")
             if inner:
                 out.extend(inner)
                 continue

@@ -71,7 +71,11 @@ class VideoFrames:
         if self._pid != os.getpid():  # a forked DataLoader worker must not share the parent's decoders
             self._pid, self._open, self._ahead = os.getpid(), {}, {}
         if path not in self._open:
-            self._open[path] = av.open(str(path))
+            container = av.open(str(path))
+            # one decoding thread: frames are small, and decoder threads alive in a process that
+            # forks (DataLoader workers) leave the children's decoders deadlocked
+            container.streams.video[0].thread_count = 1
+            self._open[path] = container
         return self._open[path]
 
     def frame(self, path: Path, t_s: float) -> np.ndarray:

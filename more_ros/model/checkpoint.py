@@ -8,6 +8,8 @@ weight for the "full" variant) plus string metadata:
     backbone     identity of the frozen weights the adapters were trained on
     spec_id      more_ros.command.spec_id() of the 12-D command spec
     step, extra  training step and free-form JSON (trainer config, metrics)
+    sha256       hash of every tensor's name, dtype, shape and bytes: a flipped bit in
+                 the weights, which safetensors itself would load, is refused
 
 The frozen backbone is not shipped. The small model's backbone is regenerated
 from ``backbone_seed`` by a fixed init (more.py ``_seeded_init``) and checked
@@ -18,6 +20,7 @@ CheckpointError naming it. Writes go to a temporary file, then os.replace.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from pathlib import Path
@@ -36,11 +39,24 @@ class CheckpointError(ValueError):
     """A checkpoint that is missing, corrupt, or made for another model or command spec."""
 
 
+DIGEST_KEY = "sha256"
+
+
+def tensors_digest(tensors: dict[str, torch.Tensor]) -> str:
+    digest = hashlib.sha256()
+    for name in sorted(tensors):
+        t = tensors[name].detach().contiguous().cpu()
+        digest.update(f"{name}|{t.dtype}|{tuple(t.shape)}|".encode())
+        digest.update(t.reshape(-1).view(torch.uint8).numpy().tobytes() if t.numel() else b"")
+    return digest.hexdigest()
+
+
 def atomic_save(tensors: dict[str, torch.Tensor], path: str | Path, metadata: dict[str, str]) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
-    save_file({k: v.detach().contiguous().cpu() for k, v in tensors.items()}, str(tmp), metadata=metadata)
+    tensors = {k: v.detach().contiguous().cpu() for k, v in tensors.items()}
+    save_file(tensors, str(tmp), metadata={**metadata, DIGEST_KEY: tensors_digest(tensors)})
     os.replace(tmp, path)
 
 
@@ -55,6 +71,9 @@ def read(path: str | Path) -> tuple[dict[str, torch.Tensor], dict[str, str]]:
             tensors = {k: f.get_tensor(k) for k in f.keys()}
     except (SafetensorError, OSError, ValueError, RuntimeError) as exc:
         raise CheckpointError(f"checkpoint {path} is not a readable safetensors file: {exc}") from exc
+    stored = meta.pop(DIGEST_KEY, None)  # checkpoints written before the digest have none
+    if stored is not None and stored != tensors_digest(tensors):
+        raise CheckpointError(f"checkpoint {path} is corrupt: its tensors do not match the sha256 in its header")
     return tensors, meta
 
 
