@@ -87,3 +87,14 @@ def test_bench_convert_prints_the_json(capsys):
     result = json.loads(capsys.readouterr().out)
     assert result["frames"] == FRAMES and result["frames_per_s"] > 0 and result["raw_read_frames_per_s"] > 0
     assert result["ratio"] == pytest.approx(result["frames_per_s"] / result["raw_read_frames_per_s"], rel=0.01)
+
+
+def test_sample_timestamps_on_the_grid_and_the_deciding_frame_time_kept(dataset_root):
+    t = pq.read_table(dataset_root / "data/chunk-000/file-000.parquet").to_pydict()
+    ts, frame = np.array(t["timestamp"], dtype=np.float64), np.array(t["frame_index"])
+    assert np.abs(ts - frame / 5).max() < 1e-4  # LeRobot's contract: frame k at k / fps
+    episodes = pq.read_table(dataset_root / "meta/episodes/chunk-000/file-000.parquet").to_pylist()
+    grid = np.array([(e["length"] - 1) / 5 for e in episodes])
+    measured = np.array([e["last_frame_time_s"] for e in episodes])
+    # the deciding frame comes soon after the frame before it (up to 0.198 s before its grid time)
+    assert np.all(measured <= grid + 1e-6) and np.all(measured > grid - 0.2) and np.any(measured < grid - 0.1)

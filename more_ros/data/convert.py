@@ -22,6 +22,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from tqdm import tqdm
+
 from more_ros.data.episodes import QUALITIES, BagError, episodes, read_bag
 from more_ros.data.lerobot import VIDEO_CODECS, LeRobotWriter, check_options
 
@@ -48,8 +50,6 @@ def convert(bags, out: str | Path, fps: int = 5, overwrite: bool = False, defaul
             workers: int = 2, progress: bool = True, videos: bool = False,
             vcodec: str = "libsvtav1") -> tuple[dict, list[BagError]]:
     """Convert ``bags`` into the dataset ``out``; returns (info.json dict, errors of skipped input)."""
-    from tqdm import tqdm
-
     out = Path(out)
     bags = expand_bags(bags)
     fps = check_options(fps, videos, vcodec)  # before any work

@@ -19,15 +19,15 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import torch
+from PIL import Image
+from torch.utils.data import Dataset as _TorchDataset
 
 from more_ros import command as cmd
 from more_ros.data.episodes import QUALITIES
 from more_ros.data.lerobot import IMAGE_KEY, decode_png, read_tasks
-
-try:
-    from torch.utils.data import Dataset as _TorchDataset
-except ImportError:  # pragma: no cover - torch is a dependency; keep `dataset info` usable without it
-    _TorchDataset = object
 
 
 class DatasetError(ValueError):
@@ -48,14 +48,21 @@ def read_info(root: str | Path) -> dict:
 
 
 def read_episodes(root: str | Path) -> list[dict]:
-    import pyarrow.parquet as pq
-
     files = sorted((Path(root) / "meta" / "episodes").glob("chunk-*/file-*.parquet"))
     rows = []
     for f in files:  # the per-episode stats/... columns are LeRobot's business, not read here
         names = [n for n in pq.read_schema(f).names if not n.startswith("stats/")]
         rows.extend(pq.read_table(f, columns=names).to_pylist())
     return sorted(rows, key=lambda r: r["episode_index"])
+
+
+def _rgb(frame) -> np.ndarray:
+    """A decoded frame as RGB, converted without swscale's thread pool: a pool made before a fork
+    (DataLoader workers) deadlocks the children's conversions."""
+    try:
+        return frame.to_ndarray(format="rgb24", threads=1)
+    except TypeError:  # a PyAV without the threads option converts in one thread anyway
+        return frame.to_ndarray(format="rgb24")
 
 
 class VideoFrames:
@@ -66,16 +73,12 @@ class VideoFrames:
         self._pid, self._open, self._ahead = None, {}, {}
 
     def _container(self, path: Path):
-        import av
+        import av  # PyAV only for video datasets
 
         if self._pid != os.getpid():  # a forked DataLoader worker must not share the parent's decoders
             self._pid, self._open, self._ahead = os.getpid(), {}, {}
         if path not in self._open:
-            container = av.open(str(path))
-            # one decoding thread: frames are small, and decoder threads alive in a process that
-            # forks (DataLoader workers) leave the children's decoders deadlocked
-            container.streams.video[0].thread_count = 1
-            self._open[path] = container
+            self._open[path] = av.open(str(path))
         return self._open[path]
 
     def frame(self, path: Path, t_s: float) -> np.ndarray:
@@ -91,12 +94,12 @@ class VideoFrames:
         for frame in container.decode(stream):
             t = float(frame.pts * stream.time_base)
             if found is not None:  # keep the next frame: items also want the following one
-                self._ahead[(path, round(t / self.tolerance_s))] = frame.to_ndarray(format="rgb24")
+                self._ahead[(path, round(t / self.tolerance_s))] = _rgb(frame)
                 break
             if t > t_s + self.tolerance_s:
                 break
             if abs(t - t_s) <= self.tolerance_s:
-                found = frame.to_ndarray(format="rgb24")
+                found = _rgb(frame)
         if found is None:
             raise DatasetError(f"{path}: no frame at {t_s:.4f} s")
         return found
@@ -120,18 +123,20 @@ class MoreDataset(_TorchDataset):
     - ``done``: bool scalar, the episode's last frame; ``success``: bool scalar, the episode's
     - ``steps_to_end``: int64 scalar, frames until the episode's last frame
     - ``episode_index``, ``frame_index``: int64 scalars
-    - ``quality``: "expert" | "suboptimal" | "relabelled" (learner-driven, expert-labelled)
+    - ``quality``: "expert" | "suboptimal" | "relabelled" (learner-driven, expert-labelled),
+      or "unknown" for an episode that LeRobot's own tools appended (no such column)
     - ``state``: float32 (37,) observation.state (more_ros.data.schema.STATE_NAMES)
 
     ``image_size`` (int or (H, W)) resizes images on load (bilinear); None keeps them.
     """
 
     def __init__(self, root: str | Path, image_size=None):
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-
         self.root = Path(root)
         self.info = read_info(self.root)
+        if "command_spec_id" not in self.info:
+            raise DatasetError(f"{self.root}: meta/info.json has no command_spec_id (LeRobot's dataset_tools and "
+                               "aggregate_datasets write info.json anew without it: copy command_spec_id and "
+                               "command_spec over from the source dataset's)")
         if self.info.get("command_spec_id") != cmd.spec_id():
             raise DatasetError(f"{self.root}: command spec {self.info.get('command_spec_id')} differs from "
                                f"this code's {cmd.spec_id()} (tokens would mean other values)")
@@ -192,15 +197,11 @@ class MoreDataset(_TorchDataset):
         else:
             rgb = decode_png(self._images[index].as_py())
         if self.image_size is not None and rgb.shape[:2] != self.image_size:
-            from PIL import Image
-
             h, w = self.image_size
             rgb = np.asarray(Image.fromarray(rgb).resize((w, h), Image.BILINEAR))
         return rgb
 
     def __getitem__(self, index: int) -> dict:
-        import torch
-
         if index < 0:
             index += len(self)
         if not 0 <= index < len(self):

@@ -20,6 +20,11 @@ Each frame pairs its image (time t) with
 - ``instruction``: the latest ``/instruction`` at or before t in the episode,
   else the status's instruction.
 
+Frames keep their measured times here; the dataset puts frame k at k / fps
+(LeRobot's grid: the thinned frames are a period apart, the deciding frame
+excepted) and keeps the deciding frame's measured time in the episode's
+``last_frame_time_s`` (more_ros.data.lerobot).
+
 The last frame of an episode has ``done``; if the episode succeeded its
 reward is 1 (paper: sparse reward on success), every other reward 0.
 """
@@ -30,6 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from rosbags.highlevel import AnyReader
 
 from more_ros import topics
 from more_ros.data import schema
@@ -69,7 +75,7 @@ class Episode:
     reason: str
     policy: str
     quality: str
-    timestamps_s: np.ndarray  # (N,) since the episode's first frame
+    timestamps_s: np.ndarray  # (N,) measured, since the episode's first frame (the dataset: k / fps)
     images: list = field(repr=False)  # N uint8 (H, W, 3) arrays
     instructions: list[str] = field(repr=False)
     actions: np.ndarray = field(repr=False)  # (N, 12) float64
@@ -82,8 +88,6 @@ class Episode:
 
 def read_bag(path: str | Path) -> Recording:
     """Read every message of a bag (rosbag2 directory or .mcap file) as raw bytes; check the schema."""
-    from rosbags.highlevel import AnyReader
-
     path = Path(path)
     if not path.exists():
         raise BagError(path, "no such file or directory")

@@ -1,4 +1,4 @@
-"""Writing the LeRobot v3 dataset layout (FACTS §8) as LeRobot 0.4.x writes it, deterministically.
+"""Writing the LeRobot v3 dataset layout as LeRobot 0.4.x writes it, deterministically.
 
     meta/info.json                            LeRobot's keys in LeRobot's order (integer fps,
                                               features, totals, path templates), then ours: the
@@ -41,13 +41,18 @@ feature is the number of frames, as here.
 """
 from __future__ import annotations
 
+import io
 import json
+import os
 import struct
 import zlib
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+from PIL import Image
 
 from more_ros import command as cmd
 from more_ros.data import schema
@@ -94,10 +99,6 @@ def encode_png(rgb: np.ndarray, level: int = 1) -> bytes:
 
 
 def decode_png(data: bytes) -> np.ndarray:
-    import io
-
-    from PIL import Image
-
     with Image.open(io.BytesIO(data)) as im:
         return np.asarray(im.convert("RGB"))
 
@@ -193,10 +194,7 @@ def hf_features(features: dict) -> dict:
 def write_tasks(tasks: list[str], path: Path) -> None:
     """meta/tasks.parquet as pandas writes LeRobot's DataFrame({"task_index": ...}, index=tasks):
     the texts in the index column ``__index_level_0__``, described by the ``pandas`` schema
-    metadata (so ``pd.read_parquet`` gives them back as the index)."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
+    metadata (so ``pd.read_parquet`` gives them back as the index; pandas itself is not needed)."""
     pandas_meta = {
         "index_columns": ["__index_level_0__"],
         "column_indexes": [{"name": None, "field_name": None, "pandas_type": "unicode", "numpy_type": "object",
@@ -208,7 +206,6 @@ def write_tasks(tasks: list[str], path: Path) -> None:
              "metadata": None},
         ],
         "creator": {"library": "pyarrow", "version": pa.__version__},
-        "pandas_version": "2.2.3",
     }
     table = pa.table({"task_index": pa.array(range(len(tasks)), pa.int64()),
                       "__index_level_0__": pa.array(tasks, pa.string())})
@@ -218,8 +215,6 @@ def write_tasks(tasks: list[str], path: Path) -> None:
 
 def read_tasks(path: Path) -> list[str]:
     """meta/tasks.parquet -> the task texts by task_index."""
-    import pyarrow.parquet as pq
-
     table = pq.read_table(path)
     index = json.loads((table.schema.metadata or {}).get(b"pandas", b"{}")).get("index_columns", [])
     name = index[0] if index and isinstance(index[0], str) else "task"
@@ -231,9 +226,7 @@ class _VideoFile:
     """One MP4 being written: frames appended with PyAV at pts = frame number, time base 1 / fps."""
 
     def __init__(self, path: Path, fps: int, vcodec: str, width: int, height: int):
-        import os
-
-        import av
+        import av  # PyAV only for video datasets
 
         os.environ.setdefault("SVT_LOG", "1")  # SVT-AV1 prints its whole configuration otherwise
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -245,7 +238,7 @@ class _VideoFile:
         self.bytes = 0
 
     def add(self, rgb: np.ndarray) -> None:
-        import av
+        import av  # PyAV only for video datasets
 
         frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(rgb, dtype=np.uint8), format="rgb24")
         frame.pts = self.frames
@@ -264,7 +257,7 @@ class _VideoFile:
 
 def video_info(path: Path) -> dict:
     """A feature's ``info`` as LeRobot reads it off its first video file (get_video_info)."""
-    import av
+    import av  # PyAV only for video datasets
 
     with av.open(str(path)) as container:
         stream = container.streams.video[0]
@@ -293,8 +286,6 @@ class LeRobotWriter:
 
     def __init__(self, root: str | Path, fps: int, robot_type: str = "unitree_go2",
                  png_level: int = 1, workers: int = 2, videos: bool = False, vcodec: str = "libsvtav1"):
-        import pyarrow as pa
-
         self.fps = check_options(fps, videos, vcodec)
         self.root = Path(root)
         self.robot_type = robot_type
@@ -335,8 +326,6 @@ class LeRobotWriter:
         return template.format(chunk_index=file_index // CHUNKS_SIZE, file_index=file_index % CHUNKS_SIZE, **keys)
 
     def _schema(self):
-        import pyarrow as pa
-
         if self._pa_schema is None:  # once the image size is known
             meta = {"huggingface": json.dumps({"info": {"features": hf_features(self.features())}})}
             self._pa_schema = pa.schema(self._columns, metadata=meta)
@@ -344,9 +333,6 @@ class LeRobotWriter:
 
     def add_episode(self, ep) -> None:
         """Append one episodes.Episode (its frames become rows of the current data file)."""
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-
         n = ep.length
         images = np.stack(ep.images)
         if self._image_shape is None:
@@ -473,9 +459,6 @@ class LeRobotWriter:
 
     def finish(self) -> dict:
         """Close the data (and video) file and write meta/; returns info.json's content."""
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-
         if self._writer is not None:
             self._writer.close()
             self._writer = None

@@ -18,10 +18,16 @@ import json
 from functools import lru_cache
 
 import numpy as np
+from rosbags.typesys import Stores, get_typestore
 
 from more_ros import command as cmd
 from more_ros import go2, topics
-from more_ros.msgs import COMMAND_LABEL, MessageError, image_to_array, multiarray_to_command
+from more_ros.msgs import (
+    COMMAND_LABEL,
+    MessageError,
+    image_to_array,
+    multiarray_to_command,
+)
 
 RECORDED_TOPICS: dict[str, str] = dict(topics.RECORDED_TOPICS)
 
@@ -41,8 +47,6 @@ CAMERA_FRAME_ID = "camera"
 @lru_cache(maxsize=1)
 def typestore():
     """rosbags' ROS 2 Jazzy typestore (message classes, CDR (de)serialisers)."""
-    from rosbags.typesys import Stores, get_typestore
-
     return get_typestore(Stores.ROS2_JAZZY)
 
 
