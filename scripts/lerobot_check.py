@@ -237,6 +237,23 @@ def run_checks(kind: str, root: Path, work: Path) -> None:
         expect(again[0]["task"] == LeRobotDataset("more_ros/sample", root=root)[0]["task"], "old frames changed")
         return f"{again.num_episodes} episodes, {len(again)} frames, {again.meta.total_tasks} tasks"
 
+    @check(f"{kind}: the dataset LeRobot appended to: delete_episodes and aggregate_datasets")
+    def _():
+        added = LeRobotDataset("more_ros/added", root=work / f"{kind}_added")
+        pruned = work / f"{kind}_added_deleted"
+        delete_episodes(added, episode_indices=[0], output_dir=pruned, repo_id="more_ros/added_deleted")
+        again = LeRobotDataset("more_ros/added_deleted", root=pruned)
+        expect(again.num_episodes == added.num_episodes - 1, f"{again.num_episodes} episodes after delete")
+        expect(again[len(again) - 1]["task"] == added[len(added) - 1]["task"], "appended episode kept")
+        other = copy(root, work, f"{kind}_added_agg_b")
+        out = work / f"{kind}_added_aggregated"
+        aggregate_datasets(repo_ids=["more_ros/added", "more_ros/b"], aggr_repo_id="more_ros/added_aggregated",
+                           roots=[work / f"{kind}_added", other], aggr_root=out)
+        agg = LeRobotDataset("more_ros/added_aggregated", root=out)
+        expect(agg.num_episodes == added.num_episodes + info["total_episodes"], f"{agg.num_episodes} episodes")
+        expect(len(agg) == len(added) + info["total_frames"], f"{len(agg)} frames")
+        return f"delete: {again.num_episodes} episodes; aggregate: {agg.num_episodes} episodes, {len(agg)} frames"
+
     @check(f"{kind}: dataset_tools.delete_episodes, then reopen")
     def _():
         src = LeRobotDataset("more_ros/sample", root=root)
