@@ -30,6 +30,7 @@ BENCHES: dict[str, tuple[str, str]] = {
     "gait": ("more_ros.bench.gait", "gait controller tick time and command tracking"),
     "vla": ("more_ros.bench.vla", "MoRE action latency, KV-cache and MoE overhead"),
     "convert": ("more_ros.bench.convert", "bag-to-dataset conversion speed"),
+    "soak": ("more_ros.bench.soak", "the deployed graph for minutes: falls, restarts, RSS growth, command age"),
 }
 
 

@@ -2,31 +2,52 @@
 
 The readers take any object with the message's fields, so they serve rclpy
 messages and rosbags-deserialized messages alike; only the builders import the
-rclpy message packages, and only when called.
+rclpy message packages, and only when called. A reader refuses what it cannot
+use with a :class:`MessageError` whose ``kind`` the nodes count in a
+``more_ros.faults.FaultLog``.
 """
 from __future__ import annotations
+
+import json
+import math
+import unicodedata
 
 import numpy as np
 
 from more_ros import command as cmd
+from more_ros.faults import clip
 
 COMMAND_LABEL = "command"
+MAX_INSTRUCTION_CHARS = 1000  # the model reads 24 words; the suites' instructions are under 100 characters
+MAX_SEED = 2 ** 63 - 1  # a scene seed is an int64 (the sim_node parameter's type)
 
 
 class MessageError(ValueError):
-    """A message whose contents cannot be used (wrong encoding, size, length)."""
+    """A message whose contents cannot be used (wrong encoding, size, length).
+
+    ``kind`` names the fault in a few fixed words ("image encoding"): nodes count and throttle by it.
+    """
+
+    def __init__(self, message: str, kind: str = "malformed message"):
+        super().__init__(message)
+        self.kind = kind
+
+
+class CommandMessageError(MessageError, cmd.CommandError):
+    """A /more/command message that is no 12-D command (catchable as either parent)."""
 
 
 def image_to_array(msg) -> np.ndarray:
     """sensor_msgs/Image (rgb8 or bgr8) -> uint8 (H, W, 3) RGB array (a copy)."""
     if msg.encoding not in ("rgb8", "bgr8"):
-        raise MessageError(f"image encoding {msg.encoding!r} is not rgb8 or bgr8")
+        raise MessageError(f"image encoding {clip(repr(msg.encoding))} is not rgb8 or bgr8", "image encoding")
     height, width, step = int(msg.height), int(msg.width), int(msg.step)
     if height <= 0 or width <= 0 or step < 3 * width:
-        raise MessageError(f"image size {width}x{height} with step {step} is invalid")
+        raise MessageError(f"image size {width}x{height} with step {step} is invalid", "image size")
     data = np.frombuffer(bytes(msg.data) if not isinstance(msg.data, np.ndarray) else msg.data, dtype=np.uint8)
     if data.size != step * height:
-        raise MessageError(f"image data has {data.size} bytes, expected {step * height} ({width}x{height})")
+        raise MessageError(f"image data has {data.size} bytes, expected {step * height} ({width}x{height})",
+                           "image data length")
     rgb = data.reshape(height, step)[:, : 3 * width].reshape(height, width, 3)
     return np.ascontiguousarray(rgb[..., ::-1] if msg.encoding == "bgr8" else rgb)
 
@@ -47,12 +68,30 @@ def array_to_image(rgb: np.ndarray, stamp=None, frame_id: str = "camera"):
 
 
 def multiarray_to_command(msg) -> np.ndarray:
-    """std_msgs/Float32MultiArray -> validated 12-D command (raises CommandError)."""
-    return cmd.validate(np.asarray(msg.data, dtype=np.float64))
+    """std_msgs/Float32MultiArray -> validated 12-D command (raises CommandMessageError, a CommandError).
+
+    A layout, if the message has one, must describe the 12 values from offset 0 (no layout: flat 12).
+    """
+    layout = getattr(msg, "layout", None)
+    if layout is not None and (layout.dim or layout.data_offset):
+        sizes = [int(d.size) for d in layout.dim]
+        if math.prod(sizes) != cmd.NUM_DIMS or layout.data_offset:
+            raise CommandMessageError(f"command layout {sizes} from offset {layout.data_offset} is not "
+                                      f"[{cmd.NUM_DIMS}] from 0", "command layout")
+    values = np.asarray(msg.data, dtype=np.float64)
+    if values.shape != (cmd.NUM_DIMS,):
+        raise CommandMessageError(f"command has {values.size} values, expected {cmd.NUM_DIMS}", "command length")
+    try:
+        return cmd.validate(values)
+    except cmd.CommandError as exc:
+        raise CommandMessageError(str(exc), "command non-finite") from exc
 
 
 def command_to_multiarray(command):
-    from std_msgs.msg import Float32MultiArray, MultiArrayDimension  # ROS: builders only (see the docstring)
+    from std_msgs.msg import (  # ROS: builders only (see the docstring)
+        Float32MultiArray,
+        MultiArrayDimension,
+    )
 
     values = cmd.validate(command)
     msg = Float32MultiArray()
@@ -80,3 +119,58 @@ def stamp_to_seconds(stamp) -> float:
 def stamp_to_ns(stamp) -> int:
     """A builtin_interfaces/Time as integer nanoseconds (exact, for comparing ticks)."""
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+# --- std_msgs/String readers: instructions and JSON requests --------------------------------
+
+def instruction_text(msg) -> str:
+    """/instruction std_msgs/String -> the instruction, stripped (raises MessageError).
+
+    Refused: empty, longer than MAX_INSTRUCTION_CHARS, control characters other than tab,
+    newline and carriage return, and text that was not UTF-8 on the wire (lone surrogates, or
+    the U+FFFD that decoding puts in their place).
+    """
+    text = str(msg.data).strip()
+    if not text:
+        raise MessageError("empty instruction", "instruction empty")
+    if len(text) > MAX_INSTRUCTION_CHARS:
+        raise MessageError(f"instruction of {len(text)} characters, at most {MAX_INSTRUCTION_CHARS}",
+                           "instruction too long")
+    for c in text:
+        category = unicodedata.category(c)
+        if category == "Cs" or c == "\ufffd":
+            raise MessageError(f"instruction has undecodable bytes: {clip(repr(text))}", "instruction not UTF-8")
+        if category == "Cc" and c not in "\t\n\r":
+            raise MessageError(f"instruction has control character {c!r}", "instruction control character")
+    return text
+
+
+def json_object(msg, what: str) -> dict:
+    """The JSON object a std_msgs/String carries (raises MessageError "<what> not JSON" / "... not an object")."""
+    try:
+        value = json.loads(msg.data)
+    except (ValueError, RecursionError) as exc:  # RecursionError: deeply nested arrays
+        raise MessageError(f"{what} is not JSON: {clip(str(exc))}", f"{what} not JSON") from None
+    if not isinstance(value, dict):
+        raise MessageError(f"{what} JSON is a {type(value).__name__}, not an object", f"{what} not an object")
+    return value
+
+
+def task_and_seed(request: dict, what: str) -> tuple[str | None, int]:
+    """(task or None, seed) of a reset request, task status or privileged state (raises MessageError).
+
+    The task is a string (empty or null: the flat arena); the seed a JSON integer in [0, MAX_SEED]
+    (default 0): no strings, floats or booleans.
+    """
+    task = request.get("task")
+    if task is not None and not isinstance(task, str):
+        raise MessageError(f"{what} task {clip(repr(task))} is not a string", f"{what} task")
+    seed = request.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+        raise MessageError(f"{what} seed {clip(repr(seed))} is not an integer in [0, 2^63)", f"{what} seed")
+    return task or None, seed
+
+
+def reset_request(msg) -> tuple[str | None, int]:
+    """/sim/reset std_msgs/String JSON {"task": ..., "seed": ...} -> (task or None, seed)."""
+    return task_and_seed(json_object(msg, "reset"), "reset")

@@ -23,7 +23,11 @@ _INDEX = {name: i for i, name in enumerate(go2.JOINT_NAMES)}
 
 
 class TorqueError(ValueError):
-    """A torque message that is refused (names, length or values)."""
+    """A torque message that is refused; ``kind`` says why ("torques length", "names" or "non-finite")."""
+
+    def __init__(self, message: str, kind: str):
+        super().__init__(message)
+        self.kind = kind
 
 
 def torques_by_name(names: Sequence[str], efforts: Sequence[float]) -> np.ndarray:
@@ -34,18 +38,18 @@ def torques_by_name(names: Sequence[str], efforts: Sequence[float]) -> np.ndarra
     names, efforts = list(names), list(efforts)
     if len(names) != go2.NUM_JOINTS or len(efforts) != go2.NUM_JOINTS:
         raise TorqueError(f"expected {go2.NUM_JOINTS} names and efforts, got {len(names)} names "
-                          f"and {len(efforts)} efforts")
+                          f"and {len(efforts)} efforts", "torques length")
     unknown = [n for n in names if n not in _INDEX]
     if unknown:
-        raise TorqueError(f"unknown joint names {unknown}")
+        raise TorqueError(f"unknown joint names {unknown}", "torques names")
     if len(set(names)) != len(names):
-        raise TorqueError("duplicate joint names")
+        raise TorqueError("duplicate joint names", "torques names")
     tau = np.empty(go2.NUM_JOINTS)
     for n, e in zip(names, efforts):
         tau[_INDEX[n]] = e
     if not np.all(np.isfinite(tau)):
         bad = [n for n, e in zip(names, efforts) if not math.isfinite(e)]
-        raise TorqueError(f"non-finite efforts for {bad}")
+        raise TorqueError(f"non-finite efforts for {bad}", "torques non-finite")
     return tau
 
 

@@ -8,9 +8,11 @@ matched by name) and the reset topic (String JSON {"task": ..., "seed": ...}).
 
 Modes: ``lockstep`` steps one tick only when torques stamped with the current
 state's time arrive (deterministic); ``realtime`` steps on a wall timer with
-the latest valid torques. Refused torque messages are logged; the last valid
-torques (or joint damping) stay in force, and in lockstep a refused message
-for the current tick still advances it so the loop never stalls.
+the latest valid torques. Refused torque messages and reset requests are
+counted per kind in ``faults`` and logged at most once per kind per
+faults.FAULT_LOG_PERIOD_S; the last valid torques (or joint damping) stay in
+force, and in lockstep a refused message for the current tick still advances it
+so the loop never stalls. A refused reset leaves the episode as it was.
 
 QoS: everything reliable, keep-last. The camera is reliable (depth 5) rather
 than best-effort so that both sensor-data (best-effort) subscribers, such as
@@ -32,11 +34,12 @@ from sensor_msgs.msg import CameraInfo, Image, Imu, JointState
 from std_msgs.msg import String
 
 from more_ros import go2, msgs, topics
+from more_ros.faults import FaultLog
 from more_ros.node_main import spin
 from sim_bridge import go2_model
 from sim_bridge.bridge import ODOM_RATE_HZ, Due, SimLoop, TorqueError, split_ns, torques_by_name
 from sim_bridge.sim import Go2Sim
-from sim_bridge.suite import Suite
+from sim_bridge.suite import Suite, SuiteError
 
 PARAMETERS = {
     "mode": "lockstep", "image_rate_hz": 5.0, "image_width": 224, "image_height": 224,
@@ -76,6 +79,7 @@ class SimNode(Node):
         self.sim = Go2Sim(int(p["image_width"]), int(p["image_height"]), suite=suite)
         self.loop = SimLoop(self.sim, p["image_rate_hz"], p["odom_rate_hz"], p["status_rate_hz"], p["damping_kd"])
         self.refused = 0  # torque messages refused so far
+        self.faults = FaultLog(self.get_logger())  # refused messages, per kind
         # no QoS-event handlers: each is one more entity that every executor wait scans, 500 times a second
         quiet = PublisherEventCallbacks(use_default_callbacks=False)
 
@@ -96,6 +100,7 @@ class SimNode(Node):
                                           (String, p["reset_topic"], self.on_reset)):
             self.create_subscription(msg_type, topic, callback, RELIABLE,
                                      event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+        self.faults.guard_subscriptions(self.subscriptions)
         if p["mode"] == "realtime":
             self._wall_start = time.monotonic()
             self.create_timer(0.01, self.on_timer)
@@ -109,7 +114,7 @@ class SimNode(Node):
             torques = torques_by_name(msg.name, msg.effort)
         except TorqueError as exc:
             self.refused += 1
-            self.get_logger().warning(f"refused torques: {exc}", throttle_duration_sec=1.0)
+            self.faults.add(exc.kind, f"refused torques: {exc}")
             torques = None
         if self.p["mode"] == "realtime":
             if torques is not None:
@@ -136,11 +141,16 @@ class SimNode(Node):
 
     def on_reset(self, msg: String) -> None:
         try:
-            request = json.loads(msg.data)
-            task, seed = request.get("task") or None, int(request.get("seed", 0))
+            task, seed = msgs.reset_request(msg)
+        except msgs.MessageError as exc:
+            self.faults.refused(exc, "reset request")
+            return
+        try:
             self.reset(task, seed)
-        except Exception as exc:  # a bad request never takes the node down
-            self.get_logger().error(f"refused reset {msg.data!r}: {exc}")
+        except SuiteError as exc:  # an unknown task, or one not in the suite
+            self.faults.add("reset task unknown", f"refused reset: {exc}")
+        except Exception as exc:  # a task that cannot be built from this seed never takes the node down
+            self.faults.add("reset failed", f"reset to task={task} seed={seed} failed: {exc!r}", error=True)
 
     # ------------------------------------------------------------ publishing
     def reset(self, task, seed: int) -> None:

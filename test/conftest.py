@@ -27,3 +27,10 @@ def ros_context():
     rclpy.init(context=context)
     yield context
     context.try_shutdown()
+
+
+def pytest_addoption(parser):
+    group = parser.getgroup("fuzz", "test/test_faults.py: malformed messages on every node topic")
+    group.addoption("--fuzz-messages", type=int, default=300,
+                    help="messages sent to each node (default 300; the long run: 10000)")
+    group.addoption("--fuzz-seed", type=int, default=0, help="seed of the fuzz messages (default 0)")

@@ -10,16 +10,8 @@ import torch
 
 from more_ros.data.convert import convert
 from more_ros.data.dataset import MoreDataset
-from more_ros.data.lerobot import (
-    IMAGE_KEY,
-    QUANTILE_KEYS,
-    QUANTILES,
-    LeRobotWriter,
-    channel_histograms,
-    feature_stats,
-    image_stats,
-    read_tasks,
-)
+from more_ros.data.lerobot import (IMAGE_KEY, QUANTILE_KEYS, QUANTILES, LeRobotWriter, channel_histograms,
+                                   feature_stats, image_stats, read_tasks)
 from more_ros.data.synthetic_bags import write_synthetic_bag
 
 STATS = ["min", "max", "mean", "std", "count", *QUANTILE_KEYS]

@@ -16,7 +16,7 @@ ROS_LAYER = ("more_ros.nodes", "more_ros.node_main", "more_ros.deploy", "more_ro
              "sim_bridge.sim_node", "more_ros.collect.cli", "more_ros.bench.soak")  # collect.cli: only --through-ros starts nodes
 # What sim_bridge may use of more_ros: the leaf modules, never training, data or evaluation.
 SIM_BRIDGE_MAY_USE = {"more_ros", "more_ros.command", "more_ros.go2", "more_ros.geometry", "more_ros.glyphs",
-                      "more_ros.msgs", "more_ros.config", "more_ros.topics", "more_ros.node_main"}
+                      "more_ros.msgs", "more_ros.faults", "more_ros.config", "more_ros.topics", "more_ros.node_main"}
 
 
 def _modules() -> dict[str, Path]:

@@ -53,7 +53,6 @@ from more_ros.collect.plan import FINISH_S, plan_episodes, summarise, worker_job
 from more_ros.config import ConfigError, config_path, load_params
 from sim_bridge.suite import Suite
 
-
 PARTIAL = ".partial"
 MANIFEST = "collect.json"
 # The arguments that fix what a collection's bags hold (a rerun must repeat them to resume).

@@ -22,12 +22,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from more_ros import command as cmd
 from more_ros import go2, topics
-from more_ros.msgs import (
-    COMMAND_LABEL,
-    MessageError,
-    image_to_array,
-    multiarray_to_command,
-)
+from more_ros.msgs import COMMAND_LABEL, MessageError, image_to_array, multiarray_to_command
 
 RECORDED_TOPICS: dict[str, str] = dict(topics.RECORDED_TOPICS)
 

@@ -385,29 +385,54 @@ class Supervisor:
                     break
         self.drain()
 
-    def run(self) -> int:
+    def restart(self, child: Child) -> None:
+        """Start a child that exited again (for a caller that keeps the graph going, e.g. a soak)."""
+        if child.alive():
+            raise RuntimeError(f"{child.name} is still running")
+        if child.proc is not None:
+            self.drain()
+            if child.open:  # exited, but its pipe has not reached EOF yet (a grandchild holds it)
+                self.selector.unregister(child.proc.stdout)
+                child.open = False
+            child.proc.stdout.close()
+            child.partial = b""
+        self.start(child)
+
+    def open(self) -> None:
+        """Take over SIGINT / SIGTERM / SIGHUP (they only set ``signals``) until :meth:`close`.
+
+        :meth:`run` brackets its loop with these two; a caller with a loop of its own
+        (start / pump / restart / stop) does the same.
+        """
         handled = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
-        previous = {s: signal.signal(s, self._on_signal) for s in handled}
+        self._previous = {s: signal.signal(s, self._on_signal) for s in handled}
         self._wake_r, self._wake_w = os.pipe()
         os.set_blocking(self._wake_r, False)
         os.set_blocking(self._wake_w, False)
-        previous_wakeup = signal.set_wakeup_fd(self._wake_w, warn_on_full_buffer=False)
+        self._previous_wakeup = signal.set_wakeup_fd(self._wake_w, warn_on_full_buffer=False)
         self.selector.register(self._wake_r, selectors.EVENT_READ, None)
+
+    def close(self) -> None:
+        """SIGKILL whatever still runs, reap every child, give the signals back."""
+        for child in self.children:  # only alive here after an error of the caller itself
+            if child.alive():
+                child.signal(signal.SIGKILL)
+            if child.proc is not None:
+                child.proc.wait()
+                child.proc.stdout.close()
+        signal.set_wakeup_fd(self._previous_wakeup)
+        for s, handler in self._previous.items():
+            signal.signal(s, handler)
+        self.selector.close()
+        os.close(self._wake_r)
+        os.close(self._wake_w)
+
+    def run(self) -> int:
+        self.open()
         try:
             return self._supervise()
         finally:
-            for child in self.children:  # only reached alive after an error of up itself
-                if child.alive():
-                    child.signal(signal.SIGKILL)
-                if child.proc is not None:
-                    child.proc.wait()
-                    child.proc.stdout.close()
-            signal.set_wakeup_fd(previous_wakeup)
-            for s, handler in previous.items():
-                signal.signal(s, handler)
-            self.selector.close()
-            os.close(self._wake_r)
-            os.close(self._wake_w)
+            self.close()
 
     def _supervise(self) -> int:
         for child in self.children:

@@ -8,10 +8,11 @@ the recording ends with it. The privileged state comes from the simulator in
 the same process (``ExpertNode(privileged_source=sim.privileged)``, as
 ``more-ros collect --through-ros`` runs it) or, run standalone, from JSON on
 ``privileged_topic`` (std_msgs/String) if a simulator publishes it there.
+Malformed status or privileged JSON is dropped (the last good state stays),
+counted per kind in ``faults`` and logged at most once per kind per
+faults.FAULT_LOG_PERIOD_S; so are policy failures (no command that step).
 """
 from __future__ import annotations
-
-import json
 
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -20,6 +21,7 @@ from std_msgs.msg import Float32MultiArray, String
 
 from more_ros import msgs, topics
 from more_ros.experts.expert_session import ExpertSession
+from more_ros.faults import FaultLog
 from more_ros.node_main import spin
 
 PARAMETERS = {
@@ -43,20 +45,26 @@ class ExpertNode(Node):
         self.create_subscription(Image, p["image_topic"], self.on_image, qos_profile_sensor_data)
         self.create_subscription(String, p["status_topic"], self.on_status, RELIABLE)
         self.decided = set()  # episodes whose final command went out
+        self.faults = FaultLog(self.get_logger())  # refused messages, per kind
         if privileged_source is None:
             self.create_subscription(String, p["privileged_topic"], self.on_privileged, RELIABLE)
+        self.faults.guard_subscriptions(self.subscriptions)
 
     def on_privileged(self, msg: String) -> None:
         try:
-            self.latest_privileged = json.loads(msg.data)
-        except json.JSONDecodeError as exc:
-            self.get_logger().warning(f"privileged state is not JSON: {exc}", throttle_duration_sec=5.0)
+            privileged = msgs.json_object(msg, "privileged state")
+            msgs.task_and_seed(privileged, "privileged state")
+        except msgs.MessageError as exc:
+            self.faults.refused(exc, "privileged state")
+            return
+        self.latest_privileged = privileged
 
     def on_status(self, msg: String) -> None:
         try:
-            status = json.loads(msg.data)
-            key = (status.get("task"), int(status.get("seed", 0)))
-        except (json.JSONDecodeError, TypeError, ValueError, AttributeError):
+            status = msgs.json_object(msg, "status")
+            key = msgs.task_and_seed(status, "status")
+        except msgs.MessageError as exc:
+            self.faults.refused(exc, "task status")
             return
         if status.get("phase", "running") != "running" and key == self.session.episode and key not in self.decided:
             self.decided.add(key)
@@ -65,12 +73,12 @@ class ExpertNode(Node):
     def on_image(self, _msg) -> None:
         priv = self.privileged_source() if self.privileged_source is not None else self.latest_privileged
         if priv is None:
-            self.get_logger().warning("no privileged state yet: no command", throttle_duration_sec=5.0)
+            self.faults.add("no privileged state", "no privileged state yet: no command")
             return
         try:
             command = self.session.step(priv)
         except Exception as exc:  # a policy failure must never take the node down
-            self.get_logger().error(f"policy failed, no command this step: {exc!r}", throttle_duration_sec=5.0)
+            self.faults.add("policy failure", f"policy failed, no command this step: {exc!r}", error=True)
             return
         if command is not None:
             self.pub.publish(msgs.command_to_multiarray(command))

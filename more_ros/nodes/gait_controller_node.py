@@ -6,11 +6,16 @@ more_ros.command.NAMES order), /joint_states, /imu and /odom; answers every
 go2.JOINT_NAMES, effort = N m) stamped with the state's stamp: the lockstep
 protocol of sim_node, which also serves its real-time mode.
 
-Safe behaviour (the node never dies on input):
-* a malformed command (wrong length, NaN / inf) is logged and dropped; the last
+Safe behaviour (the node never dies on input; every refused message is counted
+per kind in ``faults`` and logged at most once per kind per faults.FAULT_LOG_PERIOD_S):
+* a malformed command (wrong length or layout, NaN / inf) is dropped; the last
   valid one stays in force; out-of-range values are clamped by the controller;
+* IMU or odometry with NaN / inf or beyond what a Go2 can do (a quaternion far
+  from unit length, MAX_GYRO_RADPS, MAX_SPEED_MPS) is dropped: one absurd
+  velocity would wind up the controller's velocity filter for seconds;
 * no command for ``command_timeout_s`` (node clock: sim time with use_sim_time)
-  -> the last command with T = 1: the velocity ramps to zero and the robot stands;
+  -> the last command with T = 1: the velocity ramps to zero and the robot stands
+  (the warning is throttled as a fault of kind "command stale");
 * a malformed joint state is answered with damping torques (-kd dq);
 * no joint state for ``joint_state_timeout_s`` -> a watchdog publishes zero
   torque (limp legs on the motors' own damping: without a fresh joint velocity
@@ -37,6 +42,7 @@ from std_msgs.msg import Float32MultiArray
 from more_ros import command as cmd
 from more_ros import go2, msgs, topics
 from more_ros.control.controller import NODE_NAME, GaitController, GaitParams
+from more_ros.faults import FaultLog
 from more_ros.node_main import spin
 
 NODE_PARAMETERS = {
@@ -47,21 +53,24 @@ NODE_PARAMETERS = {
 PARAMETERS = {**GaitParams().as_dict(), **NODE_PARAMETERS}  # config/gait.yaml holds the same defaults
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 _INDEX = {name: i for i, name in enumerate(go2.JOINT_NAMES)}
+MAX_GYRO_RADPS = 50.0  # plausibility bounds of /imu and /odom: far beyond any Go2 motion
+MAX_SPEED_MPS = 20.0
 
 
 def joint_state_arrays(msg) -> tuple[np.ndarray, np.ndarray]:
     """JointState -> (q, dq) (12,) in JOINT_NAMES order (by name; unnamed = already in order)."""
     pos, vel = np.asarray(msg.position, dtype=np.float64), np.asarray(msg.velocity, dtype=np.float64)
     if pos.shape != (go2.NUM_JOINTS,) or vel.shape != (go2.NUM_JOINTS,):
-        raise ValueError(f"joint state has {pos.size} positions and {vel.size} velocities, expected {go2.NUM_JOINTS}")
+        raise msgs.MessageError(f"joint state has {pos.size} positions and {vel.size} velocities, expected "
+                                f"{go2.NUM_JOINTS}", "joint state length")
     names = list(msg.name)
     if names and names != list(go2.JOINT_NAMES):
         if sorted(names) != sorted(go2.JOINT_NAMES):
-            raise ValueError(f"joint state names {names} are not go2.JOINT_NAMES")
+            raise msgs.MessageError(f"joint state names {names} are not go2.JOINT_NAMES", "joint state names")
         order = [_INDEX[n] for n in names]
         pos[order], vel[order] = pos.copy(), vel.copy()
     if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
-        raise ValueError("joint state has non-finite values")
+        raise msgs.MessageError("joint state has non-finite values", "joint state non-finite")
     return pos, vel
 
 
@@ -82,6 +91,7 @@ class GaitControllerNode(Node):
         self.torque_msg = JointState()  # reused: rclpy serialises at publish
         self.torque_msg.name = list(go2.JOINT_NAMES)
         self.dropped_commands = 0
+        self.faults = FaultLog(self.get_logger())  # refused messages, per kind
         # no QoS-event handlers: each is one more entity every executor wait scans, 500 times a second
         self.pub = self.create_publisher(JointState, p["torques_topic"], RELIABLE,
                                          event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
@@ -96,14 +106,15 @@ class GaitControllerNode(Node):
                                      event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0 / p["watchdog_rate_hz"], self.on_watchdog, clock=self.wall)
+        self.faults.guard_subscriptions(self.subscriptions)  # with use_sim_time: rclpy's /clock one too
 
     # ------------------------------------------------------------ inputs
     def on_command(self, msg: Float32MultiArray) -> None:
         try:
             self.command = cmd.clamp(msgs.multiarray_to_command(msg))
-        except cmd.CommandError as exc:
+        except msgs.CommandMessageError as exc:
             self.dropped_commands += 1
-            self.get_logger().warning(f"dropped command: {exc}", throttle_duration_sec=1.0)
+            self.faults.refused(exc, "command")
             return
         self.command_ns = self.get_clock().now().nanoseconds
         self.stale = False
@@ -120,13 +131,21 @@ class GaitControllerNode(Node):
     def on_imu(self, msg: Imu) -> None:
         o, w = msg.orientation, msg.angular_velocity
         quat, gyro = (o.w, o.x, o.y, o.z), (w.x, w.y, w.z)
-        if all(math.isfinite(v) for v in quat + gyro) and sum(v * v for v in quat) > 0.5:
+        if not all(math.isfinite(v) for v in quat + gyro):
+            self.faults.add("imu non-finite", f"dropped IMU message with non-finite values: {quat + gyro}")
+        elif not 0.5 < sum(v * v for v in quat) < 1.5 or max(abs(v) for v in gyro) > MAX_GYRO_RADPS:
+            self.faults.add("imu implausible", f"dropped IMU message: quaternion {quat}, gyro {gyro} rad/s")
+        else:
             self.quat, self.gyro = quat, gyro
 
     def on_odom(self, msg: Odometry) -> None:
         v = msg.twist.twist.linear  # child (base) frame
         lin = (v.x, v.y, v.z)
-        if all(math.isfinite(x) for x in lin):
+        if not all(math.isfinite(x) for x in lin):
+            self.faults.add("odom non-finite", f"dropped odometry with non-finite velocity {lin}")
+        elif max(abs(x) for x in lin) > MAX_SPEED_MPS:
+            self.faults.add("odom implausible", f"dropped odometry with velocity {lin} m/s")
+        else:
             self.lin_vel, self.odom_ns = lin, self.get_clock().now().nanoseconds
 
     def on_joint_state(self, msg: JointState) -> None:
@@ -144,8 +163,8 @@ class GaitControllerNode(Node):
         self.last_stamp_ns = stamp
         try:
             q, dq = joint_state_arrays(msg)
-        except ValueError as exc:
-            self.get_logger().warning(f"joint state refused, legs in damping: {exc}", throttle_duration_sec=1.0)
+        except msgs.MessageError as exc:
+            self.faults.refused(exc, "joint state (legs in damping)")
             self.last_torques = self.ctl.damping_torques(np.asarray(msg.velocity) if len(msg.velocity) == 12
                                                          else np.zeros(12))
             self.publish(self.last_torques, msg.header.stamp)
@@ -154,13 +173,13 @@ class GaitControllerNode(Node):
         if stale != self.stale:
             self.stale = stale
             self.apply_command()
-            if stale:
-                self.get_logger().warning("command stale: ramping to a stand")
+            if stale:  # throttled too: a command stream that stutters would flip it every tick
+                self.faults.add("command stale", "command stale: ramping to a stand")
         odom_fresh = self.odom_ns is not None and (now_ns - self.odom_ns) * 1e-9 <= self.p["odom_timeout_s"]
         try:
             tau = self.ctl.step(None, q, dq, self.quat, self.gyro, self.lin_vel if odom_fresh else None)
         except Exception as exc:  # never let a controller error take the node (and the robot) down
-            self.get_logger().error(f"controller error, legs in damping: {exc}", throttle_duration_sec=1.0)
+            self.faults.add("controller error", f"controller error, legs in damping: {exc!r}", error=True)
             tau = self.ctl.damping_torques(dq)
         self.last_torques = tau
         self.publish(tau, msg.header.stamp)
@@ -175,7 +194,7 @@ class GaitControllerNode(Node):
         if self.last_state_time is None or now.clock_type != self.last_state_time.clock_type:
             return  # no state yet, or use_sim_time switched since the last one
         if (now - self.last_state_time).nanoseconds * 1e-9 > self.p["joint_state_timeout_s"]:
-            self.get_logger().warning("no joint states: legs in damping", throttle_duration_sec=2.0)
+            self.faults.add("no joint states", "no joint states: legs in damping")
             self.publish(np.zeros(go2.NUM_JOINTS), self.get_clock().now().to_msg())
 
     # ------------------------------------------------------------ output

@@ -6,7 +6,10 @@ Messages are never deserialized: the bytes DDS delivers go to the bag as they
 are, stamped with the node clock (sim time under ``use_sim_time``). Every
 ``flush_period_s`` (wall clock) the current split is finished, so a killed
 recorder leaves a bag that reads back up to its last flush
-(more_ros.data.bagwriter).
+(more_ros.data.bagwriter). Whatever arrives is recorded (contents are the
+converter's business); a callback that fails anyway (rclpy's /clock one, under
+``use_sim_time``, refuses a negative time) is counted in ``faults`` and logged at
+most once per faults.FAULT_LOG_PERIOD_S, and the node goes on.
 """
 from __future__ import annotations
 
@@ -18,6 +21,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from more_ros import topics
 from more_ros.data.recorder import Recorder, resolve_topics
+from more_ros.faults import FaultLog
 from more_ros.node_main import spin
 
 PARAMETERS = {
@@ -56,6 +60,7 @@ class RecorderNode(Node):
         types = list(p["types"]) if any(p["types"]) else []
         rates = {t: DEFAULT_MAX_RATES_HZ.get(t, 0.0) if r < 0 else r
                  for t, r in _per_topic(p["max_rates_hz"], names).items()}
+        self.faults = FaultLog(self.get_logger())
         self.recorder = Recorder(p["bag_path"], resolve_topics(names, types), rates, compress=bool(p["compress"]))
         best_effort = set(p["best_effort_topics"])
         for topic, msgtype in self.recorder.topics.items():
@@ -65,6 +70,7 @@ class RecorderNode(Node):
             self.create_subscription(message_class(msgtype), topic, self._callback(topic), qos, raw=True)
         self.create_timer(float(p["flush_period_s"]), self.recorder.flush,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.faults.guard_subscriptions(self.subscriptions)
         self.get_logger().info(f"recording {', '.join(self.recorder.topics)} to {p['bag_path']}")
 
     def _callback(self, topic: str):

@@ -12,6 +12,7 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Float32MultiArray, String
 
 from more_ros import msgs, topics
+from more_ros.faults import FaultLog
 from more_ros.model.vla_session import TERMINAL_CONFIRMATIONS, VlaSession
 from more_ros.node_main import spin
 
@@ -43,6 +44,7 @@ class VlaNode(Node):
         p = {name: self.declare_parameter(name, default).value for name, default in PARAMETERS.items()}
         policy = policy or load_policy(p["checkpoint"], int(p["num_threads"]))
         self.session = VlaSession(policy, int(p["terminal_confirmations"]))
+        self.faults = FaultLog(self.get_logger())  # refused messages, per kind
         self.latest_image = None
         self.latest_image_ns = None  # its header stamp
         self.image_is_new = False
@@ -52,10 +54,15 @@ class VlaNode(Node):
         self.create_subscription(Image, p["image_topic"], self.on_image, qos_profile_sensor_data)
         self.create_subscription(String, p["instruction_topic"], self.on_instruction, 10)
         self.create_timer(1.0 / float(p["rate_hz"]), self.act)
+        self.faults.guard_subscriptions(self.subscriptions)
         self.get_logger().info(f"vla_node ready: acting at {p['rate_hz']} Hz once an instruction arrives")
 
     def on_instruction(self, msg: String) -> None:
-        text = msg.data.strip()
+        try:
+            text = msgs.instruction_text(msg)
+        except msgs.MessageError as exc:  # the episode in progress (if any) goes on
+            self.faults.refused(exc, "instruction")
+            return
         self.get_logger().info(f"instruction: {text!r}")
         self.session.set_instruction(text)
         # An episode's first step does not wait for the timer: it acts on the current view if that
@@ -71,7 +78,7 @@ class VlaNode(Node):
             self.latest_image_ns = msgs.stamp_to_ns(msg.header.stamp)
             self.image_is_new = True
         except msgs.MessageError as exc:
-            self.get_logger().warning(f"dropped camera image: {exc}", throttle_duration_sec=5.0)
+            self.faults.refused(exc, "camera image")
             return
         if self.session.active and self.session.steps == 0:
             self.act()
@@ -84,7 +91,7 @@ class VlaNode(Node):
         try:
             command = self.session.step(self.latest_image)
         except Exception as exc:  # an inference failure must never take the node down
-            self.get_logger().error(f"inference failed, no command this step: {exc!r}", throttle_duration_sec=5.0)
+            self.faults.add("inference failure", f"inference failed, no command this step: {exc!r}", error=True)
             return
         if command is None:
             return

@@ -47,13 +47,8 @@ from more_ros.model import checkpoint as ckpt
 from more_ros.model.colours import COLOUR_SRGB
 from more_ros.model.more import ADDABLE_PARTS, ModelConfig, MoreModel
 from more_ros.model.tokens import patchify, prepare_images
-from more_ros.rl.losses import (
-    LossWeights,
-    bellman_targets,
-    conservative_q_loss,
-    imitation_loss,
-    switch_load_balancing_loss,
-)
+from more_ros.rl.losses import (LossWeights, bellman_targets, conservative_q_loss, imitation_loss,
+                                switch_load_balancing_loss)
 from more_ros.rl.synthetic_dataset import SyntheticDataset
 
 SECTION = "more_train"
