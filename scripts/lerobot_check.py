@@ -35,7 +35,6 @@ from pathlib import Path
 
 import numpy as np
 
-
 # -- the torchvision stand-in (see the module docstring) -----------------------------------------
 
 def install_torchvision_stand_in() -> None:
@@ -398,7 +397,6 @@ def main(argv=None) -> int:
     warnings.filterwarnings("ignore")
     install_torchvision_stand_in()
     import datasets
-
     import lerobot
 
     datasets.disable_progress_bars()
