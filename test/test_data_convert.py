@@ -16,7 +16,8 @@ from more_ros import topics
 from more_ros.data import schema
 from more_ros.data.bagwriter import RunWriter, SplitBagWriter
 from more_ros.data.convert import ConversionError, convert
-from more_ros.data.lerobot import read_tasks
+from more_ros.data.dataset import read_parquet
+from more_ros.data.lerobot import task_texts
 from more_ros.data.synthetic_bags import write_synthetic_bag
 
 
@@ -65,7 +66,7 @@ def test_layout_counts_rewards_and_tokens(bags, tmp_path):
     assert np.allclose(actions[:6, cmd.INDEX["vx"]], 0.3 + 0.01 * np.arange(6), atol=1e-6)
     assert actions[5, cmd.INDEX["T"]] == 1.0 and actions[4, cmd.INDEX["T"]] == 0.0
     assert [e["quality"] for e in episodes] == ["expert", "suboptimal", "expert"]
-    assert set(read_tasks(root / "meta/tasks.parquet")) == {"go to the red ball quickly", "go to the red ball slowly"}
+    assert set(task_texts(read_parquet(root / "meta/tasks.parquet"))) == {"go to the red ball quickly", "go to the red ball slowly"}
 
 
 def test_bad_inputs_are_named_and_the_rest_converted(bags, tmp_path):
@@ -83,14 +84,15 @@ def test_bad_inputs_are_named_and_the_rest_converted(bags, tmp_path):
               root / "does_not_exist", bags["good2"]]
     info, errors = convert(inputs, tmp_path / "ds", progress=False)
     text = [str(e) for e in errors]
-    expect = {truncated: "unreadable", garbage: "unreadable", wrong_type: "unknown message type",
+    expect = {truncated / "truncated_1.mcap": "unreadable split", garbage: "unreadable", wrong_type: "unknown message type",
               bags["missing_topic"]: "missing topic(s) /odom", bags["empty_episode"]: "empty episode",
               root / "does_not_exist": "no such file"}
     for path, problem in expect.items():
         assert any(m.startswith(str(path)) and problem in m for m in text), (path, problem, text)
-    assert len(errors) == len(expect)
-    # good (3 x 6) + good2 (2 x 4) + the two intact episodes of empty_episode (2 x 5)
-    assert info["total_episodes"] == 7 and info["total_frames"] == 18 + 8 + 10
+    assert len(errors) == len(expect), text
+    # good (3 x 6) + good2 (2 x 4) + the two intact episodes of empty_episode (2 x 5) + truncated's
+    # intact first split (1 x 4): only the truncated split's episode is lost
+    assert info["total_episodes"] == 8 and info["total_frames"] == 18 + 8 + 10 + 4
 
 
 def test_cli_exit_status_and_message(bags, tmp_path, capsys):

@@ -11,7 +11,7 @@ import torch
 from more_ros.data.convert import convert
 from more_ros.data.dataset import MoreDataset
 from more_ros.data.lerobot import (IMAGE_KEY, QUANTILE_KEYS, QUANTILES, LeRobotWriter, channel_histograms,
-                                   feature_stats, image_stats, read_tasks)
+                                   feature_stats, image_stats, task_texts)
 from more_ros.data.synthetic_bags import write_synthetic_bag
 
 STATS = ["min", "max", "mean", "std", "count", *QUANTILE_KEYS]
@@ -48,7 +48,7 @@ def test_tasks_parquet_keeps_the_texts_as_the_pandas_index(png):
     assert pandas["index_columns"] == ["__index_level_0__"]
     assert [c["field_name"] for c in pandas["columns"]] == ["task_index", "__index_level_0__"]
     assert table.column("task_index").to_pylist() == list(range(table.num_rows))
-    texts = read_tasks(png / "meta/tasks.parquet")
+    texts = task_texts(table)
     assert texts == table.column("__index_level_0__").to_pylist()
     assert set(texts) == {"go to the red ball quickly", "go to the red ball slowly"}
     data = pq.read_table(png / "data/chunk-000/file-000.parquet")

@@ -14,6 +14,8 @@ ignored by readers.
 """
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 import shutil
 from io import StringIO
@@ -52,6 +54,7 @@ class SplitBagWriter:
         self.path.mkdir(parents=True)
         self._staging = self.path / STAGING
         self._splits: list[dict] = []  # metadata of finished splits
+        self._split_sha256: dict[str, str] = {}  # split file -> sha256 of its bytes
         self._writer = None
         self._connections: dict[str, object] = {}
         self._pending = 0
@@ -97,6 +100,9 @@ class SplitBagWriter:
         os.replace(self._staging / f"{STAGING}.mcap", self.path / name)
         shutil.rmtree(self._staging)
         info["files"][0]["path"] = name
+        # rosbags writes no MCAP chunk CRCs, so a flipped bit inside zstd data can read back as
+        # other data: the split's hash lets a reader tell (schema.SPLIT_SHA256_KEY)
+        self._split_sha256[name] = hashlib.sha256((self.path / name).read_bytes()).hexdigest()
         self._splits.append(info)
         self._pending = 0
         self._write_metadata()
@@ -126,7 +132,8 @@ class SplitBagWriter:
             "compression_format": "",
             "compression_mode": "",
             "files": files,
-            "custom_data": dict(sorted(self.custom_data.items())) or None,
+            "custom_data": dict(sorted({**self.custom_data,
+                                        schema.SPLIT_SHA256_KEY: json.dumps(self._split_sha256, sort_keys=True)}.items())),
             "ros_distro": "rosbags",
         }
         yaml = YAML(typ="safe")

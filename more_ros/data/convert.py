@@ -67,6 +67,8 @@ def convert(bags, out: str | Path, fps: int = 5, overwrite: bool = False, defaul
             bar.set_postfix_str(Path(bag).name)
             try:
                 recording = read_bag(bag)
+                errors.extend(BagError(Path(bag) / name, f"unreadable split, skipped ({problem})")
+                              for name, problem, _, _ in recording.bad_splits)
                 for ep in episodes(recording, fps=fps, default_quality=default_quality, errors=errors):
                     try:
                         writer.add_episode(ep)

@@ -27,7 +27,7 @@ from torch.utils.data import Dataset as _TorchDataset
 
 from more_ros import command as cmd
 from more_ros.data.episodes import QUALITIES
-from more_ros.data.lerobot import IMAGE_KEY, decode_png, read_tasks
+from more_ros.data.lerobot import IMAGE_KEY, decode_png, task_texts
 
 
 class DatasetError(ValueError):
@@ -47,12 +47,23 @@ def read_info(root: str | Path) -> dict:
     return info
 
 
+def read_parquet(path: Path, columns=None) -> pa.Table:
+    """A parquet file's table, its page checksums verified; a broken file is refused by name."""
+    try:
+        return pq.read_table(path, columns=columns, page_checksum_verification=True)
+    except (pa.ArrowException, OSError) as exc:
+        raise DatasetError(f"{path}: unreadable parquet ({exc})") from None
+
+
 def read_episodes(root: str | Path) -> list[dict]:
     files = sorted((Path(root) / "meta" / "episodes").glob("chunk-*/file-*.parquet"))
     rows = []
     for f in files:  # the per-episode stats/... columns are LeRobot's business, not read here
-        names = [n for n in pq.read_schema(f).names if not n.startswith("stats/")]
-        rows.extend(pq.read_table(f, columns=names).to_pylist())
+        try:
+            names = [n for n in pq.read_schema(f).names if not n.startswith("stats/")]
+        except (pa.ArrowException, OSError) as exc:
+            raise DatasetError(f"{f}: unreadable parquet ({exc})") from None
+        rows.extend(read_parquet(f, columns=names).to_pylist())
     return sorted(rows, key=lambda r: r["episode_index"])
 
 
@@ -143,7 +154,7 @@ class MoreDataset(_TorchDataset):
         files = sorted(self.root.glob("data/chunk-*/file-*.parquet"))
         if not files:
             raise DatasetError(f"{self.root}: no data/chunk-*/file-*.parquet")
-        table = pa.concat_tables([pq.read_table(f) for f in files]).sort_by("index")
+        table = pa.concat_tables([read_parquet(f) for f in files]).sort_by("index")
         feature = self.info.get("features", {}).get(IMAGE_KEY, {})
         self.videos = feature.get("dtype") == "video"
         self.episodes = read_episodes(self.root)
@@ -178,7 +189,7 @@ class MoreDataset(_TorchDataset):
         self.episode_index = table.column("episode_index").to_numpy().astype(np.int64)
         self.frame_index = table.column("frame_index").to_numpy().astype(np.int64)
         task_index = table.column("task_index").to_numpy().astype(np.int64)
-        task_text = read_tasks(self.root / "meta" / "tasks.parquet")
+        task_text = task_texts(read_parquet(self.root / "meta" / "tasks.parquet"))
         self.instructions = [task_text[int(i)] for i in task_index]
         # an episode appended by LeRobot's own tools has no quality: "unknown" (no training filter keeps it)
         self.qualities = [by_episode[int(e)].get("quality") or "unknown" for e in self.episode_index]
@@ -195,7 +206,10 @@ class MoreDataset(_TorchDataset):
         if self.videos:
             rgb = self._video.frame(self._frame_paths[index], float(self._frame_times[index]))
         else:
-            rgb = decode_png(self._images[index].as_py())
+            try:
+                rgb = decode_png(self._images[index].as_py())
+            except (OSError, ValueError) as exc:  # a PNG that does not decode: refuse it, never guess
+                raise DatasetError(f"{self.root}: frame {index}'s image does not decode ({exc})") from None
         if self.image_size is not None and rgb.shape[:2] != self.image_size:
             h, w = self.image_size
             rgb = np.asarray(Image.fromarray(rgb).resize((w, h), Image.BILINEAR))

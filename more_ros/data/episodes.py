@@ -30,11 +30,13 @@ reward is 1 (paper: sparse reward on success), every other reward 0.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import yaml
 from rosbags.highlevel import AnyReader
 
 from more_ros import topics
@@ -62,6 +64,9 @@ class Recording:
     raw: dict[str, list[bytes]]
     custom_data: dict[str, str]
     message_count: int = 0
+    # Splits that could not be read, as (file name, problem, start ns, end ns): the episodes that
+    # overlap them are skipped, the rest of the bag is used.
+    bad_splits: list[tuple[str, str, int, int]] = field(default_factory=list)
 
 
 @dataclass
@@ -87,14 +92,90 @@ class Episode:
 
 
 def read_bag(path: str | Path) -> Recording:
-    """Read every message of a bag (rosbag2 directory or .mcap file) as raw bytes; check the schema."""
+    """Read every message of a bag (rosbag2 directory or .mcap file) as raw bytes; check the schema.
+
+    A bag folder whose metadata.yaml reads but one of whose splits does not (truncated, a flipped
+    bit) is read split by split: the good ones are kept and the bad ones listed in
+    ``Recording.bad_splits``. A broken metadata.yaml refuses the whole bag: it holds each
+    episode's policy and quality, and guessing them would mislabel the data.
+    """
     path = Path(path)
     if not path.exists():
         raise BagError(path, "no such file or directory")
+    splits = _split_spans(path) if path.is_dir() else None  # raises, naming metadata.yaml, if it is broken
+    corrupt = _corrupt_splits(path, splits) if splits else {}
+    if not corrupt:
+        try:
+            return _read([path], path)
+        except BagError:
+            if not splits:
+                raise
+    recordings, bad = [], []
+    for name, start, end, _ in splits:
+        try:
+            if name in corrupt:
+                raise BagError(path / name, corrupt[name])
+            recordings.append(_read([path / name], path, check_missing=False))
+        except BagError as split_err:
+            bad.append((name, split_err.problem, start, end))
+    if not bad:  # every split reads alone: the fault is elsewhere, report it as it was
+        return _read([path], path)
+    if not recordings:
+        raise BagError(path, "no split readable: " + "; ".join(f"{n}: {problem}" for n, problem, _, _ in bad))
+    return _merge(path, recordings, bad)
+
+
+def _corrupt_splits(path: Path, splits) -> dict[str, str]:
+    """Splits whose bytes differ from the sha256 metadata.yaml recorded for them (newer bags)."""
+    out = {}
+    for name, _, _, sha in splits:
+        if sha is not None and (path / name).is_file():
+            if hashlib.sha256((path / name).read_bytes()).hexdigest() != sha:
+                out[name] = "sha256 differs from metadata.yaml's (the file changed after it was written)"
+    return out
+
+
+def _split_spans(path: Path) -> list[tuple[str, int, int, str | None]] | None:
+    """(file, start ns, end ns, sha256 or None) of each split metadata.yaml lists; None if none."""
+    meta_path = path / "metadata.yaml"
+    if not meta_path.is_file():
+        return None
+    try:
+        info = yaml.safe_load(meta_path.read_text())["rosbag2_bagfile_information"]
+        hashes = json.loads((info.get("custom_data") or {}).get(schema.SPLIT_SHA256_KEY, "{}"))
+        files = [(f["path"], int(f["starting_time"]["nanoseconds_since_epoch"]),
+                  int(f["starting_time"]["nanoseconds_since_epoch"]) + int(f["duration"]["nanoseconds"]),
+                  hashes.get(f["path"]))
+                 for f in info.get("files") or []]
+    except (yaml.YAMLError, KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise BagError(meta_path, f"unreadable metadata.yaml ({type(exc).__name__}: {str(exc)[:200]})") from None
+    return files or None
+
+
+def _merge(path: Path, recordings: list, bad: list) -> "Recording":
+    stamps = {t: np.concatenate([r.stamps[t] for r in recordings] or [np.zeros(0, np.int64)])
+              for t in REQUIRED_TOPICS}
+    raw = {t: [m for r in recordings for m in r.raw[t]] for t in REQUIRED_TOPICS}
+    custom: dict[str, str] = {}
+    for r in recordings:
+        custom.update(r.custom_data)
+    merged = Recording(path, stamps, raw, custom, sum(r.message_count for r in recordings), bad)
+    _sort_in_time(merged)
+    return merged
+
+
+def _sort_in_time(rec: "Recording") -> None:
+    for topic in REQUIRED_TOPICS:  # stable time order per topic
+        order = np.argsort(np.asarray(rec.stamps[topic], dtype=np.int64), kind="stable")
+        rec.stamps[topic] = np.asarray(rec.stamps[topic], dtype=np.int64)[order]
+        rec.raw[topic] = [rec.raw[topic][i] for i in order]
+
+
+def _read(paths: list[Path], path: Path, check_missing: bool = True) -> "Recording":
     stamps: dict[str, list[int]] = {t: [] for t in REQUIRED_TOPICS}
     raw: dict[str, list[bytes]] = {t: [] for t in REQUIRED_TOPICS}
     try:
-        with AnyReader([path]) as reader:
+        with AnyReader(paths) as reader:
             wanted = []
             for conn in reader.connections:
                 expected = REQUIRED_TOPICS.get(conn.topic)
@@ -118,14 +199,11 @@ def read_bag(path: str | Path) -> Recording:
     except Exception as exc:  # rosbags raises many kinds on corrupt or truncated files
         raise BagError(path, f"unreadable bag ({type(exc).__name__}: {exc})") from None
     missing = [t for t in REQUIRED_TOPICS if not raw[t]]
-    if missing:
+    if missing and check_missing:
         raise BagError(path, f"missing topic(s) {', '.join(missing)} (no messages)")
-    arrays = {}
-    for topic in REQUIRED_TOPICS:  # stable time order per topic
-        order = np.argsort(np.asarray(stamps[topic], dtype=np.int64), kind="stable")
-        arrays[topic] = np.asarray(stamps[topic], dtype=np.int64)[order]
-        raw[topic] = [raw[topic][i] for i in order]
-    return Recording(path, arrays, raw, custom, count)
+    rec = Recording(path, {t: np.asarray(v, dtype=np.int64) for t, v in stamps.items()}, raw, custom, count)
+    _sort_in_time(rec)
+    return rec
 
 
 @dataclass
@@ -201,6 +279,14 @@ def episodes(rec: Recording, fps: float = 5.0, default_quality: str = "expert",
     period_ns = int(1e9 / fps)
     types = REQUIRED_TOPICS
     for n, span in enumerate(spans):
+        lost = [name for name, _, start, end in rec.bad_splits if start <= span.end_ns and span.start_ns <= end]
+        if lost:  # part of this episode was in a split that could not be read: never half an episode
+            if errors is None:
+                raise BagError(rec.path / lost[0], f"episode {span.status.get('task')} seed "
+                                                   f"{span.status.get('seed')} lies in an unreadable split")
+            errors.append(BagError(rec.path / lost[0], f"episode {span.status.get('task')} seed "
+                                                       f"{span.status.get('seed')} skipped: it lies in this unreadable split"))
+            continue
         next_start = spans[n + 1].start_ns if n + 1 < len(spans) else np.iinfo(np.int64).max
         first = int(np.searchsorted(img_t, span.start_ns, side="left"))
         stop = int(np.searchsorted(img_t, span.end_ns, side="right"))

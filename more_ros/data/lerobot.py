@@ -210,12 +210,11 @@ def write_tasks(tasks: list[str], path: Path) -> None:
     table = pa.table({"task_index": pa.array(range(len(tasks)), pa.int64()),
                       "__index_level_0__": pa.array(tasks, pa.string())})
     table = table.replace_schema_metadata({"pandas": json.dumps(pandas_meta)})
-    pq.write_table(table, path)
+    pq.write_table(table, path, write_page_checksum=True)
 
 
-def read_tasks(path: Path) -> list[str]:
-    """meta/tasks.parquet -> the task texts by task_index."""
-    table = pq.read_table(path)
+def task_texts(table: pa.Table) -> list[str]:
+    """The table of meta/tasks.parquet -> the task texts by task_index."""
     index = json.loads((table.schema.metadata or {}).get(b"pandas", b"{}")).get("index_columns", [])
     name = index[0] if index and isinstance(index[0], str) else "task"
     rows = sorted(zip(table.column("task_index").to_pylist(), table.column(name).to_pylist()))
@@ -377,7 +376,7 @@ class LeRobotWriter:
         if self._writer is None:
             path = self.root / self._file(DATA_PATH, self._file_index)
             path.parent.mkdir(parents=True, exist_ok=True)
-            self._writer = pq.ParquetWriter(path, self._schema(), compression="snappy")
+            self._writer = pq.ParquetWriter(path, self._schema(), compression="snappy", write_page_checksum=True)
         self._writer.write_table(pa.table(arrays, schema=self._schema()))
 
         row = {"episode_index": episode_index, "tasks": sorted(set(ep.instructions)), "length": n,
@@ -473,7 +472,7 @@ class LeRobotWriter:
         tasks = sorted(self._tasks, key=self._tasks.get)
         write_tasks(tasks, meta / "tasks.parquet")
         columns = {k: [e[k] for e in self._episodes] for k in (self._episodes[0] if self._episodes else {})}
-        pq.write_table(pa.Table.from_pydict(columns), episodes_file, compression="snappy")
+        pq.write_table(pa.Table.from_pydict(columns), episodes_file, compression="snappy", write_page_checksum=True)
         stats = self.stats() if self._episodes else {}
         (meta / "stats.json").write_text(json.dumps(stats, indent=4, sort_keys=True) + "\n")
         n_eps = len(self._episodes)

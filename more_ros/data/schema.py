@@ -24,6 +24,9 @@ from more_ros import command as cmd
 from more_ros import go2, topics
 from more_ros.msgs import COMMAND_LABEL, MessageError, image_to_array, multiarray_to_command
 
+# bag custom_data: JSON {split file: sha256 of its bytes}, written by data.bagwriter, checked on read
+SPLIT_SHA256_KEY = "more_ros.split_sha256"
+
 RECORDED_TOPICS: dict[str, str] = dict(topics.RECORDED_TOPICS)
 
 STATE_NAMES: tuple[str, ...] = (
