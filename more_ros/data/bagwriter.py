@@ -117,6 +117,7 @@ class SplitBagWriter:
                 topic_meta.setdefault(name, entry["topic_metadata"])
                 counts[name] = counts.get(name, 0) + entry["message_count"]
         files = [f for split in self._splits for f in split["files"]]
+        custom = {**self.custom_data, schema.SPLIT_SHA256_KEY: json.dumps(self._split_sha256, sort_keys=True)}
         start = min(f["starting_time"]["nanoseconds_since_epoch"] for f in files)
         end = max(f["starting_time"]["nanoseconds_since_epoch"] + f["duration"]["nanoseconds"] for f in files)
         info = {
@@ -132,8 +133,7 @@ class SplitBagWriter:
             "compression_format": "",
             "compression_mode": "",
             "files": files,
-            "custom_data": dict(sorted({**self.custom_data,
-                                        schema.SPLIT_SHA256_KEY: json.dumps(self._split_sha256, sort_keys=True)}.items())),
+            "custom_data": dict(sorted(custom.items())),
             "ros_distro": "rosbags",
         }
         yaml = YAML(typ="safe")

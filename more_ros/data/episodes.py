@@ -281,11 +281,11 @@ def episodes(rec: Recording, fps: float = 5.0, default_quality: str = "expert",
     for n, span in enumerate(spans):
         lost = [name for name, _, start, end in rec.bad_splits if start <= span.end_ns and span.start_ns <= end]
         if lost:  # part of this episode was in a split that could not be read: never half an episode
+            err = BagError(rec.path / lost[0], f"episode {span.status.get('task')} seed {span.status.get('seed')} "
+                                               "skipped: it lies in this unreadable split")
             if errors is None:
-                raise BagError(rec.path / lost[0], f"episode {span.status.get('task')} seed "
-                                                   f"{span.status.get('seed')} lies in an unreadable split")
-            errors.append(BagError(rec.path / lost[0], f"episode {span.status.get('task')} seed "
-                                                       f"{span.status.get('seed')} skipped: it lies in this unreadable split"))
+                raise err
+            errors.append(err)
             continue
         next_start = spans[n + 1].start_ns if n + 1 < len(spans) else np.iinfo(np.int64).max
         first = int(np.searchsorted(img_t, span.start_ns, side="left"))
