@@ -12,6 +12,7 @@ sim_node:
     publish_instruction: true # the task's instruction on /instruction (latched) at each reset
     publish_privileged: true  # scene state as JSON on /sim/privileged with each frame (for a standalone expert_node)
     damping_kd: 2.0           # N m s/rad, joint damping until the first valid torques
+    torque_timeout_s: 0.1     # sim s: older torques give way to the damping (a lost gait controller)
     task: ""                  # "" = flat empty arena; else go_to | go_avoid | go_through | crawl | distinguish | unload
     seed: 0
     suite: ""                 # "" = config/suite_train.yaml; a path, or a file name in config/ (suite_heldout.yaml)

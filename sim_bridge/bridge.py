@@ -70,11 +70,13 @@ class SimLoop:
 
     A periodic output of rate r falls due on the first tick at or after each
     multiple of 1/r (the image on tick 0 too, so a fresh episode has a frame).
-    Without valid torques the legs get a joint damping command (-kd * qdot).
+    Without valid torques the legs get a joint damping command (-kd * qdot), also once the last
+    valid torques are older than ``torque_timeout_s`` of sim time: a controller that died must
+    not leave its last torques in force, as a motor driver's watchdog would not.
     """
 
     def __init__(self, sim, image_rate_hz: float = 5.0, odom_rate_hz: float = ODOM_RATE_HZ,
-                 status_rate_hz: float = 1.0, damping_kd: float = 2.0):
+                 status_rate_hz: float = 1.0, damping_kd: float = 2.0, torque_timeout_s: float = 0.1):
         for name, rate in (("image_rate_hz", image_rate_hz), ("odom_rate_hz", odom_rate_hz),
                            ("status_rate_hz", status_rate_hz)):
             if not rate > 0:
@@ -84,8 +86,12 @@ class SimLoop:
                               for k, r in (("image", image_rate_hz), ("odom", odom_rate_hz),
                                            ("status", status_rate_hz))}
         self.damping_kd = float(damping_kd)
+        if not torque_timeout_s > 0:
+            raise ValueError(f"torque_timeout_s must be positive, got {torque_timeout_s}")
+        self.torque_timeout_ticks = max(1, int(round(torque_timeout_s / go2.CONTROL_DT_S)))
         self.tick = 0
         self.last_torques: np.ndarray | None = None
+        self._torques_tick = 0  # the tick the last valid torques arrived on
         self._last_status = None
 
     @property
@@ -99,15 +105,20 @@ class SimLoop:
         self._last_status = None
         return self._due()
 
+    def set_torques(self, torques: np.ndarray) -> None:
+        """Valid torques (JOINT_NAMES order) that stay in force until newer ones or the timeout."""
+        self.last_torques = np.asarray(torques, dtype=np.float64)
+        self._torques_tick = self.tick
+
     def fallback_torques(self) -> np.ndarray:
-        if self.last_torques is not None:
+        if self.last_torques is not None and self.tick - self._torques_tick <= self.torque_timeout_ticks:
             return self.last_torques
         return -self.damping_kd * self.sim.joint_velocities()
 
     def advance(self, torques: np.ndarray | None) -> Due:
         """One tick with ``torques`` (validated, JOINT_NAMES order) or, if None, the fallback."""
         if torques is not None:
-            self.last_torques = np.asarray(torques, dtype=np.float64)
+            self.set_torques(torques)
         self.sim.step(self.fallback_torques())
         self.tick += 1
         return self._due()

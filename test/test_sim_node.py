@@ -197,10 +197,14 @@ def test_torques_by_name_and_loop_schedule():
             for _ in range(500)]
     assert sum(d.image for d in dues) == 5 and sum(d.odom for d in dues) == 50
     assert sum(d.status for d in dues) == 1  # standing, no phase change: only the 1 Hz beat
-    dues = [loop.advance(None) for _ in range(1000)]  # the last torques stay in force
+    held = loop.fallback_torques().copy()
+    for _ in range(loop.torque_timeout_ticks - 1):  # the last torques stay in force until the timeout
+        loop.advance(None)
+        np.testing.assert_array_equal(loop.fallback_torques(), held)
     assert not sim.fallen
-    loop.last_torques = np.zeros(12)
-    dues = [loop.advance(None) for _ in range(1000)]  # limp: the robot falls, status goes out at once
+    loop.advance(None)  # then the joint damping: a controller that died leaves no torques behind
+    np.testing.assert_allclose(loop.fallback_torques(), -loop.damping_kd * sim.joint_velocities())
+    dues = [loop.advance(None) for _ in range(1000)]  # damped only: the robot sinks, status goes out at once
     assert sim.fallen and sim.task_status()["reason"] == "fell"
     assert sum(d.status for d in dues) == 3
     sim.close()
