@@ -118,21 +118,22 @@ sys.exit(cli.main(sys.argv[1:]))
 
 @pytest.mark.slow
 def test_a_killed_collection_resumes_to_the_uninterrupted_result(tmp_path):
-    """kill -9 after the first bag, run again: the same dataset, byte for byte, and no half bag named as whole."""
-    args = ["collect", "--suite", "suite_train.yaml", "--tasks", "go_to", "--episodes", "3", "--episodes-per-bag",
-            "1", "--workers", "1", "--suboptimal-fraction", "0.5", "--max-episode-s", "2.5", "--no-progress"]
+    """kill -9 inside the second bag, run again: the same dataset, byte for byte, and no half bag named as whole."""
+    args = ["collect", "--suite", "suite_train.yaml", "--tasks", "go_to", "--episodes", "4", "--episodes-per-bag",
+            "2", "--workers", "1", "--suboptimal-fraction", "0.5", "--max-episode-s", "6", "--no-progress"]
     assert cli.main(args + ["--out", str(tmp_path / "straight")]) == 0
     killed = tmp_path / "killed"
     proc = subprocess.Popen([sys.executable, "-c", KILLED_COLLECTION, *args, "--out", str(killed)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and not (killed / "part-000-00-001.partial" / "metadata.yaml").exists():
-        time.sleep(0.01)  # until the second bag has its first episode on disk
+    second = killed / "part-000-00-001.partial"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not (second / "metadata.yaml").exists():
+        time.sleep(0.005)  # until the second bag's first episode is on disk (its second is being collected)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    assert (killed / "part-000-00-000").is_dir() and not (killed / "part-000-00-001").exists()
-    assert (killed / "part-000-00-001.partial").is_dir()
-    other_plan = [a if a != "3" else "4" for a in args]  # 4 episodes: refused, the folder holds a 3-episode plan
+    assert (killed / "part-000-00-000").is_dir() and second.is_dir(), "killed too late: nothing to resume"
+    assert not (killed / "part-000-00-001").exists()
+    other_plan = [a if a != "4" else "6" for a in args]  # 6 episodes: refused, the folder holds a 4-episode plan
     assert cli.main(other_plan + ["--out", str(killed)]) == 2
     assert cli.main(args + ["--out", str(killed)]) == 0  # the same arguments: it goes on
     assert sorted(p.name for p in killed.iterdir()) == sorted(p.name for p in (tmp_path / "straight").iterdir())

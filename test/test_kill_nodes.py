@@ -139,13 +139,17 @@ def test_a_restarted_vla_node_acts_on_the_next_instruction(watcher, procs):
     sim = start("sim_node", [*SIM[1], "-p", "task:=go_to", "-p", "seed:=100000", "-p", "image_width:=120",
                              "-p", "image_height:=120", "-p", "publish_instruction:=false"])
     procs.append(sim)
+    instruction = String(data="go to the yellow cylinder normally with a trotting gait")
     for attempt in range(2):  # the first vla_node is killed mid-episode, the second starts fresh
         vla = start("vla_node", ["-p", "use_sim_time:=true"])
         procs.append(vla)
-        assert watcher.until(lambda: watcher.instruction.get_subscription_count() > 0, 120), "vla_node never came up"
         seen = watcher.commands
-        watcher.instruction.publish(String(data="go to the yellow cylinder normally with a trotting gait"))
-        assert watcher.until(lambda: watcher.commands >= seen + 3, 60), f"no commands (attempt {attempt})"
+        deadline = time.monotonic() + 90
+        # Instruct until it acts: DDS may still list the killed node's subscription for a while,
+        # so a subscriber count cannot tell when the new one listens.
+        while watcher.commands < seen + 3 and time.monotonic() < deadline:
+            watcher.instruction.publish(instruction)
+            watcher.until(lambda: watcher.commands >= seen + 3, 1.0)
+        assert watcher.commands >= seen + 3, f"no commands (attempt {attempt})"
         kill(vla)
-        assert watcher.until(lambda: watcher.instruction.get_subscription_count() == 0, 30)
     assert sim.poll() is None
