@@ -77,16 +77,21 @@ def assert_all_gone(pids, timeout_s: float = 3.0):
     assert [p for p in pids if not gone(p)] == []
 
 
+def exit_code(proc: subprocess.Popen, timeout_s: float) -> int:
+    """`up`'s exit status within ``timeout_s`` (killed, and the wait's error raised, if it does not exit)."""
+    try:
+        return proc.wait(timeout=timeout_s)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
 def stop_up(proc: subprocess.Popen, out: Output) -> str:
     """SIGINT `up`, expect exit 0 within a few seconds, and no child left."""
     pids = out.pids()
     if proc.poll() is None:
         proc.send_signal(signal.SIGINT)
-    try:
-        code = proc.wait(timeout=10)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    code = exit_code(proc, 10)
     text = out.text
     assert code == 0, text
     assert_all_gone(pids.values())
@@ -160,11 +165,7 @@ def test_up_names_a_node_that_exits_and_stops_the_others(tmp_path):
         "sim_node": {"executable": "sim_node", "params_file": "sim.yaml", "parameters": {"mode": "warp"}},
     }}))
     proc, out = start_up("--config", str(graph))
-    try:
-        code = proc.wait(timeout=20)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    code = exit_code(proc, 20)
     text = out.text
     assert code == 1, text
     assert "[up] sim_node exited on its own with code 1" in text
