@@ -26,6 +26,13 @@ from sim_bridge.suite import Suite
 # Fall detection: the base below this height, or its up axis this far from vertical.
 FALL_BASE_HEIGHT_M = 0.12  # crawling (commanded 0.17 m) stays above it; a collapsed Go2 rests at ~0.10 m
 FALL_TILT_RAD = 1.0
+
+
+def is_fallen(base_z_m: float, up_z: float) -> bool:
+    """The fall test: base below FALL_BASE_HEIGHT_M, or its z axis tilted more than FALL_TILT_RAD
+    (``up_z``: the world z component of the body's z axis)."""
+    return bool(base_z_m < FALL_BASE_HEIGHT_M or up_z < math.cos(FALL_TILT_RAD))
+
 # PD gains that hold the home pose where no gait controller runs (scene pictures, probes, benches)
 HOLD_KP = 60.0
 HOLD_KD = 4.0
@@ -191,8 +198,7 @@ class Go2Sim:
     @property
     def fallen(self) -> bool:
         """Base below FALL_BASE_HEIGHT_M or tilted more than FALL_TILT_RAD from upright."""
-        up_z = self.data.xmat[self._base_id][8]
-        return bool(self.data.qpos[2] < FALL_BASE_HEIGHT_M or up_z < np.cos(FALL_TILT_RAD))
+        return is_fallen(self.data.qpos[2], self.data.xmat[self._base_id][8])
 
     # ------------------------------------------------------------------ task
     def task_status(self) -> dict:

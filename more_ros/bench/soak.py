@@ -73,7 +73,6 @@ from __future__ import annotations
 import argparse
 import bisect
 import json
-import math
 import os
 import random
 import signal
@@ -95,11 +94,12 @@ from std_msgs.msg import Float32MultiArray
 
 from more_ros import topics
 from more_ros.bench import report
-from more_ros.config import ConfigError
+from more_ros.config import ConfigError, config_path, load_params
+from more_ros.control.controller import NODE_NAME as GAIT_NODE
 from more_ros.deploy import up
-from more_ros.deploy.instruct import EXIT_FAILURE, EXIT_SUCCESS, Instructor, _key
+from more_ros.deploy.instruct import EXIT_FAILURE, EXIT_SUCCESS, Instructor, episode_key
 from more_ros.nodes.graph import private_domain_id
-from sim_bridge.sim import FALL_BASE_HEIGHT_M, FALL_TILT_RAD
+from sim_bridge.sim import is_fallen
 from sim_bridge.suite import Suite
 
 SUITE = "suite_train.yaml"
@@ -115,7 +115,6 @@ ACK_TIMEOUT_S = 5.0
 AGE_SETTLE_S = 0.5  # a command is aged once every sample published before it has surely arrived
 HISTORY_S = 10.0  # how much /clock and image history the driver keeps
 INTERRUPTED = 130
-GAIT_COMMAND_TIMEOUT_MS = 500.0  # config/gait.yaml command_timeout_s: a longer gap makes the robot stand
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -154,18 +153,17 @@ def run(args) -> int:
     return code
 
 
+def gait_command_timeout_ms() -> float:
+    """gait_controller_node's command_timeout_s (config/gait.yaml): a longer gap makes the robot stand."""
+    return 1000.0 * float(load_params(config_path("gait.yaml"), GAIT_NODE)["command_timeout_s"])
+
+
 # ================================================================ the driver (its own process)
 def _stamp_ns(raw: bytes) -> int:
     """The leading builtin_interfaces/Time of a serialized message (Clock, Image's header)."""
     order = "<" if raw[1] & 1 else ">"  # CDR encapsulation: 0x0001 little-endian, 0x0000 big-endian
     sec, nanosec = struct.unpack_from(order + "iI", raw, 4)
     return sec * 1_000_000_000 + nanosec
-
-
-def _fallen(z: float, qx: float, qy: float) -> bool:
-    """sim_node's own fall test (Go2Sim.fallen), on an /odom pose."""
-    up_z = 1.0 - 2.0 * (qx * qx + qy * qy)  # the body z axis' world z, from the quaternion
-    return z < FALL_BASE_HEIGHT_M or up_z < math.cos(FALL_TILT_RAD)
 
 
 class Timeline:
@@ -261,7 +259,7 @@ class Driver:
             if not self.window_scene_seen:
                 return
         p, q = msg.pose.pose.position, msg.pose.pose.orientation
-        if _fallen(p.z, q.x, q.y):
+        if is_fallen(p.z, 1.0 - 2.0 * (q.x * q.x + q.y * q.y)):  # sim_node's own test; up_z from the quaternion
             self.window_fell_odom = True
 
     # -------------------------------------------------------- command age
@@ -338,7 +336,7 @@ class Driver:
             self.emit_window(outcome="error", reason="reset not confirmed", **base)
             return
         confirm = next(i for i in range(first, len(ins.statuses))
-                       if _key(ins.statuses[i]) == (task, seed) and ins.statuses[i].get("phase") == "running")
+                       if episode_key(ins.statuses[i]) == (task, seed) and ins.statuses[i].get("phase") == "running")
         instruction = ins.statuses[confirm].get("instruction") or ""
         ins.args.instruction = instruction
         ins.instruction_pub.publish(ins.String(data=instruction))
@@ -352,12 +350,12 @@ class Driver:
         window = self.args.period_s + self.args.grace_s
         ins.args.timeout = window
         ins.deadline = min(start + window, self.end)
-        decided = [s for s in ins.statuses[confirm:] if _key(s) == (task, seed) and s.get("phase") != "running"]
+        decided = [s for s in ins.statuses[confirm:] if episode_key(s) == (task, seed) and s.get("phase") != "running"]
         code = EXIT_SUCCESS if decided else ins.follow()  # decided before following began: nothing to follow
         outcome = {"outcome": "cut", "reason": "undecided when the next instruction was due"}
         if code in (EXIT_SUCCESS, EXIT_FAILURE):
             status = decided[0] if decided else next(
-                s for s in ins.statuses[confirm:] if _key(s) == (task, seed) and s.get("phase") != "running")
+                s for s in ins.statuses[confirm:] if episode_key(s) == (task, seed) and s.get("phase") != "running")
             outcome = {"outcome": "success" if status.get("success") else "failure",
                        "reason": status.get("reason") or status.get("phase"),
                        "episode_sim_s": float(status.get("time_s", 0.0))}
@@ -656,6 +654,7 @@ class Soak:
             growth_from[name] = "warm-up" if warm is not None else "first sample"
             cpu[name] = round(100.0 * (s[-1][2] - s[0][2]) / (s[-1][0] - s[0][0]), 1) \
                 if len(s) > 1 and s[-1][0] > s[0][0] else None
+        timeout_ms = gait_command_timeout_ms()
         return {
             "minutes": round(self.duration_s / 60.0, 2),
             "period_s": self.args.period_s,
@@ -695,7 +694,7 @@ class Soak:
             "command_interval_ms_p50": _percentile(intervals, 50),
             "command_interval_ms_p99": _percentile(intervals, 99),
             "command_interval_ms_max": round(max(intervals), 2) if intervals else None,
-            "command_gaps_over_timeout": sum(d > GAIT_COMMAND_TIMEOUT_MS for d in intervals),
+            "command_gaps_over_timeout": sum(d > timeout_ms for d in intervals),
             "sim_realtime_factor": round(sim_s / wall_s, 3) if wall_s > 0 else None,
             "ready_s": round(self.ready_at - self.t0, 1) if self.ready_at is not None else None,
             "load_avg": [round(x, 2) for x in self.load_end],

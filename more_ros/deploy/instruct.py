@@ -32,7 +32,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
-from more_ros import topics
+from more_ros import msgs, topics
 
 EXIT_SUCCESS, EXIT_FAILURE, EXIT_NO_OUTCOME, EXIT_INTERRUPTED = 0, 1, 2, 130
 DEFAULT_TIMEOUT_S = 60.0
@@ -67,8 +67,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="ROS_DOMAIN_ID to join (default: the environment's)")
 
 
-def _key(status: dict) -> tuple:
-    return (status.get("task") or "", int(status.get("seed") or 0))
+def episode_key(status: dict) -> tuple[str, int]:
+    """(task, seed) of a status that on_status accepted ("" for the flat arena)."""
+    task, seed = msgs.task_and_seed(status, "status")
+    return task or "", seed
 
 
 def _task_text(task) -> str:
@@ -110,11 +112,12 @@ class Instructor:
 
     # -------------------------------------------------------- plumbing
     def on_status(self, msg) -> None:
-        try:
-            status = json.loads(msg.data)
-        except ValueError:
+        try:  # the readers the nodes use: a status a node would refuse is not followed either
+            status = msgs.json_object(msg, "status")
+            msgs.task_and_seed(status, "status")
+        except msgs.MessageError:
             return
-        if isinstance(status, dict) and "phase" in status:
+        if "phase" in status:
             self.statuses.append(status)
 
     def spin_until(self, predicate) -> bool:
@@ -187,19 +190,20 @@ class Instructor:
         # one and running: then it may predate the reset by a moment, which is harmless (the reset
         # is on its way; the outcome still comes from a later status).
         def confirmed():
-            return any(_key(s) == (task, seed) and s.get("phase") == "running" for s in self.statuses[first:])
+            return any(episode_key(s) == (task, seed) and s.get("phase") == "running" for s in self.statuses[first:])
 
         if not self.spin_until(confirmed):
             return self.fail(f"sim_node did not confirm the reset to task {_task_text(task)} seed {seed} within "
                              f"{float(self.args.timeout):g} s (an unknown task? sim_node's log says why)")
-        status = next(s for s in self.statuses[first:] if _key(s) == (task, seed) and s.get("phase") == "running")
+        status = next(s for s in self.statuses[first:]
+                      if episode_key(s) == (task, seed) and s.get("phase") == "running")
         self.say(f"reset: task {_task_text(task)} seed {seed}" +
                  (f" (the scene's own instruction: {status['instruction']!r})" if status.get("instruction") else ""))
         return None
 
     def follow(self) -> int:
         current = self.statuses[-1]
-        episode, phase = _key(current), current.get("phase")
+        episode, phase = episode_key(current), current.get("phase")
         self.say(_phase_line(current))
         seen = len(self.statuses)
         while True:
@@ -208,7 +212,7 @@ class Instructor:
                                  f"{float(self.statuses[-1].get('time_s', 0.0)):.1f} s sim time)")
             for status in self.statuses[seen:]:
                 seen += 1
-                if _key(status) != episode:
+                if episode_key(status) != episode:
                     return self.fail(f"the scene changed to task {status.get('task')} seed {status.get('seed')} "
                                      f"before the episode was decided (someone else reset it)")
                 if status.get("phase") == phase:
