@@ -29,5 +29,9 @@ def spin(node_class, args=None) -> None:
         if rclpy.ok():  # a real error, not a publish racing the shutdown
             raise
     finally:
-        node.destroy_node()
+        try:
+            node.destroy_node()
+        except Exception:
+            if rclpy.ok():  # as above: tearing down while the signal's shutdown runs is no error
+                raise
         rclpy.try_shutdown()
