@@ -13,15 +13,25 @@ NODES = {
     "recorder_node": "more_ros.nodes.recorder_node:main",
 }
 
+# Once spinning has stopped, tearing down (destroying the node, shutting rclpy down, the
+# interpreter's exit) must end within this long; past it every thread's stack is printed to
+# stderr and the process exits with status 1, instead of hanging until `up` kills it (its
+# SIGINT grace period is 5 s).
+TEARDOWN_DEADLINE_S = 3.0
+
 
 def spin(node_class, args=None) -> None:
-    """Init rclpy, spin ``node_class()`` until Ctrl-C or shutdown, clean up."""
-    import rclpy  # here, not at the top: importing this module must not need rclpy
+    """Init rclpy, spin ``node_class()`` until Ctrl-C or shutdown, clean up within the deadline."""
+    import faulthandler  # here, not at the top: see the module's docstring
+
+    import rclpy
     from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import uninstall_signal_handlers
 
     rclpy.init(args=args)
-    node = node_class()
+    node = None
     try:
+        node = node_class()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -29,9 +39,15 @@ def spin(node_class, args=None) -> None:
         if rclpy.ok():  # a real error, not a publish racing the shutdown
             raise
     finally:
+        faulthandler.dump_traceback_later(TEARDOWN_DEADLINE_S, exit=True)  # C thread: fires even if the GIL is held
         try:
-            node.destroy_node()
+            if node is not None:
+                node.destroy_node()
         except Exception:
             if rclpy.ok():  # as above: tearing down while the signal's shutdown runs is no error
                 raise
-        rclpy.try_shutdown()
+        finally:
+            rclpy.try_shutdown()
+            # try_shutdown keeps rclpy's handlers, which swallow SIGINT / SIGTERM once the context is
+            # down: from here a signal acts as it would in any program (a second Ctrl-C ends it)
+            uninstall_signal_handlers()

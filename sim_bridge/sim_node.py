@@ -109,6 +109,12 @@ class SimNode(Node):
             self.create_timer(STARTUP_REPUBLISH_S, self.on_startup_timer)
         self.reset(p["task"] or None, int(p["seed"]))
 
+    def destroy_node(self):
+        # the GL context goes while the node still owns it, not in the interpreter's exit, where
+        # mujoco's atexit hook may already have terminated the EGL display under it
+        self.sim.close()
+        return super().destroy_node()
+
     # ------------------------------------------------------------ callbacks
     def on_torques(self, msg: JointState) -> None:
         try:
