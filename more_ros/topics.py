@@ -12,6 +12,7 @@ CLOCK = "/clock"
 INSTRUCTION = "/instruction"
 COMMAND = "/more/command"
 CMD_VEL = "/cmd_vel"
+COMMAND_AGE = "/more/command_age_ms"  # std_msgs/Float32 per command: its image's age when it went out
 JOINT_TORQUES = "/joint_torques"
 TASK_STATUS = "/task/status"
 PRIVILEGED = "/sim/privileged"  # std_msgs/String JSON of the scene state scripted experts read (sim only)

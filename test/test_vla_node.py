@@ -195,3 +195,39 @@ def test_first_step_of_an_episode_does_not_wait_for_the_timer(ros_context):
         executor.shutdown()
         vla.destroy_node()
         user.destroy_node()
+
+
+def test_acts_at_rate_hz_by_the_image_stamps_and_ages_every_command(ros_context):
+    """20 Hz camera stamps, rate_hz 5: one command per 200 ms of stamps, each with its age."""
+    from builtin_interfaces.msg import Time
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import Float32
+
+    vla = VlaNode(policy=ScriptedPolicy(), context=ros_context,
+                  parameter_overrides=[Parameter("rate_hz", value=5.0)])
+    user = Node("vla_rate_user", context=ros_context)
+    commands, ages = [], []
+    user.create_subscription(Float32MultiArray, topics.COMMAND, commands.append, 50)
+    user.create_subscription(Float32, topics.COMMAND_AGE, lambda m: ages.append(m.data), 50)
+    image_pub = user.create_publisher(Image, topics.CAMERA_IMAGE, 50)
+    instruction_pub = user.create_publisher(String, topics.INSTRUCTION, 10)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(vla)
+    executor.add_node(user)
+    spin_for(executor, 0.5)  # discovery
+    instruction_pub.publish(String(data="go to the red ball"))
+    spin_for(executor, 0.2)
+    start_ns = vla.get_clock().now().nanoseconds - 3_000_000_000  # stamps 3 s in the past
+    for k in range(40):  # 2 s of stamps, sent faster than real time
+        t = start_ns + k * 50_000_000
+        stamp = Time(sec=t // 1_000_000_000, nanosec=t % 1_000_000_000)
+        image_pub.publish(msgs.array_to_image(np.full((48, 64, 3), 128, dtype=np.uint8), stamp, "camera"))
+        spin_for(executor, 0.02)
+    spin_for(executor, 0.3)
+    # due at stamps 0, 150, 350, ..., 1950 ms: one period after the last due time, a quarter early
+    assert len(commands) in (10, 11), len(commands)
+    assert len(ages) == len(commands)
+    # arrival minus stamp: 3 s at first, less as the stamps (50 ms apart) outrun the sending (about 20 ms)
+    assert all(1000.0 < a < 4000.0 for a in ages), ages
+    assert ages == sorted(ages, reverse=True)
+    executor.shutdown()

@@ -52,8 +52,11 @@ The figures:
   stamp. An image published while inference was running is one the VLA could not have
   used, so the figure is a lower bound whenever inference takes longer than the image
   period (it then stays near one image period, 200 ms, however late the command is);
-  ``command_interval_ms_*`` below shows such stretches. ``command_delivery_ms_p50`` / ``p99``: command publish to arrival at the
-  driver (received_timestamp - source_timestamp), so arrival-based ages are the sum.
+  ``command_interval_ms_*`` below shows such stretches. ``vla_command_age_ms_p50`` / ``p99``:
+  vla_node's own measure of the same age, one /more/command_age_ms per command (exact where
+  the figure above is a bound: the node knows which image it decided on).
+  ``command_delivery_ms_p50`` / ``p99``: command publish to arrival at the driver
+  (received_timestamp - source_timestamp), so arrival-based ages are the sum.
   Where the middleware gives no source timestamp, arrival times stand in for it (the
   method says so). ``command_interval_ms_*``: sim time between consecutive commands of one
   scene; ``command_gaps_over_timeout``: how many of those exceeded gait_controller_node's
@@ -90,7 +93,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image
-from std_msgs.msg import Float32MultiArray
+from std_msgs.msg import Float32, Float32MultiArray
 
 from more_ros import topics
 from more_ros.bench import report
@@ -208,6 +211,8 @@ class Driver:
                                  QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE), raw=True)
         node.create_subscription(Odometry, topics.ODOM, self.on_odom,
                                  QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
+        node.create_subscription(Float32, topics.COMMAND_AGE, lambda m: self.node_ages_ms.append(float(m.data)),
+                                 QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
         self.clock, self.images = Timeline(), Timeline()
         self.resets: list[int] = []  # publish wall ns of each /clock that went back (a reset)
         self.clock_last = None  # (wall ns, sim ns) of the last /clock
@@ -215,6 +220,7 @@ class Driver:
         self.wall_source = "source_timestamp"
         self.pending: deque = deque()  # commands not aged yet: (publish ns, arrival ns)
         self.ages_ms: list[float] = []
+        self.node_ages_ms: list[float] = []  # vla_node's own measure, from /more/command_age_ms
         self.delivery_ms: list[float] = []
         self.intervals_ms: list[float] = []  # between consecutive commands of one scene, in sim time
         self.last_command = None  # (scene start wall ns, sim ns) of the last aged command
@@ -292,10 +298,11 @@ class Driver:
         self.current = None
         self.age_commands()
         self.emit("period", fell_odom=self.window_fell_odom, ages_ms=[round(a, 2) for a in self.ages_ms],
+                  node_ages_ms=[round(a, 2) for a in self.node_ages_ms],
                   delivery_ms=[round(d, 2) for d in self.delivery_ms],
                   intervals_ms=[round(d, 2) for d in self.intervals_ms], unpaired=self.unpaired,
                   sim_s=self.sim_ns / 1e9, wall_s=self.wall_ns / 1e9, wall_source=self.wall_source, **fields)
-        self.ages_ms, self.delivery_ms, self.intervals_ms, self.unpaired = [], [], [], 0
+        self.ages_ms, self.node_ages_ms, self.delivery_ms, self.intervals_ms, self.unpaired = [], [], [], [], 0
         self.sim_ns = self.wall_ns = 0
 
     # -------------------------------------------------------- the run
@@ -636,6 +643,7 @@ class Soak:
         periods = [e for e in self.events if e.get("event") == "period"]
         done = [e for e in periods if e["outcome"] in ("success", "failure")]
         ages = [a for e in periods for a in e.get("ages_ms", [])]
+        node_ages = [a for e in periods for a in e.get("node_ages_ms", [])]
         delivery = [d for e in periods for d in e.get("delivery_ms", [])]
         intervals = [d for e in periods for d in e.get("intervals_ms", [])]
         sim_s, wall_s = sum(e.get("sim_s", 0.0) for e in periods), sum(e.get("wall_s", 0.0) for e in periods)
@@ -689,6 +697,13 @@ class Soak:
                 "mapped to sim time through the last /clock published before it) minus the header stamp of "
                 "the latest /camera/image_raw published before it and after the last reset; a lower bound "
                 "when inference outlasts an image period"),
+            "vla_command_age_ms_p50": _percentile(node_ages, 50),
+            "vla_command_age_ms_p99": _percentile(node_ages, 99),
+            "vla_command_age_ms_max": round(max(node_ages), 2) if node_ages else None,
+            "vla_commands_aged": len(node_ages),
+            "vla_command_age_method": ("vla_node's own measure (/more/command_age_ms): per command, its node clock "
+                                       "at the image's arrival minus the image's header stamp, plus the steady "
+                                       "time from arrival to publish"),
             "command_delivery_ms_p50": _percentile(delivery, 50),
             "command_delivery_ms_p99": _percentile(delivery, 99),
             "command_interval_ms_p50": _percentile(intervals, 50),

@@ -2,14 +2,28 @@
 
     ros2 run more_ros vla_node --ros-args -p checkpoint:=/path/to/ckpt.safetensors
     ros2 topic pub --once /instruction std_msgs/String "data: 'go to the red ball'"
+
+When it acts: on the arrival of an image, once an instruction is in force, at most ``rate_hz``
+times a second by the images' own stamps: an image is due from ``DUE_TOLERANCE`` of a period
+before the next due time, and the next due time is one period after the last, so the long-run
+rate is ``rate_hz`` whatever the camera's rate. Acting on arrival rather than on a timer keeps a
+command's age to transport plus inference, where a timer out of phase with the camera adds up to
+a whole period.
+
+Each command's age (its image's header stamp to the command's publish) goes out on
+/more/command_age_ms (std_msgs/Float32): the node clock at the image's arrival minus the stamp,
+plus the steady-clock time from arrival to publish. (Under use_sim_time the node clock is
+/clock, which this node's executor cannot read while inference runs, hence the two parts.)
 """
 from __future__ import annotations
+
+import time
 
 from geometry_msgs.msg import Twist
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image
-from std_msgs.msg import Float32MultiArray, String
+from std_msgs.msg import Float32, Float32MultiArray, String
 
 from more_ros import msgs, topics
 from more_ros.faults import FaultLog
@@ -23,9 +37,13 @@ PARAMETERS = {
     "instruction_topic": topics.INSTRUCTION,
     "command_topic": topics.COMMAND,
     "cmd_vel_topic": topics.CMD_VEL,
+    "command_age_topic": topics.COMMAND_AGE,
     "num_threads": 2,
     "terminal_confirmations": TERMINAL_CONFIRMATIONS,  # consecutive T = 1 steps that end an episode
 }
+# An image is due when its stamp is this share of a period or less before the next due time:
+# camera stamps that jitter around the action period are all acted on.
+DUE_TOLERANCE = 0.25
 
 
 def load_policy(checkpoint: str, num_threads: int):
@@ -42,20 +60,22 @@ class VlaNode(Node):
     def __init__(self, policy=None, **kwargs):
         super().__init__("vla_node", **kwargs)
         p = {name: self.declare_parameter(name, default).value for name, default in PARAMETERS.items()}
+        if not float(p["rate_hz"]) > 0:
+            raise ValueError(f"parameter rate_hz must be positive, got {p['rate_hz']}")
         policy = policy or load_policy(p["checkpoint"], int(p["num_threads"]))
         self.session = VlaSession(policy, int(p["terminal_confirmations"]))
         self.faults = FaultLog(self.get_logger())  # refused messages, per kind
         self.latest_image = None
         self.latest_image_ns = None  # its header stamp
-        self.image_is_new = False
+        self.next_due_ns = None  # stamp from which an image is due (None: the episode's first step)
         self.period_ns = int(1e9 / float(p["rate_hz"]))
         self.command_pub = self.create_publisher(Float32MultiArray, p["command_topic"], 10)
         self.cmd_vel_pub = self.create_publisher(Twist, p["cmd_vel_topic"], 10)
+        self.age_pub = self.create_publisher(Float32, p["command_age_topic"], 10)
         self.create_subscription(Image, p["image_topic"], self.on_image, qos_profile_sensor_data)
         self.create_subscription(String, p["instruction_topic"], self.on_instruction, 10)
-        self.create_timer(1.0 / float(p["rate_hz"]), self.act)
         self.faults.guard_subscriptions(self.subscriptions)
-        self.get_logger().info(f"vla_node ready: acting at {p['rate_hz']} Hz once an instruction arrives")
+        self.get_logger().info(f"vla_node ready: acting at up to {p['rate_hz']} Hz once an instruction arrives")
 
     def on_instruction(self, msg: String) -> None:
         try:
@@ -65,31 +85,37 @@ class VlaNode(Node):
             return
         self.get_logger().info(f"instruction: {text!r}")
         self.session.set_instruction(text)
-        # An episode's first step does not wait for the timer: it acts on the current view if that
-        # is younger than one period, else on the next image (on_image).
+        self.next_due_ns = None
+        # The first step acts on the current view if that is younger than one period, else on the next image.
         if self.latest_image_ns is not None and \
                 0 <= self.get_clock().now().nanoseconds - self.latest_image_ns < self.period_ns:
-            self.image_is_new = True
-            self.act()
+            self.act(self.latest_image, self.latest_image_ns, self.get_clock().now().nanoseconds, time.monotonic_ns())
 
     def on_image(self, msg: Image) -> None:
+        arrived_ns, arrived_steady_ns = self.get_clock().now().nanoseconds, time.monotonic_ns()
         try:
-            self.latest_image = msgs.image_to_array(msg)
-            self.latest_image_ns = msgs.stamp_to_ns(msg.header.stamp)
-            self.image_is_new = True
+            image, stamp_ns = msgs.image_to_array(msg), msgs.stamp_to_ns(msg.header.stamp)
         except msgs.MessageError as exc:
             self.faults.refused(exc, "camera image")
             return
-        if self.session.active and self.session.steps == 0:
-            self.act()
+        if stamp_ns == 0:  # an unstamped image (a driver that leaves the header empty): stamped on arrival
+            stamp_ns = arrived_ns
+        if self.latest_image_ns is not None and stamp_ns < self.latest_image_ns:
+            self.next_due_ns = None  # time went back (a sim reset): due again at once
+        self.latest_image, self.latest_image_ns = image, stamp_ns
+        if self.session.active and \
+                (self.next_due_ns is None or stamp_ns >= self.next_due_ns - DUE_TOLERANCE * self.period_ns):
+            self.act(image, stamp_ns, arrived_ns, arrived_steady_ns)
 
-    def act(self) -> None:
-        """One step on the latest image, if it is new and an episode is active (the timer's callback)."""
-        if self.latest_image is None or not self.session.active or not self.image_is_new:
+    def act(self, image, stamp_ns: int, arrived_ns: int, arrived_steady_ns: int) -> None:
+        """One step on ``image`` (stamped ``stamp_ns``, arrived at node time ``arrived_ns``)."""
+        if not self.session.active:
             return
-        self.image_is_new = False
+        due = stamp_ns if self.next_due_ns is None else self.next_due_ns
+        # one period on from the last due time, but never behind this image: no burst to catch up
+        self.next_due_ns = max(due + self.period_ns, stamp_ns + self.period_ns // 2)
         try:
-            command = self.session.step(self.latest_image)
+            command = self.session.step(image)
         except Exception as exc:  # an inference failure must never take the node down
             self.faults.add("inference failure", f"inference failed, no command this step: {exc!r}", error=True)
             return
@@ -97,6 +123,8 @@ class VlaNode(Node):
             return
         self.command_pub.publish(msgs.command_to_multiarray(command))
         self.cmd_vel_pub.publish(msgs.command_to_twist(command))
+        age_ns = (arrived_ns - stamp_ns) + (time.monotonic_ns() - arrived_steady_ns)
+        self.age_pub.publish(Float32(data=age_ns / 1e6))
         if self.session.ended:
             self.get_logger().info(f"episode ended by the policy (T = 1) after {self.session.steps} steps")
 
