@@ -1,16 +1,24 @@
-"""``more-ros bench vla``: MoRE action latency, KV-cache speed-up, MoE overhead, training speed.
+"""``more-ros bench vla``: MoRE action latency against the machine's roofline, KV cache, MoE, training.
 
-    more-ros bench vla --json
+    more-ros bench vla --json            # one process: latency, roofline, breakdown, training speed
+    more-ros bench vla --graph --json    # through real DDS: the command age in the running graph
 
 ms_per_action / action_hz: the default model (DEFAULT_CHECKPOINT if present,
 else the default config with fresh adapters: same compute), one 120x120 image
-and an instruction -> the full 12-D command through MorePolicy.act, on
-``--threads`` CPU threads. kv_cache_speedup: decode without the KV cache over
-with it. moe_overhead_ratio: "more" over "dense" (single LoRA), same backbone,
-timed interleaved, both with their adapters fused for inference (lora.py);
-fusion_speedup: the same MoRE policy unfused over fused. Every figure is a
-median over repeats; the machine may be shared, so the 1-minute load average is
-reported with them.
+and a suite instruction -> the full 12-D command through MorePolicy.act, on
+``--threads`` CPU threads. ``roofline`` (more_ros.bench.roofline): FLOPs per action,
+this machine's matmul GFLOP/s at the model's shapes in the same run, ``compute_bound_ms``,
+``roofline_ratio`` = ms_per_action / compute_bound_ms, and where the time goes.
+kv_cache_speedup: decode without the KV cache over with it. moe_overhead_ratio: "more"
+over "dense" (single LoRA), same backbone, timed interleaved, both with their adapters fused
+for inference (lora.py); fusion_speedup: the same MoRE policy unfused over fused. Every figure
+is a median over repeats; the machine may be shared, so the 1-minute load average is reported
+with them.
+
+``--graph``: the graph of ``more-ros up`` (sim_node realtime, gait_controller_node, vla_node,
+each its own process) for ``--graph-minutes``, a new suite scene and instruction every 20 s
+(the soak bench's machinery, more_ros.bench.soak); reports vla_node's own command age (image
+header stamp to publish, /more/command_age_ms) p50 / p99 and the soak's figures beside it.
 """
 from __future__ import annotations
 
@@ -25,14 +33,15 @@ import numpy as np
 import torch
 from transformers import FuyuConfig, FuyuForCausalLM
 
-from more_ros.bench import report
+from more_ros.bench import report, roofline, soak
 from more_ros.model.more import ModelConfig, add_adapters
 from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
 from more_ros.model.tokens import patchify
 from more_ros.rl.synthetic_dataset import SyntheticDataset
 from more_ros.rl.trainer import TrainConfig, Trainer
 
-INSTRUCTION = "go to the red cube and avoid the obstacle"
+# a suite instruction: its "a" names a letter, so the glyph features are computed (the costly case)
+INSTRUCTION = "go to the red cube and avoid the obstacle normally with a trotting gait"
 
 
 def _median_ms(fn, repeats: int) -> float:
@@ -101,9 +110,14 @@ def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, 
     variants = _interleaved_ms({"more": lambda: more.act(image, INSTRUCTION),
                                 "dense": lambda: dense.act(image, INSTRUCTION),
                                 "more_unfused": lambda: unfused.act(image, INSTRUCTION)}, repeats)
+    roof = roofline.measure(policy, image, INSTRUCTION, repeats)
     result = {
         "ms_per_action": round(ms, 2),
         "action_hz": round(1000.0 / ms, 1),
+        "compute_bound_ms": roof["compute_bound_ms"],
+        "roofline_ratio": round(ms / roof["compute_bound_ms"], 2),
+        "bound_ratio": round(ms / roof["bound_ms"], 2),  # against compute and the decode steps' weight reads
+        "roofline": roof,
         "kv_cache_speedup": round(cache["no_cache"] / cache["cache"], 2),
         "moe_overhead_ratio": round(variants["more"] / variants["dense"], 3),
         "fusion_speedup": round(variants["more_unfused"] / variants["more"], 2),
@@ -117,13 +131,39 @@ def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, 
                   "num_layers": cfg.num_layers, "prefix_tokens": model.layout.prefix_len},
         "threads": threads, "repeats": repeats, "train_batch": train_batch,
         "load_average_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],
-        "goals": {"action_hz": ">= 50", "kv_cache_speedup": ">= 3", "moe_overhead_ratio": "<= 1.3"},
+        "goals": {"action_hz": ">= 100", "roofline_ratio": "<= 3", "kv_cache_speedup": ">= 3",
+                  "moe_overhead_ratio": "<= 1.3"},
     }
     return result
 
 
+GRAPH_FIGURES = ("vla_command_age_ms_p50", "vla_command_age_ms_p99", "vla_command_age_ms_max", "vla_commands_aged",
+                 "vla_command_age_method", "command_age_ms_p50", "command_age_ms_p99", "command_delivery_ms_p50",
+                 "command_delivery_ms_p99", "command_interval_ms_p50", "command_interval_ms_p99",
+                 "sim_realtime_factor", "instructions", "episodes", "successes", "crashes", "cpu_percent",
+                 "load_avg_1m_mean", "cpu_count", "minutes")
+
+
+def measure_graph(args) -> tuple[dict | None, int]:
+    """The soak bench for ``--graph-minutes``; its latency figures."""
+    parser = argparse.ArgumentParser()
+    soak.add_arguments(parser)
+    options = parser.parse_args(["--minutes", str(args.graph_minutes)])
+    options.checkpoint, options.domain_id = args.checkpoint, args.domain_id
+    result, code = soak.Soak(options).run()
+    if result is None:
+        return None, code
+    return {"graph": {k: result[k] for k in GRAPH_FIGURES},
+            "goals": {"vla_command_age_ms_p99": "<= 40"}}, code
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--graph", action="store_true",
+                        help="measure the command age through the running node graph instead (real DDS, realtime)")
+    parser.add_argument("--graph-minutes", type=float, default=1.0, help="length of the --graph run (default 1)")
+    parser.add_argument("--domain-id", type=int, default=None, metavar="N",
+                        help="--graph: ROS_DOMAIN_ID of the run (default: $ROS_DOMAIN_ID, else one from the pid)")
     parser.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     parser.add_argument("--repeats", type=int, default=30, help="timed repeats per figure (median)")
     parser.add_argument("--checkpoint", help="a MoRE checkpoint (default: DEFAULT_CHECKPOINT if it exists)")
@@ -131,5 +171,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
+    if args.graph:
+        result, code = measure_graph(args)
+        if result is not None:
+            report(result, args.json)
+        return code
     result = measure(args.threads, args.repeats, args.checkpoint, args.train_steps)
     return report(result, args.json)

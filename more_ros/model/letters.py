@@ -46,6 +46,17 @@ def glyph_templates(size_px: int = TEMPLATE_PX) -> torch.Tensor:
     return t / t.norm(dim=(2, 3), keepdim=True)
 
 
+def box_means(x: torch.Tensor, k: int) -> torch.Tensor:
+    """Means over every k x k window of x (B, C, H, W) -> (B, C, H - k + 1, W - k + 1).
+
+    From an integral image (in float64, so the differences of large sums lose nothing): a few
+    passes over the image, where a k x k convolution of ones took 10x as long (1-channel
+    convolutions are the slow case of oneDNN).
+    """
+    s = F.pad(x.double().cumsum(2).cumsum(3), (1, 0, 1, 0))
+    return ((s[..., k:, k:] - s[..., :-k, k:] - s[..., k:, :-k] + s[..., :-k, :-k]) / (k * k)).to(x.dtype)
+
+
 def named_letter_score(ink: torch.Tensor, templates: torch.Tensor, letter: torch.Tensor, grid: int,
                        flat_floor: float) -> torch.Tensor:
     """Ink (B, 1, H, W), letter indices (B,) -> (B, grid * grid) in [0, 1]: does the patch show that letter?
@@ -57,16 +68,16 @@ def named_letter_score(ink: torch.Tensor, templates: torch.Tensor, letter: torch
     (``ModelConfig.glyph_flat_floor``).
     """
     k = templates.shape[-1]
-    window = torch.full((1, 1, k, k), 1.0 / (k * k), dtype=ink.dtype)
     pick = letter[:, None, None, None]
     best = None
     for size in MATCH_SIZES_PX:
         image = F.interpolate(ink, size=(size, size), mode="bilinear", align_corners=False,
                               antialias=size < ink.shape[-1])
-        mean, mean_sq = F.conv2d(image, window), F.conv2d(image.square(), window)
+        mean, mean_sq = box_means(torch.cat([image, image.square()], 1), k).split(1, dim=1)
         spread = (mean_sq - mean.square()).clamp_min(0.0).sqrt() * k  # the window's centred norm
         corr = F.conv2d(image, templates) / (spread + flat_floor * k)  # (B, 26, h, w)
-        which = torch.softmax(corr / LETTER_TEMPERATURE, dim=1).gather(1, pick.expand(-1, 1, *corr.shape[2:]))
+        logits = corr / LETTER_TEMPERATURE  # the named letter's softmax share, without the other 25 shares
+        which = (logits.gather(1, pick.expand(-1, 1, *corr.shape[2:])) - logits.logsumexp(1, keepdim=True)).exp()
         lettered = torch.sigmoid((corr.amax(1, keepdim=True) - LETTER_LEVEL) / LETTER_LEVEL_WIDTH)
         score = F.pad(which * lettered, (k // 2, k - 1 - k // 2, k // 2, k - 1 - k // 2))
         pooled = F.adaptive_max_pool2d(score, grid)

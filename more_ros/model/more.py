@@ -342,7 +342,9 @@ class MoreModel(nn.Module):
         if self.patch_position is not None:
             vision = vision + self.patch_position.to(vision.dtype)
         if self.glyph_affinity is not None:
-            vision = vision + self.glyph_affinity(patches, *self._named_letter(text_ids)).to(vision.dtype)
+            letter, named = self._named_letter(text_ids)
+            if bool(named.any()):  # the feature is zero where no letter is named: skip the matching
+                vision = vision + self.glyph_affinity(patches, letter, named).to(vision.dtype)
         return torch.cat([vision, text], dim=1)
 
     @staticmethod

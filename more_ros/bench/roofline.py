@@ -1,0 +1,171 @@
+"""Where the time of one MoRE action goes, against what this machine can do (``bench vla``'s roofline).
+
+One action is: preprocessing (resize, patches, prefix ids), the embedding of the prefix (word
+and patch embeddings, and the glyph features when the model has them), the prefix through the
+decoder (one pass over ``prefix_len`` tokens), and 11 one-token steps against the KV cache plus
+12 action heads (the decode steps). For each phase this module counts
+
+* its FLOPs, with ``torch.utils.flop_counter.FlopCounterMode`` (matmuls and convolutions), plus
+  the attention's, which that counter does not see on the CPU (counted from the shapes);
+* the weight bytes the decode steps read: every step reads each layer's (fused) matrices once,
+  which at 256 wide is more than the cores' L2 holds;
+
+and measures, in the same process and on the same threads,
+
+* the sustained matmul throughput at the model's own shapes: each linear of a decoder layer,
+  the patch projection and an action head, at ``prefix_len`` rows, back to back (GFLOP/s);
+* the read bandwidth over a working set of one decode step's weight bytes (GB/s).
+
+``compute_bound_ms`` is FLOPs over that throughput; the decode steps' ``memory_bound_ms`` is
+their weight bytes over that bandwidth; ``bound_ms`` takes the larger of the two per phase.
+"""
+from __future__ import annotations
+
+import statistics
+import time
+
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+from more_ros import command
+from more_ros.model.lora import LoRALinear, MixLoRAFFN
+from more_ros.model.more import KVCache, MoreModel
+
+
+def _median_s(fn, repeats: int, warmup: int = 3) -> float:
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def _flops(fn) -> int:
+    counter = FlopCounterMode(display=False)
+    with counter:
+        fn()
+    return int(counter.get_total_flops())
+
+
+def attention_flops(model: MoreModel, queries: int, keys_before: int) -> int:
+    """QK^T and AV of ``queries`` tokens, the i-th seeing ``keys_before + i + 1`` keys, over every layer."""
+    keys = sum(keys_before + i + 1 for i in range(queries))
+    return 2 * 2 * model.num_heads * model.head_dim * keys * len(model.layers)
+
+
+def step_weight_bytes(model: MoreModel) -> int:
+    """Bytes of weights one decode step reads: each layer's attention and FFN matrices, one action head."""
+    total = 0
+    for layer in model.layers:
+        attn = layer.self_attn
+        for linear in (attn.query_key_value, attn.dense):
+            w = linear.merged_weight if isinstance(linear, LoRALinear) and linear.merged_weight is not None \
+                else getattr(linear, "base", linear).weight
+            total += w.numel() * w.element_size()
+        mlp = layer.mlp
+        if isinstance(mlp, MixLoRAFFN) and mlp.fused is not None:
+            fw = mlp.fused
+            inner, hidden = mlp.up_base.out_features, mlp.down_base.out_features
+            chosen = fw.top_k * mlp.rank * (2 * inner + hidden)  # the chosen experts' factor rows
+            total += (fw.up_w.numel() + fw.down_base_w.numel() + chosen) * fw.up_w.element_size()
+        else:
+            total += sum(p.numel() * p.element_size() for p in mlp.parameters())
+    head = model.backbone.lm_head.weight
+    return total + command.NUM_BINS * head.shape[1] * head.element_size()
+
+
+def matmul_gflops(model: MoreModel, rows: int, repeats: int) -> float:
+    """Sustained GFLOP/s of the model's own linear shapes at ``rows`` rows, timed back to back."""
+    layer = model.layers[0]
+    shapes = [(m.weight.shape[1] if hasattr(m, "weight") else m.in_features,
+               m.weight.shape[0] if hasattr(m, "weight") else m.out_features)
+              for m in (getattr(layer.self_attn.query_key_value, "base", layer.self_attn.query_key_value),
+                        getattr(layer.self_attn.dense, "base", layer.self_attn.dense))]
+    mlp = layer.mlp
+    up, down = (mlp.up_base, mlp.down_base) if isinstance(mlp, MixLoRAFFN) else (None, None)
+    if up is None:  # dense / full: the FFN's own linears
+        linears = [m for m in mlp.modules() if isinstance(m, torch.nn.Linear)]
+        up, down = linears[0], linears[-1]
+    shapes += [(up.in_features, up.out_features), (down.in_features, down.out_features)]
+    vision = model.backbone.model.vision_embed_tokens
+    shapes += [(vision.in_features, vision.out_features), (model.backbone.lm_head.weight.shape[1], command.NUM_BINS)]
+    p = next(model.parameters())
+    pairs = [(torch.randn(rows, k, dtype=p.dtype, device=p.device), torch.randn(k, n, dtype=p.dtype, device=p.device))
+             for k, n in shapes]
+    flops = sum(2 * rows * k * n for k, n in shapes)
+
+    def run():
+        for a, b in pairs:
+            torch.mm(a, b)
+
+    inner = 20  # matmuls of well under a millisecond: time many per repeat
+    seconds = _median_s(lambda: [run() for _ in range(inner)], repeats) / inner
+    return flops / seconds / 1e9
+
+
+def read_gbs(nbytes: int, repeats: int) -> float:
+    """GB/s of a sum over a float32 buffer of ``nbytes`` (the size of a step's weights, so it sits in cache)."""
+    buf = torch.rand(max(1, nbytes // 4))
+    inner = 20
+    seconds = _median_s(lambda: [buf.sum() for _ in range(inner)], repeats) / inner
+    return buf.numel() * 4 / seconds / 1e9
+
+
+def measure(policy, image, instruction: str, repeats: int) -> dict:
+    """The breakdown (ms by phase, each timed on its own; ``other`` is act minus the rest), FLOPs,
+    throughput and bounds of ``policy.act(image, instruction)``."""
+    model: MoreModel = policy.model
+    with torch.inference_mode():
+        patches, ids = policy._inputs(image[None], [instruction])
+        text_ids = ids[:, patches.shape[1]:]
+        embeds = model.embed(patches, ids)
+        p = next(model.parameters())
+
+        def prefix():
+            cache = KVCache(len(model.layers), 1, model.num_heads, model.max_len, model.head_dim, p.dtype, p.device)
+            model.decoder(embeds, 0, cache)
+
+        def glyph():  # as embed runs it: only when the instruction names a letter
+            if model.glyph_affinity is not None:
+                letter, named = model._named_letter(text_ids)
+                if bool(named.any()):
+                    model.glyph_affinity(patches, letter, named)
+
+        flops = {"embed": _flops(lambda: model.embed(patches, ids)), "glyph": _flops(glyph),
+                 "prefix": _flops(prefix) + attention_flops(model, embeds.shape[1], 0)}
+        steps = command.NUM_DIMS - 1
+        flops["decode_steps"] = (_flops(lambda: model.decode(patches, ids)) - flops["embed"] - _flops(prefix)
+                                 + attention_flops(model, steps, embeds.shape[1]))
+        flops["embed"] -= flops["glyph"]
+        seconds = {"act": _median_s(lambda: policy.act(image, instruction), repeats),
+                   "preprocess": _median_s(lambda: policy._inputs(image[None], [instruction]), repeats),
+                   "embed_all": _median_s(lambda: model.embed(patches, ids), repeats),
+                   "glyph": _median_s(glyph, repeats),
+                   "prefix": _median_s(prefix, repeats),
+                   "decode": _median_s(lambda: model.decode(patches, ids), repeats)}
+    ms = {"preprocess": seconds["preprocess"], "embed": seconds["embed_all"] - seconds["glyph"],
+          "glyph": seconds["glyph"], "prefix": seconds["prefix"],
+          "decode_steps": seconds["decode"] - seconds["embed_all"] - seconds["prefix"]}
+    ms["other"] = seconds["act"] - seconds["preprocess"] - seconds["decode"]  # output decoding, checks, calls
+    ms = {k: 1000.0 * v for k, v in ms.items()}
+    gflops = matmul_gflops(model, model.layout.prefix_len, repeats)
+    step_bytes = step_weight_bytes(model)
+    gbs = read_gbs(step_bytes, repeats)
+    compute_ms = {k: v / gflops / 1e6 for k, v in flops.items()}
+    memory_ms = {"decode_steps": steps * step_bytes / gbs / 1e6}
+    bound = {k: max(compute_ms[k], memory_ms.get(k, 0.0)) for k in compute_ms}
+    return {
+        "breakdown_ms": {k: round(v, 3) for k, v in ms.items()},
+        "mflops_per_action": round(sum(flops.values()) / 1e6, 1),
+        "mflops": {k: round(v / 1e6, 2) for k, v in flops.items()},
+        "matmul_gflops": round(gflops, 1),
+        "step_weight_mb": round(step_bytes / 2 ** 20, 2),
+        "read_gbs": round(gbs, 1),
+        "compute_bound_ms": round(sum(compute_ms.values()), 3),
+        "memory_bound_ms_decode_steps": round(memory_ms["decode_steps"], 3),
+        "bound_ms": round(sum(bound.values()), 3),
+        "bound_ms_by_phase": {k: round(v, 3) for k, v in bound.items()},
+    }
