@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from more_ros.bench.vla import GRAPH_FIGURES
+
 ROOT = Path(__file__).resolve().parent.parent
 # a domain of this test process's own, apart from conftest's 1-100, test_deploy's 150-199 and
 # private_domain_id's 101-200
@@ -47,6 +49,8 @@ def test_a_one_minute_soak_sends_instructions_and_crashes_nothing():
     assert len(lines) == 1, proc.stdout  # ONE JSON object, progress on stderr
     result = json.loads(lines[0])
     assert KEYS <= set(result), sorted(KEYS - set(result))
+    assert set(GRAPH_FIGURES) <= set(result)  # what `bench vla --graph` reports of a soak
+    assert result["vla_commands_aged"] > 0 and result["vla_command_age_ms_p50"] > 0  # vla_node ages its commands
     assert set(result["rss_mb"]) == NODES and set(result["rss_growth_mb"]) == NODES
     assert result["crashes"] == 0, (result["exits"], log)
     assert result["instructions"] >= 2, log

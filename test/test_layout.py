@@ -13,7 +13,8 @@ PACKAGES = ("more_ros", "sim_bridge")
 # The ROS layer: nodes and what runs them. Every other module is core and must not reach rclpy.
 ROS_LAYER = ("more_ros.nodes", "more_ros.node_main", "more_ros.deploy", "more_ros.demo", "more_ros.eval.runner",
              "more_ros.eval.graph_episode", "more_ros.collect.through_ros", "more_ros.bench.gait",
-             "sim_bridge.sim_node", "more_ros.collect.cli", "more_ros.bench.soak")  # collect.cli: only --through-ros starts nodes
+             "sim_bridge.sim_node", "more_ros.collect.cli", "more_ros.bench.soak",
+             "more_ros.bench.vla")  # collect.cli, bench.vla: only --through-ros and --graph start nodes
 # What sim_bridge may use of more_ros: the leaf modules, never training, data or evaluation.
 SIM_BRIDGE_MAY_USE = {"more_ros", "more_ros.command", "more_ros.go2", "more_ros.geometry", "more_ros.glyphs",
                       "more_ros.msgs", "more_ros.faults", "more_ros.config", "more_ros.topics", "more_ros.node_main"}

@@ -12,8 +12,14 @@ def test_bench_vla_prints_one_json_object(capsys):
     assert rc == 0
     result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     for key in ("ms_per_action", "action_hz", "kv_cache_speedup", "moe_overhead_ratio", "fusion_speedup",
-                "train_samples_per_s"):
+                "train_samples_per_s", "train_samples_per_s_inline", "compute_bound_ms", "roofline_ratio"):
         assert result[key] > 0, key
+    roof = result["roofline"]
+    assert result["roofline_ratio"] == pytest.approx(result["ms_per_action"] / result["compute_bound_ms"], rel=0.02)
+    assert roof["mflops_per_action"] == pytest.approx(sum(roof["mflops"].values()), abs=0.2)
+    assert roof["mflops"]["prefix"] > roof["mflops"]["decode_steps"] > 0 and roof["mflops"]["glyph"] > 0
+    assert set(roof["breakdown_ms"]) == {"preprocess", "embed", "glyph", "prefix", "decode_steps", "other"}
+    assert roof["matmul_gflops"] > 0 and roof["read_gbs"] > 0 and roof["bound_ms"] >= roof["compute_bound_ms"]
     assert result["action_hz"] == pytest.approx(1000.0 / result["ms_per_action"], rel=0.01)
     assert result["moe_overhead_ratio"] == pytest.approx(
         result["detail_ms"]["act_more"] / result["detail_ms"]["act_dense"], abs=0.01)

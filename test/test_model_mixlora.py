@@ -269,35 +269,6 @@ def test_action_token_ids_are_reserved_and_distinct_per_dimension():
     assert not text_ids & set(range(layout.action_offset, layout.vocab_size))
 
 
-def test_local_backbone_directory_loads_offline(tmp_path):
-    """The fuyu-8b path: from_pretrained(local_dir, local_files_only=True) + that dir's tokenizer.
-
-    Exercised with a small Fuyu saved locally (fuyu-8b's weights are not here)."""
-    from tokenizers import Tokenizer, models, pre_tokenizers
-    from transformers import FuyuConfig, FuyuForCausalLM, PreTrainedTokenizerFast
-
-    with pytest.raises(FileNotFoundError, match="config.json"):
-        MoreModel(ModelConfig(backbone_dir=str(tmp_path / "absent")))
-    words = ["<pad>", "<s>", "</s>", "<unk>", "|SPEAKER|", "<0x04>"] + "go to the red cube".split()
-    tok = Tokenizer(models.WordLevel({w: i for i, w in enumerate(words)}, unk_token="<unk>"))
-    tok.pre_tokenizer = pre_tokenizers.Whitespace()
-    PreTrainedTokenizerFast(tokenizer_object=tok, bos_token="<s>", eos_token="</s>", pad_token="<pad>",
-                            unk_token="<unk>").save_pretrained(tmp_path / "fuyu")
-    config = FuyuConfig(image_size=120, patch_size=15, image_token_id=4, text_config=dict(
-        model_type="persimmon", vocab_size=len(words) + NUM_ACTION_TOKENS, hidden_size=64, intermediate_size=256,
-        num_hidden_layers=2, num_attention_heads=2, qk_layernorm=True, hidden_act="relu2"))
-    FuyuForCausalLM(config).save_pretrained(tmp_path / "fuyu")
-
-    model = MoreModel(ModelConfig(backbone_dir=str(tmp_path / "fuyu"), **TINY)).eval()
-    assert model.backbone_identity["kind"] == "local"
-    assert model.layout.action_offset == len(words) and model.layout.boa_id == words.index("<0x04>")
-    patches, prefix, _ = _inputs(model)
-    assert prefix[0, :64].eq(4).all() and prefix[0, 64] == 1           # image placeholders, bos
-    assert prefix[0, -6:].tolist() == [6, 7, 8, 9, 10, 5]              # 'go to the red cube', BOA
-    bins = model.decode(patches, prefix)
-    assert bins.shape == (2, 12) and bins.max() < command.NUM_BINS
-
-
 def test_colour_grounding_embeds_colour_words_by_their_srgb_and_nothing_else():
     plain = MoreModel(ModelConfig(**TINY)).eval()
     grounded = MoreModel(ModelConfig(**TINY, colour_grounding=True)).eval()

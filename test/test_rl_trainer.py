@@ -195,6 +195,47 @@ def test_trains_from_a_converted_dataset(tmp_path):
     assert (tmp_path / "run" / "model.safetensors").is_file()
 
 
+def test_dataloader_workers_train_exactly_as_the_training_thread_and_resume(tmp_path):
+    """data_workers builds the same batches ahead: the same losses and weights, killed and resumed too."""
+    from more_ros.data.convert import convert
+    from more_ros.data.dataset import MoreDataset
+    from more_ros.data.synthetic_bags import write_synthetic_bag
+
+    bag = write_synthetic_bag(tmp_path / "bag", num_episodes=3, frames_per_episode=5)
+    convert([bag], tmp_path / "ds", workers=1, progress=False)
+    data = MoreDataset(tmp_path / "ds", image_size=120)
+    model_cfg = ModelConfig(**TINY)
+    cfg = _config(steps=5, batch_size=3, checkpoint_every=2, log_every=1)
+    inline = Trainer(cfg, data, tmp_path / "inline", model_cfg, progress=False).fit()
+    workers = replace(cfg, data_workers=2)
+
+    def kill_at_3(trainer, metrics):
+        if trainer.step == 3:
+            raise Killed()
+    with pytest.raises(Killed):
+        Trainer(workers, data, tmp_path / "workers", model_cfg, progress=False).fit(on_step=kill_at_3)
+    resumed = Trainer(workers, data, tmp_path / "workers", model_cfg, progress=False)
+    assert resumed.step == 2
+    rest = resumed.fit()
+    assert [h["step"] for h in rest] == [3, 4, 5]
+    assert [h["loss"] for h in rest] == [h["loss"] for h in inline[2:]]  # bit-identical
+    a = MorePolicy.from_checkpoint(tmp_path / "inline" / "model.safetensors").model.trainable_state()
+    b = MorePolicy.from_checkpoint(tmp_path / "workers" / "model.safetensors").model.trainable_state()
+    assert all(torch.equal(a[n], b[n]) for n in a)
+
+
+def test_imitation_never_decodes_the_next_frame(tmp_path):
+    from more_ros.data.convert import convert
+    from more_ros.data.dataset import MoreDataset
+    from more_ros.data.synthetic_bags import write_synthetic_bag
+
+    bag = write_synthetic_bag(tmp_path / "bag", num_episodes=1, frames_per_episode=4)
+    convert([bag], tmp_path / "ds", workers=1, progress=False)
+    both, one = MoreDataset(tmp_path / "ds"), MoreDataset(tmp_path / "ds", next_image=False)
+    assert not torch.equal(both[0]["next_image"], both[0]["image"])
+    assert torch.equal(one[0]["next_image"], one[0]["image"]) and torch.equal(one[0]["image"], both[0]["image"])
+
+
 def test_init_from_an_ungrounded_run_adds_colour_grounding_without_changing_its_actions(tmp_path):
     data = SyntheticDataset(40, seed=0)
     Trainer(_config(steps=3), data, tmp_path / "first", ModelConfig(**TINY), progress=False).fit()

@@ -28,16 +28,19 @@ import os
 import statistics
 import tempfile
 import time
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import torch
 from transformers import FuyuConfig, FuyuForCausalLM
 
-from more_ros.bench import report, roofline, soak
+from more_ros.bench import report, roofline
 from more_ros.model.more import ModelConfig, add_adapters
 from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
 from more_ros.model.tokens import patchify
-from more_ros.rl.synthetic_dataset import SyntheticDataset
+from more_ros.data.convert import convert
+from more_ros.data.dataset import MoreDataset
 from more_ros.rl.trainer import TrainConfig, Trainer
 
 # a suite instruction: its "a" names a letter, so the glyph features are computed (the costly case)
@@ -73,19 +76,37 @@ def fuyu8b_params() -> dict[str, int]:
     return {"backbone": base, "total": total, "trainable": sum(p.numel() for p in model.parameters() if p.requires_grad)}
 
 
-def train_samples_per_s(steps: int, batch_size: int) -> float:
-    with tempfile.TemporaryDirectory() as out:
-        cfg = TrainConfig(steps=steps + 1, batch_size=batch_size, checkpoint_every=10 ** 9, log_every=10 ** 9)
-        trainer = Trainer(cfg, SyntheticDataset(200), out, progress=False)
-        trainer.train_step()  # warm-up
-        start = time.perf_counter()
-        for _ in range(steps):
-            trainer.train_step()
-        return steps * batch_size / (time.perf_counter() - start)
+SAMPLE_BAG = Path(__file__).resolve().parents[2] / "bags" / "sample"
 
 
-def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, train_steps: int = 5,
-            train_batch: int = 8) -> dict:
+def train_samples_per_s(steps: int, batch_size: int, model_cfg: ModelConfig) -> dict[str, float]:
+    """Imitation training on the sample recording's PNG frames, as the default is trained:
+    batches built on the training thread with every next frame decoded (the old path) against
+    one DataLoader worker building them ahead and imitation decoding no next frame. Timed
+    interleaved, a step of each in turn, after one warm-up step each."""
+    with tempfile.TemporaryDirectory() as tmp:
+        convert([SAMPLE_BAG], Path(tmp) / "ds", progress=False)
+        cfg = TrainConfig(objective="il", steps=steps + 1, batch_size=batch_size, checkpoint_every=10 ** 9,
+                          log_every=10 ** 9)
+        runs = {"inline": (MoreDataset(Path(tmp) / "ds", model_cfg.image_size), cfg),
+                "loader": (MoreDataset(Path(tmp) / "ds", model_cfg.image_size, next_image=False),
+                           replace(cfg, data_workers=1))}
+        trainers = {name: Trainer(c, data, Path(tmp) / name, model_cfg, progress=False)
+                    for name, (data, c) in runs.items()}
+        batches = {name: t.batches() for name, t in trainers.items()}
+        seconds = {name: 0.0 for name in trainers}
+        for step in range(steps + 1):
+            for name, trainer in trainers.items():
+                start = time.perf_counter()
+                trainer.train_step(next(batches[name]))
+                if step > 0:
+                    seconds[name] += time.perf_counter() - start
+        del batches  # the worker goes with its iterator
+        return {name: steps * batch_size / s for name, s in seconds.items()}
+
+
+def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, train_steps: int = 10,
+            train_batch: int = 16) -> dict:
     torch.set_num_threads(threads)
     load_before = os.getloadavg()[0]
     path = checkpoint or (DEFAULT_CHECKPOINT if DEFAULT_CHECKPOINT.exists() else None)
@@ -111,6 +132,7 @@ def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, 
                                 "dense": lambda: dense.act(image, INSTRUCTION),
                                 "more_unfused": lambda: unfused.act(image, INSTRUCTION)}, repeats)
     roof = roofline.measure(policy, image, INSTRUCTION, repeats)
+    train = train_samples_per_s(train_steps, train_batch, model.cfg)
     result = {
         "ms_per_action": round(ms, 2),
         "action_hz": round(1000.0 / ms, 1),
@@ -121,7 +143,9 @@ def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, 
         "kv_cache_speedup": round(cache["no_cache"] / cache["cache"], 2),
         "moe_overhead_ratio": round(variants["more"] / variants["dense"], 3),
         "fusion_speedup": round(variants["more_unfused"] / variants["more"], 2),
-        "train_samples_per_s": round(train_samples_per_s(train_steps, train_batch), 2),
+        "train_samples_per_s": round(train["loader"], 2),
+        "train_samples_per_s_inline": round(train["inline"], 2),  # the old path, same run
+        "train_speedup": round(train["loader"] / train["inline"], 2),
         "params": model.param_counts(),
         "params_fuyu8b_more": fuyu8b_params(),
         "detail_ms": {"decode_cache": round(cache["cache"], 2), "decode_no_cache": round(cache["no_cache"], 2),
@@ -146,6 +170,8 @@ GRAPH_FIGURES = ("vla_command_age_ms_p50", "vla_command_age_ms_p99", "vla_comman
 
 def measure_graph(args) -> tuple[dict | None, int]:
     """The soak bench for ``--graph-minutes``; its latency figures."""
+    from more_ros.bench import soak  # rclpy: only --graph runs nodes (this module stays ROS-free)
+
     parser = argparse.ArgumentParser()
     soak.add_arguments(parser)
     options = parser.parse_args(["--minutes", str(args.graph_minutes)])
@@ -167,7 +193,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     parser.add_argument("--repeats", type=int, default=30, help="timed repeats per figure (median)")
     parser.add_argument("--checkpoint", help="a MoRE checkpoint (default: DEFAULT_CHECKPOINT if it exists)")
-    parser.add_argument("--train-steps", type=int, default=5, help="training steps timed for train_samples_per_s")
+    parser.add_argument("--train-steps", type=int, default=10, help="training steps timed for train_samples_per_s")
 
 
 def run(args) -> int:

@@ -139,10 +139,13 @@ class MoreDataset(_TorchDataset):
     - ``state``: float32 (37,) observation.state (more_ros.data.schema.STATE_NAMES)
 
     ``image_size`` (int or (H, W)) resizes images on load (bilinear); None keeps them.
+    ``next_image=False``: the frame itself stands in for the following one, which is then never
+    decoded (for objectives that do not read it: imitation).
     """
 
-    def __init__(self, root: str | Path, image_size=None):
+    def __init__(self, root: str | Path, image_size=None, next_image: bool = True):
         self.root = Path(root)
+        self.next_image = bool(next_image)
         self.info = read_info(self.root)
         if "command_spec_id" not in self.info:
             raise DatasetError(f"{self.root}: meta/info.json has no command_spec_id (LeRobot's dataset_tools and "
@@ -221,7 +224,7 @@ class MoreDataset(_TorchDataset):
         if not 0 <= index < len(self):
             raise IndexError(f"frame {index} outside [0, {len(self)})")
         image = self.image(index)
-        nxt = image if self.dones[index] else self.image(index + 1)
+        nxt = image if self.dones[index] or not self.next_image else self.image(index + 1)
         return {
             "image": torch.from_numpy(np.array(image, dtype=np.uint8)),
             "next_image": torch.from_numpy(np.array(nxt, dtype=np.uint8)),

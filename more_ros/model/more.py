@@ -34,7 +34,7 @@ from more_ros.config import load_params
 from more_ros.model.colours import COLOUR_SRGB
 from more_ros.model.letters import LETTERS, PatchGlyphAffinity
 from more_ros.model.lora import DenseLoRAFFN, LoRALinear, MixLoRAFFN
-from more_ros.model.tokens import NUM_ACTION_TOKENS, PromptLayout, WordTokenizer
+from more_ros.model.tokens import NUM_ACTION_TOKENS, FuyuPromptLayout, PromptLayout, WordTokenizer
 
 VARIANTS = ("more", "dense", "full")
 # Parts a fine-tune (--init-from) may add to a checkpoint trained without them: the ModelConfig
@@ -181,10 +181,18 @@ def build_backbone(cfg: ModelConfig):
     model = FuyuForCausalLM.from_pretrained(local, local_files_only=True)
     tok = AutoTokenizer.from_pretrained(local, local_files_only=True)
     vocab = model.config.text_config.vocab_size
-    layout = PromptLayout(tok, num_patches=cfg.num_patches, max_text_tokens=cfg.max_text_tokens,
-                          vocab_size=vocab, pad_id=tok.pad_token_id or 0, bos_id=tok.bos_token_id,
-                          image_id=model.config.image_token_id, boa_id=tok.convert_tokens_to_ids("<0x04>"),
-                          action_offset=vocab - NUM_ACTION_TOKENS)
+    # FuyuProcessor's tokens: |SPEAKER| per image patch, |NEWLINE| after each row, pad id 0
+    special = {name: tok.get_vocab().get(name) for name in ("|SPEAKER|", "|NEWLINE|", FuyuPromptLayout.BOA_STRING)}
+    missing = [name for name, i in special.items() if i is None]
+    if missing:
+        raise ValueError(f"backbone_dir {local}: the tokenizer has no {missing} (not a Fuyu tokenizer)")
+    if special["|SPEAKER|"] != model.config.image_token_id:
+        raise ValueError(f"backbone_dir {local}: image_token_id {model.config.image_token_id} is not the "
+                         f"tokenizer's |SPEAKER| ({special['|SPEAKER|']})")
+    layout = FuyuPromptLayout(tok, row_width=cfg.image_size // cfg.patch_size, newline_id=special["|NEWLINE|"],
+                              num_patches=cfg.num_patches, max_text_tokens=cfg.max_text_tokens,
+                              vocab_size=vocab, pad_id=0, bos_id=tok.bos_token_id, image_id=special["|SPEAKER|"],
+                              boa_id=special[FuyuPromptLayout.BOA_STRING], action_offset=vocab - NUM_ACTION_TOKENS)
     identity = {"kind": "local", "config_hash": file_hash(local / "config.json")}
     return model, layout, identity
 
@@ -325,6 +333,14 @@ class MoreModel(nn.Module):
         the masked ones take the given vectors instead of their token's embedding
         (PromptLayout.unseen_word_noise).
         """
+        if self.layout.newline_id is not None:  # Fuyu's own layout: as FuyuForCausalLM places the patches
+            if unseen is not None:
+                raise ValueError("unseen-word noise needs the small model's layout")
+            embeds = self.backbone.model.language_model.embed_tokens(ids)
+            if patches is None:
+                return embeds
+            vision = self.backbone.model.vision_embed_tokens(patches.to(embeds.dtype))
+            return embeds.masked_scatter((ids == self.layout.image_id)[..., None], vision)
         text_from = 0 if patches is None else patches.shape[1]
         text_ids = ids[:, text_from:]
         text = self.backbone.model.language_model.embed_tokens(text_ids)

@@ -96,6 +96,8 @@ class PromptLayout:
     has the same positions and the action tokens always sit at the end.
     """
 
+    newline_id = None  # FuyuPromptLayout: the token after each row of image patches
+
     def __init__(self, tokenizer, *, num_patches: int, max_text_tokens: int, vocab_size: int,
                  pad_id: int, bos_id: int, image_id: int, boa_id: int, action_offset: int):
         if action_offset + NUM_ACTION_TOKENS > vocab_size:
@@ -108,6 +110,7 @@ class PromptLayout:
         self.pad_id, self.bos_id, self.image_id, self.boa_id = pad_id, bos_id, image_id, boa_id
         self.action_offset = action_offset
         self.prefix_len = num_patches + 1 + max_text_tokens + 1  # patches, bos, text, BOA
+        self.text_start = num_patches + 1  # where the (padded) text slots begin
 
     # -- action ids -------------------------------------------------------------
     def action_ids(self, bins: torch.Tensor) -> torch.Tensor:
@@ -156,7 +159,7 @@ class PromptLayout:
         training on them (grounded colour words). Returns (ids, mask), both (B, prefix_len);
         masked ids are pad.
         """
-        start = self.num_patches + 1
+        start = self.text_start
         stop = start + self.max_text_tokens
         ids, mask = prefix_ids.clone(), torch.zeros(prefix_ids.shape, dtype=torch.bool)
         for b, row in enumerate(prefix_ids[:, start:stop].tolist()):
@@ -171,6 +174,49 @@ class PromptLayout:
             ids[b, start:stop] = torch.tensor([self.pad_id] * pad + [self.pad_id if w is None else w for w in out])
             mask[b, start + pad:stop] = torch.tensor([w is None for w in out], dtype=torch.bool)
         return ids, mask
+
+
+class FuyuPromptLayout(PromptLayout):
+    """The prefix as transformers' FuyuProcessor builds it, for a Fuyu backbone and its tokenizer.
+
+    FuyuProcessor's sequence for one image and text: each row of image patches as that many
+    image tokens followed by ``|NEWLINE|``, then ``<s>``, then the text and ``<0x04>`` (the
+    beginning of the answer) tokenized together without special tokens; a batch is padded on
+    the left. Here every sequence is padded on the left to the fixed ``prefix_len``, the text
+    truncated (with a warning) to ``max_text_tokens`` before the answer token. The image
+    embeddings go where the image tokens are (MoreModel.embed), as FuyuForCausalLM places them.
+    """
+
+    BOA_STRING = "<0x04>"
+
+    def __init__(self, tokenizer, *, row_width: int, newline_id: int, **kwargs):
+        super().__init__(tokenizer, **kwargs)
+        if self.num_patches % row_width:
+            raise ValueError(f"{self.num_patches} patches do not make rows of {row_width}")
+        self.row_width, self.newline_id = row_width, newline_id
+        self.image_tokens = self.num_patches + self.num_patches // row_width  # patches and a newline per row
+        self.prefix_len = self.image_tokens + 1 + self.max_text_tokens + 1
+
+    def prompt_ids(self, instruction: str) -> list[int]:
+        """One unpadded prefix: FuyuProcessor's input ids for one image and ``instruction``."""
+        image = ([self.image_id] * self.row_width + [self.newline_id]) * (self.num_patches // self.row_width)
+        text = self.tokenizer(instruction + self.BOA_STRING, add_special_tokens=False)["input_ids"]
+        if text[-1:] != [self.boa_id]:
+            raise ValueError(f"the tokenizer does not end {instruction!r} + {self.BOA_STRING!r} with the "
+                             f"answer token {self.boa_id}")
+        if len(text) - 1 > self.max_text_tokens:
+            warnings.warn(f"instruction of {len(text) - 1} tokens truncated to {self.max_text_tokens}: "
+                          f"{instruction!r}", stacklevel=3)
+            text = text[:self.max_text_tokens] + [self.boa_id]
+        return image + [self.bos_id] + text
+
+    def prefix_ids(self, instructions: list[str]) -> torch.Tensor:
+        rows = [self.prompt_ids(str(t)) for t in instructions]
+        return torch.tensor([[self.pad_id] * (self.prefix_len - len(r)) + r for r in rows], dtype=torch.long)
+
+    def unseen_word_noise(self, *args, **kwargs):
+        raise ValueError("unseen-word noise needs the small model's layout (text in fixed slots); "
+                         "set unseen_word_replace and unseen_word_insert to 0 with backbone_dir")
 
 
 def patchify(images: torch.Tensor, patch_size: int) -> torch.Tensor:

@@ -38,6 +38,8 @@ from pathlib import Path
 import torch
 import torch.distributed as dist
 from torch.func import functional_call
+from torch.utils.data import DataLoader
+from torch.utils.data import Dataset as TorchDataset
 from tqdm import tqdm
 
 from more_ros.config import config_path, find, load_params
@@ -82,6 +84,10 @@ class TrainConfig:
     seed: int = 0
     mixed_precision: str = "auto"           # "auto" (bf16 on CUDA, off on CPU) | "bf16" | "off"
     threads: int = 0                        # torch CPU threads per process (0: torch's default)
+    # Batches built ahead by this many DataLoader worker processes (0: on the training thread).
+    # A batch is a function of the step alone (Trainer.batch), so the result is the same either way.
+    data_workers: int = 0
+    prefetch_batches: int = 2               # per worker
     # Unseen-word noise (PromptLayout.unseen_word_noise): per text token, the chance that it is
     # replaced by, and that one is inserted before it, a word with a fresh random embedding.
     unseen_word_replace: float = 0.0
@@ -157,6 +163,27 @@ def training_indices(dataset, data_filter: str, objective: str) -> list[int]:
     return [i for i, q in enumerate(qualities) if q in keep]
 
 
+class StepBatches(TorchDataset):
+    """Step number -> that step's batch: frames drawn from a generator seeded by (seed, step), the
+    rank's share of them decoded and collated. A pure function of the step, so DataLoader workers
+    can build batches ahead and a resumed run draws what the uninterrupted one would have."""
+
+    def __init__(self, dataset, indices: list[int], seed: int, batch_size: int, world: int, rank: int,
+                 image_size: int):
+        self.dataset, self.indices, self.seed = dataset, indices, seed
+        self.batch_size, self.world, self.rank, self.image_size = batch_size, world, rank, image_size
+
+    def __getitem__(self, step: int) -> dict:
+        gen = torch.Generator().manual_seed(self.seed * 1_000_003 + step)
+        picks = torch.randint(len(self.indices), (self.batch_size * self.world,), generator=gen)
+        mine = picks[self.rank * self.batch_size:(self.rank + 1) * self.batch_size]
+        return collate([self.dataset[self.indices[int(i)]] for i in mine], self.image_size)
+
+
+def _one_thread_per_worker(_worker_id: int) -> None:
+    torch.set_num_threads(1)  # decoding is per frame; the training process keeps the cores' threads
+
+
 def collate(items: list[dict], image_size: int) -> dict:
     stack = lambda key: torch.stack([torch.as_tensor(it[key]) for it in items])  # noqa: E731
     return {
@@ -211,11 +238,22 @@ class Trainer:
         self.initialised_from = None if self.resumed_from or not cfg.init_from else self._init_from(cfg.init_from)
 
     # -- data ---------------------------------------------------------------------
+    def step_batches(self) -> "StepBatches":
+        return StepBatches(self.dataset, self.indices, self.cfg.seed, self.cfg.batch_size, self.world, self.rank,
+                           self.model_cfg.image_size)
+
     def batch(self, step: int) -> dict:
-        gen = torch.Generator().manual_seed(self.cfg.seed * 1_000_003 + step)
-        picks = torch.randint(len(self.indices), (self.cfg.batch_size * self.world,), generator=gen)
-        mine = picks[self.rank * self.cfg.batch_size:(self.rank + 1) * self.cfg.batch_size]
-        return collate([self.dataset[self.indices[int(i)]] for i in mine], self.model_cfg.image_size)
+        return self.step_batches()[step]
+
+    def batches(self):
+        """The batches of steps self.step .. cfg.steps - 1, in order: built on this thread, or ahead by
+        ``cfg.data_workers`` DataLoader workers (the same batches; a resumed run starts at its step)."""
+        steps = range(self.step, self.cfg.steps)
+        if self.cfg.data_workers <= 0:
+            return (self.batch(s) for s in steps)
+        return iter(DataLoader(self.step_batches(), batch_size=None, sampler=steps,
+                               num_workers=self.cfg.data_workers, prefetch_factor=self.cfg.prefetch_batches,
+                               worker_init_fn=_one_thread_per_worker))
 
     def noisy_prefix(self, instructions: list[str]) -> tuple[torch.Tensor, tuple | None]:
         """The batch's prefix ids and, with unseen-word noise on, its (mask, random embeddings):
@@ -260,12 +298,13 @@ class Trainer:
                        + w.beta * out["moe"])
         return out
 
-    def train_step(self) -> dict[str, float]:
+    def train_step(self, batch: dict | None = None) -> dict[str, float]:
+        """One update on ``batch`` (default: this step's, built here)."""
         self.model.train()
         lr = self.cfg.lr_at(self.step)
         for group in self.optimizer.param_groups:
             group["lr"] = lr
-        out = self.losses(self.batch(self.step))
+        out = self.losses(self.batch(self.step) if batch is None else batch)
         self.optimizer.zero_grad(set_to_none=True)
         out["loss"].backward()
         if self.cfg.grad_clip > 0:
@@ -285,9 +324,10 @@ class Trainer:
             writer, rows = self._open_logs()
         bar = tqdm(total=self.cfg.steps, initial=self.step, disable=not self.progress, desc="train", unit="step")
         window_start, window_samples = time.perf_counter(), 0
+        batches = self.batches()
         try:
-            while self.step < self.cfg.steps:
-                metrics = self.train_step()
+            for batch in batches:
+                metrics = self.train_step(batch)
                 window_samples += self.cfg.batch_size * self.world
                 metrics["step"] = self.step
                 history.append(metrics)
@@ -427,12 +467,12 @@ class Trainer:
         os.replace(tmp, rows["path"])
 
 
-def load_dataset(args, image_size: int):
+def load_dataset(args, image_size: int, objective: str):
     if args.synthetic:
         return SyntheticDataset(args.synthetic, seed=args.seed or 0, image_size=image_size)
     if not args.data:
         raise SystemExit("more-ros train: give --data DIR (a converted dataset) or --synthetic N")
-    return MoreDataset(args.data, image_size=image_size)
+    return MoreDataset(args.data, image_size=image_size, next_image=objective != "il")  # imitation reads no next frame
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -447,6 +487,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--init-from", metavar="CKPT",
                         help="start a fresh run from this policy checkpoint's weights (e.g. the shipped default)")
     parser.add_argument("--threads", type=int, help="torch CPU threads per process")
+    parser.add_argument("--data-workers", type=int, metavar="N",
+                        help="override data_workers: DataLoader processes that build batches ahead (0: none)")
     parser.add_argument("--unseen-word-replace", type=float, metavar="P",
                         help="override unseen_word_replace: chance that a text token becomes an unseen word")
     parser.add_argument("--unseen-word-insert", type=float, metavar="P",
@@ -457,10 +499,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args) -> int:
     cfg = TrainConfig.from_yaml(args.config, steps=args.steps, batch_size=args.batch_size, seed=args.seed,
                                 threads=args.threads, init_from=args.init_from, lr=args.lr,
+                                data_workers=args.data_workers,
                                 unseen_word_replace=args.unseen_word_replace,
                                 unseen_word_insert=args.unseen_word_insert)
     model_cfg = cfg.model()
-    dataset = load_dataset(args, model_cfg.image_size)
+    dataset = load_dataset(args, model_cfg.image_size, cfg.objective)
     trainer = Trainer(cfg, dataset, args.out, model_cfg, progress=not args.no_progress)
     history = trainer.fit()
     if trainer.rank == 0:
