@@ -28,9 +28,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
 BENCHES: dict[str, tuple[str, str]] = {
     "sim": ("more_ros.bench.sim", "physics steps/s and camera render time"),
     "gait": ("more_ros.bench.gait", "gait controller tick time and command tracking"),
-    "vla": ("more_ros.bench.vla", "MoRE action latency, KV-cache and MoE overhead"),
+    "vla": ("more_ros.bench.vla", "MoRE action latency against the roofline, KV cache, MoE, training speed"),
     "convert": ("more_ros.bench.convert", "bag-to-dataset conversion speed"),
     "soak": ("more_ros.bench.soak", "the deployed graph for minutes: falls, restarts, RSS growth, command age"),
+    "fuyu8b": ("more_ros.bench.fuyu8b", "the fuyu-8b-shaped MoRE on a CUDA GPU: a training step, ms per action, memory"),
 }
 
 

@@ -347,3 +347,9 @@ def test_glyph_affinity_marks_the_patches_of_the_named_letter_only():
     assert named.item() and letter.item() == 0
     with pytest.raises(ValueError, match="glyph_affinity"):
         ModelConfig(glyph_affinity=True, backbone_dir="/somewhere")
+
+
+def test_a_model_built_on_a_device_draws_its_backbone_there_and_the_cpu_build_is_unchanged():
+    on_cpu = MoreModel(ModelConfig(**TINY), device="cpu")
+    assert on_cpu.backbone_identity == MoreModel(ModelConfig(**TINY)).backbone_identity  # same seeded weights
+    assert all(p.device.type == "cpu" for p in on_cpu.parameters())

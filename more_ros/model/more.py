@@ -133,12 +133,17 @@ def _small_fuyu_config(cfg: ModelConfig, tok: WordTokenizer):
 
 
 def _seeded_init(model: nn.Module, seed: int, std: float) -> None:
-    """Deterministic init independent of transformers' init code: N(0, std) matrices, LN 1, bias 0."""
-    gen = torch.Generator().manual_seed(seed)
+    """Deterministic init independent of transformers' init code: N(0, std) matrices, LN 1, bias 0.
+
+    Drawn on the device the model was built on (a generator of that device's kind: the same
+    seed gives other numbers on a GPU than on the CPU, where the shipped weights were drawn).
+    """
+    device = next(model.parameters()).device
+    gen = torch.Generator(device=device).manual_seed(seed)
     with torch.no_grad():
         for name, p in sorted(model.named_parameters()):
             if p.ndim >= 2:
-                p.copy_(torch.randn(p.shape, generator=gen) * std)
+                p.copy_(torch.randn(p.shape, generator=gen, device=device) * std)
             else:
                 p.fill_(0.0 if name.endswith("bias") else 1.0)
 
@@ -170,7 +175,9 @@ def build_backbone(cfg: ModelConfig):
                               image_id=tok.IMAGE, boa_id=tok.BOA, action_offset=tok.vocab_size)
         identity = {"kind": "random", "seed": cfg.backbone_seed, "vocab_hash": tok.vocab_hash,
                     "config_hash": hashlib.sha256(fuyu_cfg.to_json_string().encode()).hexdigest()[:16],
-                    "fingerprint": weights_fingerprint(dict(model.state_dict()))}
+                    # hashed on the CPU only: a GPU-built backbone is other numbers (and may be 9 B of them)
+                    "fingerprint": weights_fingerprint(dict(model.state_dict()))
+                    if model.lm_head.weight.device.type == "cpu" else None}
         return model, layout, identity
     from transformers import AutoTokenizer  # a local fuyu-8b directory only
 
@@ -246,8 +253,16 @@ class KVCache:
 class MoreModel(nn.Module):
     """Fuyu backbone + adapters + the action-token layout; forward returns action logits."""
 
-    def __init__(self, cfg: ModelConfig):
+    def __init__(self, cfg: ModelConfig, device: str | torch.device | None = None):
+        """``device``: build every tensor there (a fuyu-8b-sized model is never materialised on the CPU)."""
         super().__init__()
+        if device is not None:
+            with torch.device(device):
+                self._build(cfg)
+        else:
+            self._build(cfg)
+
+    def _build(self, cfg: ModelConfig) -> None:
         self.cfg = cfg
         backbone, self.layout, self.backbone_identity = build_backbone(cfg)
         add_adapters(backbone, cfg)

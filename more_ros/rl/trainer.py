@@ -202,7 +202,9 @@ class Trainer:
     """One training run in ``out_dir``; resumable; DDP when launched by torchrun."""
 
     def __init__(self, cfg: TrainConfig, dataset, out_dir: str | Path, model_cfg: ModelConfig | None = None,
-                 progress: bool = True):
+                 progress: bool = True, model: MoreModel | None = None):
+        """``model``: one already built from ``model_cfg`` (e.g. on the GPU: MoreModel(cfg, device=...)),
+        instead of building it on the CPU from the seed and moving it."""
         self.cfg, self.out = cfg, Path(out_dir)
         self.world = int(os.environ.get("WORLD_SIZE", "1"))
         self.rank = int(os.environ.get("RANK", "0"))
@@ -219,7 +221,7 @@ class Trainer:
         if not self.indices:
             raise ValueError(f"no training frames (data_filter={cfg.data_filter!r}, {len(dataset)} frames)")
         self.model_cfg = model_cfg or cfg.model()
-        self.model = MoreModel(self.model_cfg).to(self.device)
+        self.model = (model or MoreModel(self.model_cfg)).to(self.device)
         self.names = sorted(self.model.trainable_state())
         params = dict(self.model.named_parameters())
         self.params = [params[n] for n in self.names]
