@@ -6,5 +6,7 @@ vla_node:
     instruction_topic: /instruction
     command_topic: /more/command
     cmd_vel_topic: /cmd_vel
-    num_threads: 2
+    # 1: in the graph the sim and the gait controller take the other cores' time, and a second
+    # torch thread then waits on them (soak, 2 cores: command age p99 171 ms with 1, 820 ms with 2)
+    num_threads: 1
     terminal_confirmations: 3  # consecutive T = 1 steps that end an episode (1: the first one)

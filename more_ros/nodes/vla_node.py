@@ -19,9 +19,10 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
 from geometry_msgs.msg import Twist
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 from std_msgs.msg import Float32, Float32MultiArray, String
 
@@ -38,12 +39,16 @@ PARAMETERS = {
     "command_topic": topics.COMMAND,
     "cmd_vel_topic": topics.CMD_VEL,
     "command_age_topic": topics.COMMAND_AGE,
-    "num_threads": 2,
+    "num_threads": 1,  # config/vla.yaml says why
     "terminal_confirmations": TERMINAL_CONFIRMATIONS,  # consecutive T = 1 steps that end an episode
 }
 # An image is due when its stamp is this share of a period or less before the next due time:
 # camera stamps that jitter around the action period are all acted on.
 DUE_TOLERANCE = 0.25
+WARM_UP_INSTRUCTION = "go to the box with the letter a"
+# Sensor-data QoS, but only the newest image waits: one that arrives while inference runs
+# replaces the one before it instead of queueing behind it (stale frames would age every command).
+LATEST_IMAGE = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
 def load_policy(checkpoint: str, num_threads: int):
@@ -53,7 +58,14 @@ def load_policy(checkpoint: str, num_threads: int):
     from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
 
     torch.set_num_threads(max(1, num_threads))
-    return MorePolicy.from_checkpoint(checkpoint or DEFAULT_CHECKPOINT)
+    policy = MorePolicy.from_checkpoint(checkpoint or DEFAULT_CHECKPOINT)
+    # The first calls build the kernels of every shape (about 0.7 s measured): before the node is
+    # ready, not in the first command of the first episode. The instruction names a letter, so
+    # the glyph features' kernels are built too.
+    size = policy.model.cfg.image_size
+    for _ in range(2):
+        policy.act(np.zeros((size, size, 3), dtype=np.uint8), WARM_UP_INSTRUCTION)
+    return policy
 
 
 class VlaNode(Node):
@@ -72,7 +84,7 @@ class VlaNode(Node):
         self.command_pub = self.create_publisher(Float32MultiArray, p["command_topic"], 10)
         self.cmd_vel_pub = self.create_publisher(Twist, p["cmd_vel_topic"], 10)
         self.age_pub = self.create_publisher(Float32, p["command_age_topic"], 10)
-        self.create_subscription(Image, p["image_topic"], self.on_image, qos_profile_sensor_data)
+        self.create_subscription(Image, p["image_topic"], self.on_image, LATEST_IMAGE)
         self.create_subscription(String, p["instruction_topic"], self.on_instruction, 10)
         self.faults.guard_subscriptions(self.subscriptions)
         self.get_logger().info(f"vla_node ready: acting at up to {p['rate_hz']} Hz once an instruction arrives")
