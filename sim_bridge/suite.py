@@ -9,6 +9,7 @@ be handed to a node with ``--params-file``), e.g. ``config/suite_train.yaml``:
         seeds: {base: 0, count: 50}
         speeds: {slowly: 0.33, normally: 0.67, quickly: 1.0}   # word -> fraction of top speed
         gaits: {trotting: trot}                                  # word -> more_ros.command gait preset
+        defaults: {speed: normally, gait: trotting}   # what a template without {speed} / {gait} means
         start: {x_m: [-0.3, 0.3], y_m: [-0.3, 0.3], yaw_rad: [-0.3, 0.3]}
         tasks:
           go_to:
@@ -18,6 +19,11 @@ be handed to a node with ``--params-file``), e.g. ``config/suite_train.yaml``:
             templates: ["go to the {colour} {object} {speed} with a {gait} gait"]
             distractors: [1, 2]          # min, max (inclusive)
             params: {target_distance_m: [2.0, 3.0]}   # task-specific, see each task's PARAMS
+            gaits: [trotting]            # optional: the gait words this task draws (default: all)
+
+A scene draws a speed word and a gait word, then a template; a template that does not name one
+of them (the short form a person types, "walk over to the red ball") means the suite's default
+for it, and that is what the robot is asked to do.
 
 Every error names the offending field (``tasks.go_to.colours[2]: unknown colour 'teal'``).
 """
@@ -104,6 +110,12 @@ class TaskConfig:
     objects: tuple[str, ...]
     distractors: tuple[int, int] = (0, 0)
     params: Mapping[str, Any] = field(default_factory=dict)
+    gaits: tuple[str, ...] = ()  # the gait words this task draws from (empty: the suite's)
+
+
+def template_fields(template: str) -> set[str]:
+    """The {fields} a template names (ValueError if it is malformed)."""
+    return {f for _, f, _, _ in string.Formatter().parse(template) if f is not None}
 
 
 @dataclass(frozen=True)
@@ -116,6 +128,26 @@ class Suite:
     start: StartRanges
     tasks: Mapping[str, TaskConfig]
     source: str = ""
+    default_speed: str = ""  # the speed word a template without {speed} means
+    default_gait: str = ""   # the gait word a template without {gait} means
+    # (speed word, gait word) pairs a scene may not draw, or the only ones it may: held-out pairs
+    pairs_excluded: frozenset = frozenset()
+    pairs_only: frozenset = frozenset()
+
+    def gait_words(self, task: str) -> tuple[str, ...]:
+        """The gait words scenes of ``task`` draw from, sorted (seeded draws stay stable)."""
+        return tuple(sorted(self.tasks[task].gaits or self.gaits))
+
+    def speed_gait_pairs(self, task: str) -> list[tuple[str, str]] | None:
+        """The (speed, gait) word pairs scenes of ``task`` draw from, when the suite restricts them
+        (None: speed and gait are drawn independently, as suites without the restriction always were)."""
+        if not (self.pairs_excluded or self.pairs_only):
+            return None
+        pairs = [(s, g) for s in sorted(self.speeds) for g in self.gait_words(task)
+                 if (s, g) not in self.pairs_excluded and (not self.pairs_only or (s, g) in self.pairs_only)]
+        if not pairs:
+            raise SuiteError(f"{self.source}: tasks.{task}: no (speed, gait) pair is left to draw")
+        return pairs
 
     @classmethod
     def load(cls, path: str | Path) -> "Suite":
@@ -149,7 +181,7 @@ class Suite:
     def from_dict(cls, d: Mapping[str, Any], source: str = "<dict>") -> "Suite":
         v = _Validator(source)
         d = v.mapping(d, "suite")
-        v.known_keys(d, "", {"name", "seeds", "speeds", "gaits", "start", "tasks"})
+        v.known_keys(d, "", {"name", "seeds", "speeds", "gaits", "defaults", "speed_gait_pairs", "start", "tasks"})
         seeds = v.mapping(v.required(d, "seeds", ""), "seeds")
         v.known_keys(seeds, "seeds.", {"base", "count"})
         base = v.integer(v.required(seeds, "base", "seeds."), "seeds.base", minimum=0)
@@ -165,6 +197,24 @@ class Suite:
             gaits[str(k)] = str(x)
         if not gaits:
             raise SuiteError(f"{source}: gaits: needs at least one gait word")
+        defaults = v.mapping(d.get("defaults", {}), "defaults")
+        v.known_keys(defaults, "defaults.", {"speed", "gait"})
+        for key, words in (("speed", speeds), ("gait", gaits)):
+            if key in defaults and defaults[key] not in words:
+                raise SuiteError(f"{source}: defaults.{key}: {defaults[key]!r} is not one of the suite's "
+                                 f"{key} words ({', '.join(words)})")
+        pairs_d = v.mapping(d.get("speed_gait_pairs", {}), "speed_gait_pairs")
+        v.known_keys(pairs_d, "speed_gait_pairs.", {"exclude", "only"})
+        pairs = {}
+        for key, listed in pairs_d.items():
+            where = f"speed_gait_pairs.{key}"
+            if not isinstance(listed, list):
+                raise SuiteError(f"{source}: {where}: expected a list of [speed word, gait word] pairs")
+            for i, pair in enumerate(listed):
+                if not (isinstance(pair, list) and len(pair) == 2 and pair[0] in speeds and pair[1] in gaits):
+                    raise SuiteError(f"{source}: {where}[{i}]: {pair!r} is not [speed word, gait word] of the "
+                                     f"suite (speeds {', '.join(speeds)}; gaits {', '.join(gaits)})")
+            pairs[key] = frozenset(tuple(p) for p in listed)
         start_d = v.mapping(d.get("start", {}), "start")
         v.known_keys(start_d, "start.", {"x_m", "y_m", "yaw_rad"})
         start = StartRanges(**{k: v.pair(start_d[k], f"start.{k}") for k in start_d})
@@ -175,8 +225,18 @@ class Suite:
         for tname, td in tasks_d.items():
             if tname not in TASK_NAMES:
                 raise SuiteError(f"{source}: tasks.{tname}: unknown task; known: {', '.join(TASK_NAMES)}")
-            tasks[tname] = v.task(tname, v.mapping(td, f"tasks.{tname}"))
-        return cls(str(d.get("name", Path(source).stem)), base, count, speeds, gaits, start, tasks, source)
+            tasks[tname] = v.task(tname, v.mapping(td, f"tasks.{tname}"), tuple(gaits))
+            for key, field_name in (("speed", "speed"), ("gait", "gait")):
+                short = [t for t in tasks[tname].templates if field_name not in template_fields(t)]
+                if short and key not in defaults:
+                    raise SuiteError(f"{source}: tasks.{tname}.templates: {short[0]!r} names no {key}, "
+                                     f"and the suite has no defaults.{key} to mean")
+        suite = cls(str(d.get("name", Path(source).stem)), base, count, speeds, gaits, start, tasks, source,
+                    str(defaults.get("speed", "")), str(defaults.get("gait", "")),
+                    pairs.get("exclude", frozenset()), pairs.get("only", frozenset()))
+        for tname in tasks:
+            suite.speed_gait_pairs(tname)  # raises if a task has nothing left to draw
+        return suite
 
     def seeds(self) -> range:
         return range(self.base_seed, self.base_seed + self.num_seeds)
@@ -247,14 +307,15 @@ class _Validator:
                 self.fail(f"{where}[{i}]", f"unknown value {e!r}; known: {', '.join(choices)}")
         return tuple(x)
 
-    def task(self, name: str, d: dict) -> TaskConfig:
+    def task(self, name: str, d: dict, gait_words: tuple[str, ...]) -> TaskConfig:
         p = f"tasks.{name}."
-        self.known_keys(d, p, {"time_limit_s", "templates", "colours", "objects", "distractors", "params"})
+        self.known_keys(d, p, {"time_limit_s", "templates", "colours", "objects", "distractors", "params",
+                               "gaits"})
         limit = self.number(self.required(d, "time_limit_s", p), p + "time_limit_s", 1.0, 600.0)
         templates = self.strings(self.required(d, "templates", p), p + "templates")
         for i, t in enumerate(templates):
             try:
-                fields = {f for _, f, _, _ in string.Formatter().parse(t) if f is not None}
+                fields = template_fields(t)
             except ValueError as exc:
                 self.fail(f"{p}templates[{i}]", f"malformed template: {exc}")
             unknown = fields - TEMPLATE_FIELDS
@@ -270,7 +331,8 @@ class _Validator:
                 self.fail(p + "distractors", f"expected integers in [0, 8], got {d['distractors']!r}")
             distractors = (int(lo), int(hi))
         params = self._params(name, self.mapping(d.get("params", {}), p + "params"), p + "params.")
-        return TaskConfig(name, limit, templates, colours, objects, distractors, params)
+        gaits = self.strings(d["gaits"], p + "gaits", gait_words) if "gaits" in d else ()
+        return TaskConfig(name, limit, templates, colours, objects, distractors, params, gaits)
 
     def _params(self, name: str, d: dict, prefix: str) -> dict:
         defaults = TASK_PARAMS[name]

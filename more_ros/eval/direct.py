@@ -21,6 +21,7 @@ class VlaRolloutPolicy(Policy):
         self.record = record
         self.frames: list[np.ndarray] = []
         self.trajectory: list[tuple[float, float, float]] = []
+        self.commands: list[np.ndarray] = []  # what vla_node would have published
 
     def reset(self, privileged: dict, rng: np.random.Generator) -> None:
         super().reset(privileged, rng)
@@ -28,6 +29,7 @@ class VlaRolloutPolicy(Policy):
         self.last_command = cmd.STAND_COMMAND
         self.frames.clear()
         self.trajectory.clear()
+        self.commands.clear()
 
     def act(self, privileged: dict) -> np.ndarray:
         image = self.sim.render_camera()
@@ -38,4 +40,5 @@ class VlaRolloutPolicy(Policy):
         command = self.session.step(image)
         if command is not None:  # once T = 1 ended the episode, vla_node publishes nothing more and
             self.last_command = command  # the gait controller keeps the last command
+            self.commands.append(command)
         return self.last_command

@@ -16,7 +16,7 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image
-from std_msgs.msg import String
+from std_msgs.msg import Float32MultiArray, String
 
 from more_ros import msgs, topics
 from more_ros.nodes.gait_controller_node import GaitControllerNode
@@ -38,6 +38,8 @@ class EpisodeOutcome:
     trajectory: list = field(default_factory=list)  # (t_s, x, y) of the base from /odom
     topdown: object = None  # uint8 top-down render at the end (when recording)
     extent: tuple = ()  # (x0, x1, y0, y1) metres that ``topdown`` covers
+    commands: list = field(default_factory=list)  # the policy's 12-D commands, in order
+    locomotion: dict = field(default_factory=dict)  # the instruction's speed and gait (scene facts)
 
 
 class EpisodeMonitor(Node):
@@ -49,7 +51,9 @@ class EpisodeMonitor(Node):
         self.record = record
         self.frames: list[np.ndarray] = []
         self.trajectory: list[tuple[float, float, float]] = []
+        self.commands: list[np.ndarray] = []
         self.create_subscription(String, topics.TASK_STATUS, self.on_status, 10)
+        self.create_subscription(Float32MultiArray, topics.COMMAND, self.on_command, 50)
         self.create_subscription(Odometry, topics.ODOM, self.on_odom, 10)
         if record:
             self.create_subscription(Image, topics.CAMERA_IMAGE, self.on_image, qos_profile_sensor_data)
@@ -57,6 +61,9 @@ class EpisodeMonitor(Node):
 
     def on_status(self, msg: String) -> None:
         self.status = json.loads(msg.data)
+
+    def on_command(self, msg: Float32MultiArray) -> None:
+        self.commands.append(np.asarray(msg.data, dtype=np.float64))
 
     def on_odom(self, msg: Odometry) -> None:
         p = msg.pose.pose.position
@@ -68,6 +75,13 @@ class EpisodeMonitor(Node):
     @property
     def decided(self) -> bool:
         return self.status is not None and self.status.get("phase") not in (None, "running")
+
+
+def locomotion(sim) -> dict:
+    """The speed and gait the scene's instruction asks for (what compliance is measured against)."""
+    priv = sim.privileged()
+    return {"speed": priv["speed"], "gait": priv["gait"], "speed_scale": priv["speed_scale"],
+            "gait_preset": priv["gait_preset"]}
 
 
 def run_graph_episode(context, policy, task: str, seed: int, *, suite: str = "", image_size: int = 120,
@@ -96,7 +110,8 @@ def run_graph_episode(context, policy, task: str, seed: int, *, suite: str = "",
         status = monitor.status or {}
         outcome = EpisodeOutcome(task, seed, text, bool(status.get("success")),
                                  str(status.get("reason", "wall-clock timeout")), float(sim.sim.time_s),
-                                 time.monotonic() - wall_start, monitor.frames, monitor.trajectory)
+                                 time.monotonic() - wall_start, monitor.frames, monitor.trajectory,
+                                 commands=list(monitor.commands), locomotion=locomotion(sim.sim))
         if record:
             outcome.topdown, outcome.extent = sim.sim.render_topdown_with_extent()
         return outcome

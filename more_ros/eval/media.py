@@ -48,7 +48,7 @@ def plot_trajectory(topdown: np.ndarray, extent: tuple[float, float, float, floa
 
 
 def plot_success(tasks: dict[str, dict], path: str | Path, title: str) -> Path:
-    """Bar plot of per-task success rates (the paper's Table I as a picture)."""
+    """Bars per task: success rate (the paper's Table I as a picture), gait and speed compliance."""
     import matplotlib  # heavy: only the plots need it
 
     matplotlib.use("Agg")
@@ -57,13 +57,21 @@ def plot_success(tasks: dict[str, dict], path: str | Path, title: str) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     names = list(tasks)
-    rates = [tasks[n]["success_rate"] for n in names]
-    fig, ax = plt.subplots(figsize=(7, 3.5))
-    bars = ax.bar(names, rates, color="tab:blue")
-    for bar, rate in zip(bars, rates):
-        ax.text(bar.get_x() + bar.get_width() / 2, rate + 0.02, f"{rate:.2f}", ha="center", fontsize=8)
-    ax.set_ylim(0, 1.1)
-    ax.set_ylabel("success rate")
+    series = (("success_rate", "success", "tab:blue"), ("gait_compliance", "gait compliance", "tab:green"),
+              ("speed_compliance", "speed compliance", "tab:orange"))
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    width = 0.8 / len(series)
+    for k, (key, label, colour) in enumerate(series):
+        values = [tasks[n].get(key) for n in names]
+        xs = [i + (k - 1) * width for i in range(len(names))]
+        bars = ax.bar(xs, [v or 0.0 for v in values], width, color=colour, label=label)
+        for bar, v in zip(bars, values):
+            ax.text(bar.get_x() + bar.get_width() / 2, (v or 0.0) + 0.02, "-" if v is None else f"{v:.2f}",
+                    ha="center", fontsize=6)
+    ax.set_xticks(range(len(names)), names)
+    ax.legend(fontsize=7, loc="lower right")
+    ax.set_ylim(0, 1.15)
+    ax.set_ylabel("rate")
     ax.set_title(title, fontsize=9)
     return _save(fig, path)
 

@@ -28,6 +28,7 @@ from tqdm import tqdm
 from more_ros.config import config_path
 from more_ros.control.controller import GaitController
 from more_ros.episode import run_episode
+from more_ros.eval import compliance
 from more_ros.eval.direct import VlaRolloutPolicy
 from more_ros.eval.media import plot_success, write_video
 from more_ros.model.vla_session import TERMINAL_CONFIRMATIONS
@@ -57,9 +58,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _episode_row(outcome) -> dict:
-    return {"task": outcome.task, "seed": outcome.seed, "instruction": outcome.instruction,
-            "success": outcome.success, "reason": outcome.reason,
-            "time_s": round(outcome.time_s, 3), "wall_s": round(outcome.wall_s, 3)}
+    loco = outcome.locomotion
+    row = {"task": outcome.task, "seed": outcome.seed, "instruction": outcome.instruction,
+           "success": outcome.success, "reason": outcome.reason,
+           "time_s": round(outcome.time_s, 3), "wall_s": round(outcome.wall_s, 3),
+           "speed": loco.get("speed"), "gait": loco.get("gait"), "commands": len(outcome.commands)}
+    if loco:
+        row.update(compliance.episode_compliance(np.array(outcome.commands), loco["gait_preset"],
+                                                 loco["speed_scale"]))
+    return row
 
 
 def run(args) -> int:
@@ -173,25 +180,40 @@ def _run_workers(args, total: int, out: Path) -> list[dict]:
     return sorted(rows, key=lambda r: (order.get(r["task"], len(order)), r["task"], r["seed"]))
 
 
+def _rates(mine: list[dict]) -> dict:
+    wins = sum(r["success"] for r in mine)
+    return {"success_rate": wins / len(mine), "episodes": len(mine), "successes": wins,
+            **compliance.summarise(mine)}
+
+
 def summarise(rows: list[dict], suite: str, checkpoint: str, mode: str, episodes_per_task: int) -> dict:
+    """Success and gait / speed compliance per task, per gait word, and on average."""
     tasks = {}
     for task in dict.fromkeys(r["task"] for r in rows):
         mine = [r for r in rows if r["task"] == task]
-        wins = sum(r["success"] for r in mine)
-        tasks[task] = {"success_rate": wins / len(mine), "episodes": len(mine), "successes": wins,
-                       "mean_time_s": float(np.mean([r["time_s"] for r in mine]))}
+        tasks[task] = {**_rates(mine), "mean_time_s": float(np.mean([r["time_s"] for r in mine]))}
+    gaits = {g: _rates([r for r in rows if r.get("gait") == g])
+             for g in sorted({r["gait"] for r in rows if r.get("gait")})}
     average = float(np.mean([t["success_rate"] for t in tasks.values()])) if tasks else 0.0
+    overall = compliance.summarise(rows)
     return {"suite": suite, "checkpoint": checkpoint, "mode": mode, "episodes_per_task": episodes_per_task,
-            "tasks": tasks, "average": average, "episodes": rows}
+            "tasks": tasks, "gaits": gaits, "average": average,
+            "gait_compliance": overall["gait_compliance"], "speed_compliance": overall["speed_compliance"],
+            "episodes": rows}
 
 
 def markdown_table(result: dict) -> str:
+    """Success, gait compliance and speed compliance per task (rows), with their averages."""
     names = list(result["tasks"])
-    head = "| " + " | ".join(names + ["average"]) + " |"
-    rule = "|" + "---|" * (len(names) + 1)
-    body = "| " + " | ".join(f"{result['tasks'][n]['success_rate']:.2f}" for n in names) + \
-        f" | {result['average']:.2f} |"
-    return "\n".join([head, rule, body])
+    fmt = lambda x: "-" if x is None else f"{x:.2f}"  # noqa: E731
+    rows = [("success", "success_rate", result["average"]),
+            ("gait compliance", "gait_compliance", result.get("gait_compliance")),
+            ("speed compliance", "speed_compliance", result.get("speed_compliance"))]
+    lines = ["| | " + " | ".join(names + ["average"]) + " |", "|---|" + "---|" * (len(names) + 1)]
+    for label, key, overall in rows:
+        lines.append(f"| {label} | " + " | ".join(fmt(result["tasks"][n].get(key)) for n in names)
+                     + f" | {fmt(overall)} |")
+    return "\n".join(lines)
 
 
 class _DirectRunner:
@@ -204,12 +226,13 @@ class _DirectRunner:
                                        terminal_confirmations=args.terminal_confirmations)
 
     def run(self, task: str, seed: int):
-        from more_ros.eval.graph_episode import EpisodeOutcome  # its module pulls rclpy and MuJoCo
+        from more_ros.eval.graph_episode import EpisodeOutcome, locomotion  # its module pulls rclpy and MuJoCo
 
         start = time.monotonic()
         r = run_episode(self.sim, self.controller, self.policy, task, seed, np.random.default_rng(seed))
         return EpisodeOutcome(task, seed, r.instruction, r.success, r.reason, r.duration_s,
-                              time.monotonic() - start, list(self.policy.frames), list(self.policy.trajectory))
+                              time.monotonic() - start, list(self.policy.frames), list(self.policy.trajectory),
+                              commands=list(self.policy.commands), locomotion=locomotion(self.sim))
 
     def close(self) -> None:
         self.sim.close()

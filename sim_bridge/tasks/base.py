@@ -22,7 +22,7 @@ import numpy as np
 
 from sim_bridge import go2_model
 from sim_bridge.scene_objects import Placer
-from sim_bridge.suite import COLOURS, TASK_NAMES, Suite, TaskConfig
+from sim_bridge.suite import COLOURS, TASK_NAMES, Suite, TaskConfig, template_fields
 
 ROBOT_CLEARANCE_M = 0.6  # no prop closer than this to the start position
 
@@ -46,10 +46,10 @@ class Task:
         x, y, yaw = rng.uniform(*start.x_m), rng.uniform(*start.y_m), rng.uniform(*start.yaw_rad)
         self.start_pose = (float(x), float(y), float(yaw))
         self.start_xy = np.array([x, y])
-        self.speed_word = str(rng.choice(sorted(suite.speeds)))
-        self.speed_scale = float(suite.speeds[self.speed_word])
-        self.gait_word = str(rng.choice(sorted(suite.gaits)))
-        self.gait = suite.gaits[self.gait_word]
+        pairs = suite.speed_gait_pairs(self.NAME)
+        if pairs is None:  # drawn here, before the layout, as they always were (the same scenes per seed)
+            self.speed_word = str(rng.choice(sorted(suite.speeds)))
+            self.gait_word = str(rng.choice(suite.gait_words(self.NAME)))
         self.placer = Placer(rng)
         self.placer.reserve(self.start_xy, ROBOT_CLEARANCE_M)
         self.assets: list[str] = []
@@ -64,6 +64,20 @@ class Task:
         if paired and self.seed % 2:
             self.retarget()
         template = str(rng.choice(list(config.templates)))
+        named = template_fields(template)
+        if pairs is not None:  # a pair the template can say: what it does not name is the default
+            fits = [(sp, g) for sp, g in pairs if ("speed" in named or sp == suite.default_speed)
+                    and ("gait" in named or g == suite.default_gait)]
+            if not fits:
+                raise ValueError(f"{self.NAME}: template {template!r} leaves none of the suite's (speed, gait) "
+                                 "pairs to draw")
+            self.speed_word, self.gait_word = fits[int(rng.integers(len(fits)))]
+        if "speed" not in named:  # the short form: what it means is the suite's default
+            self.speed_word = suite.default_speed
+        if "gait" not in named:
+            self.gait_word = suite.default_gait
+        self.speed_scale = float(suite.speeds[self.speed_word])
+        self.gait = suite.gaits[self.gait_word]
         self.instruction = template.format(colour=self.colour_word, object=self.object_word,
                                            speed=self.speed_word, gait=self.gait_word)
         self.model = None

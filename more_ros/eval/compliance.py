@@ -1,0 +1,76 @@
+"""Does the robot walk the way its instruction says? Gait and speed compliance of an episode's commands.
+
+* ``gait_compliance``: the share of the episode's commands whose gait phases (theta1, theta2,
+  theta3) are the named gait's preset (more_ros.command.GAIT_PRESETS), bin for bin.
+* ``speed_compliance``: whether the episode's walking speed is the speed word's: the 90th
+  percentile of the planar speed (vx, vy) over the commands that walk (above ``WALKING_MPS``)
+  at the normal body height, within ``SPEED_TOLERANCE_MPS`` of the speed the scripted experts
+  command for that word (its share of ``TOP_SPEED_MPS``, at least ``MIN_SPEED_MPS``). The
+  percentile, not the maximum or the mean: the experts slow down to turn, to strafe and near a
+  goal, and one fast step is no compliance. Crouched commands (hz below half its range's low
+  end: under the crawl bar, where the experts cap the speed at 0.5 m/s for a stable low trot)
+  are not judged. None when fewer than ``MIN_WALKING`` commands are left (nothing to judge).
+
+The scripted experts on 120 scenes of suite_train_language.yaml: gait compliance 1.00, speed
+compliance 119 of 120 (a Go avoid episode that strafes most of the way).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from more_ros import command as cmd
+from more_ros.experts.base import MIN_SPEED_MPS, TOP_SPEED_MPS, VELOCITY_GRID
+
+WALKING_MPS = 0.1
+PERCENTILE = 90
+MIN_WALKING = 3
+SPEED_TOLERANCE_MPS = VELOCITY_GRID["vx"]  # one step of the experts' velocity grid (1/6 m/s)
+CROUCHED_HZ_M = 0.5 * float(cmd.LOW[cmd.INDEX["hz"]])
+_THETA = [cmd.INDEX[n] for n in ("theta1", "theta2", "theta3")]
+
+
+def expected_speed_mps(speed_scale: float) -> float:
+    """The forward speed the scripted experts command for a speed word of this scale."""
+    return max(MIN_SPEED_MPS, TOP_SPEED_MPS * float(speed_scale))
+
+
+def gait_compliance(commands: np.ndarray, gait_preset: str) -> float | None:
+    """Share of ``commands`` (N, 12) in ``gait_preset``'s phases; None for no commands."""
+    commands = np.asarray(commands, dtype=np.float64).reshape(-1, cmd.NUM_DIMS)
+    if not len(commands):
+        return None
+    want = cmd.encode(cmd.make_command(gait_preset))[_THETA]
+    return float(np.mean((cmd.encode(commands)[:, _THETA] == want).all(axis=1)))
+
+
+def walking_speed_mps(commands: np.ndarray) -> float | None:
+    """The PERCENTILE-th percentile of the planar speed over the upright walking commands, or None."""
+    c = np.asarray(commands, dtype=np.float64).reshape(-1, cmd.NUM_DIMS)
+    speed = np.hypot(c[:, cmd.INDEX["vx"]], c[:, cmd.INDEX["vy"]])
+    upright = c[:, cmd.INDEX["hz"]] > CROUCHED_HZ_M
+    walking = speed[(speed > WALKING_MPS) & upright]
+    return float(np.percentile(walking, PERCENTILE)) if len(walking) >= MIN_WALKING else None
+
+
+def speed_compliance(commands: np.ndarray, speed_scale: float) -> bool | None:
+    speed = walking_speed_mps(commands)
+    if speed is None:
+        return None
+    return abs(speed - expected_speed_mps(speed_scale)) <= SPEED_TOLERANCE_MPS + 1e-9
+
+
+def episode_compliance(commands, gait_preset: str, speed_scale: float) -> dict:
+    """The figures of one episode, for its eval row."""
+    speed = walking_speed_mps(commands)
+    return {"gait_compliance": gait_compliance(commands, gait_preset),
+            "speed_compliance": speed_compliance(commands, speed_scale),
+            "walking_speed_mps": None if speed is None else round(speed, 3)}
+
+
+def summarise(rows: list[dict]) -> dict:
+    """Mean gait compliance and the share of speed-compliant episodes over ``rows`` (None-free)."""
+    gait = [r["gait_compliance"] for r in rows if r.get("gait_compliance") is not None]
+    speed = [r["speed_compliance"] for r in rows if r.get("speed_compliance") is not None]
+    return {"gait_compliance": float(np.mean(gait)) if gait else None,
+            "speed_compliance": float(np.mean(speed)) if speed else None,
+            "speed_judged": len(speed)}
