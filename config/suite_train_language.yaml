@@ -1,6 +1,7 @@
 # Language training suite: the scenes of suite_train.yaml (the same seeds), every gait and speed word,
 # and eight or more phrasings per task, with and without the speed and gait clause (imperative and
-# polite). A template that names no speed or gait means the defaults. Data for the default policy.
+# polite), some with a style phrase (step frequency, foot height, stance width, body height). A
+# template that names no speed or gait means the defaults. Data for the default policy.
 # A ROS 2 parameter file (one `suite` section); read by sim_bridge.suite.Suite.load.
 suite:
   ros__parameters:
@@ -14,6 +15,9 @@ suite:
     defaults: {speed: normally, gait: trotting}
     # held out for config/suite_heldout_locomotion.yaml: never in the training data
     speed_gait_pairs: {exclude: [[quickly, pronking], [slowly, bounding], [normally, pacing]]}
+    # the phrases a {style} template draws from (more_ros.command.STYLE_PHRASES)
+    styles: ["with quick steps", "with slow steps", "with high steps", "with low steps", "with a wide stance",
+             "with a narrow stance", "standing tall"]
     start: {x_m: [-0.5, 0.5], y_m: [-0.5, 0.5], yaw_rad: [-0.5, 0.5]}
     tasks:
       go_to:
@@ -30,6 +34,8 @@ suite:
           - "walk to the {colour} {object}"
           - "please walk to the {colour} {object}"
           - "move to the {colour} {object}"
+          - "walk to the {colour} {object} {style}"
+          - "go to the {colour} {object} {speed} {style}"
         distractors: [1, 2]
       go_avoid:
         time_limit_s: 20.0
@@ -44,6 +50,7 @@ suite:
           - "walk to the {colour} {object} and avoid the obstacle"
           - "please go to the {colour} {object} without hitting the obstacle"
           - "go around the obstacle to the {colour} {object}"
+          - "go to the {colour} {object} and avoid the obstacle {style}"
         distractors: [0, 1]
       go_through:
         time_limit_s: 15.0
@@ -58,6 +65,7 @@ suite:
           - "walk through the {colour} {object} tunnel"
           - "please walk through the {colour} {object} tunnel"
           - "pass through the {colour} {object} tunnel"
+          - "go through the {colour} {object} tunnel {style}"
         distractors: [1, 1]
       crawl:
         time_limit_s: 20.0
@@ -72,6 +80,7 @@ suite:
           - "please crawl under the bar"
           - "get down and crawl under the bar"
           - "go under the bar"
+          - "crawl under the bar {style}"
       distinguish:
         time_limit_s: 20.0
         objects: [a, b, c, d, e]
@@ -85,6 +94,7 @@ suite:
           - "go to the letter {object}"
           - "please go to the letter {object}"
           - "walk to the box with the letter {object}"
+          - "go to the letter {object} {style}"
         distractors: [2, 3]
       unload:
         time_limit_s: 15.0
@@ -99,4 +109,5 @@ suite:
           - "please unload the ball into the {colour} traybox"
           - "put the ball into the {colour} traybox"
           - "tip the ball into the {colour} traybox"
+          - "unload the ball into the {colour} traybox {style}"
         distractors: [1, 1]

@@ -77,6 +77,20 @@ GAIT_PRESETS: dict[str, tuple[float, float, float]] = {
     "pace": (0.0, 0.0, 0.5),
 }
 
+# Phrases an instruction may add for the other dimensions a person asks for -> their values
+# (the scripted experts command them; a task's own need wins, e.g. the crouch under the crawl bar).
+STYLE_PHRASES: dict[str, dict[str, float]] = {
+    "with quick steps": {"f": 3.75},
+    "with slow steps": {"f": 2.25},
+    "with high steps": {"hzf": 0.12},
+    "with low steps": {"hzf": 0.05},
+    "with a wide stance": {"sy": 0.35},
+    "with a narrow stance": {"sy": 0.23},
+    "standing tall": {"hz": 0.04},
+}
+# What a style phrase may set: not the velocities (the task's), the gait (the gait word's) or T.
+STYLE_DIMENSIONS = ("f", "hz", "sy", "hzf")
+
 _DEFAULTS = {
     "vx": 0.0, "vy": 0.0, "wz": 0.0, "f": 3.0, "hz": 0.0, "phi": 0.0,
     "sy": NOMINAL_STANCE_WIDTH_M, "hzf": NOMINAL_FOOT_SWING_HEIGHT_M, "T": 0.0,

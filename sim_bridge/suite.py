@@ -35,7 +35,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping
 
-from more_ros.command import GAIT_PRESETS
+from more_ros.command import GAIT_PRESETS, STYLE_PHRASES
 from more_ros.config import ConfigError, config_path, load_params
 
 TASK_NAMES: tuple[str, ...] = ("go_to", "go_avoid", "go_through", "crawl", "distinguish", "unload")
@@ -84,7 +84,7 @@ TASK_PARAMS: dict[str, dict[str, Any]] = {
 }
 
 # Template fields every task fills in ({object} is the shape, tunnel shape, letter, ...).
-TEMPLATE_FIELDS = frozenset({"colour", "object", "speed", "gait"})
+TEMPLATE_FIELDS = frozenset({"colour", "object", "speed", "gait", "style"})
 
 DEFAULT_SUITE = "suite_train.yaml"
 
@@ -133,6 +133,7 @@ class Suite:
     # (speed word, gait word) pairs a scene may not draw, or the only ones it may: held-out pairs
     pairs_excluded: frozenset = frozenset()
     pairs_only: frozenset = frozenset()
+    styles: tuple[str, ...] = ()  # the more_ros.command.STYLE_PHRASES a {style} template draws from
 
     def gait_words(self, task: str) -> tuple[str, ...]:
         """The gait words scenes of ``task`` draw from, sorted (seeded draws stay stable)."""
@@ -181,7 +182,8 @@ class Suite:
     def from_dict(cls, d: Mapping[str, Any], source: str = "<dict>") -> "Suite":
         v = _Validator(source)
         d = v.mapping(d, "suite")
-        v.known_keys(d, "", {"name", "seeds", "speeds", "gaits", "defaults", "speed_gait_pairs", "start", "tasks"})
+        v.known_keys(d, "", {"name", "seeds", "speeds", "gaits", "defaults", "speed_gait_pairs", "styles", "start",
+                             "tasks"})
         seeds = v.mapping(v.required(d, "seeds", ""), "seeds")
         v.known_keys(seeds, "seeds.", {"base", "count"})
         base = v.integer(v.required(seeds, "base", "seeds."), "seeds.base", minimum=0)
@@ -215,6 +217,7 @@ class Suite:
                     raise SuiteError(f"{source}: {where}[{i}]: {pair!r} is not [speed word, gait word] of the "
                                      f"suite (speeds {', '.join(speeds)}; gaits {', '.join(gaits)})")
             pairs[key] = frozenset(tuple(p) for p in listed)
+        styles = v.strings(d["styles"], "styles", tuple(STYLE_PHRASES)) if "styles" in d else ()
         start_d = v.mapping(d.get("start", {}), "start")
         v.known_keys(start_d, "start.", {"x_m", "y_m", "yaw_rad"})
         start = StartRanges(**{k: v.pair(start_d[k], f"start.{k}") for k in start_d})
@@ -226,6 +229,9 @@ class Suite:
             if tname not in TASK_NAMES:
                 raise SuiteError(f"{source}: tasks.{tname}: unknown task; known: {', '.join(TASK_NAMES)}")
             tasks[tname] = v.task(tname, v.mapping(td, f"tasks.{tname}"), tuple(gaits))
+            if not styles and any("style" in template_fields(t) for t in tasks[tname].templates):
+                raise SuiteError(f"{source}: tasks.{tname}.templates: a template names {{style}} but the suite "
+                                 "has no styles to draw")
             for key, field_name in (("speed", "speed"), ("gait", "gait")):
                 short = [t for t in tasks[tname].templates if field_name not in template_fields(t)]
                 if short and key not in defaults:
@@ -233,7 +239,7 @@ class Suite:
                                      f"and the suite has no defaults.{key} to mean")
         suite = cls(str(d.get("name", Path(source).stem)), base, count, speeds, gaits, start, tasks, source,
                     str(defaults.get("speed", "")), str(defaults.get("gait", "")),
-                    pairs.get("exclude", frozenset()), pairs.get("only", frozenset()))
+                    pairs.get("exclude", frozenset()), pairs.get("only", frozenset()), styles)
         for tname in tasks:
             suite.speed_gait_pairs(tname)  # raises if a task has nothing left to draw
         return suite

@@ -60,10 +60,12 @@ class Expert(Policy):
         super().reset(privileged, rng)
         self.speed_mps = max(MIN_SPEED_MPS, TOP_SPEED_MPS * float(privileged.get("speed_scale", 0.67)))
         self.gait = str(privileged.get("gait_preset", "trot"))
+        self.style_values = dict(privileged.get("style_values", {}))  # the instruction's style phrase
         self.done = False
 
     def style(self, **values) -> np.ndarray:
-        return on_velocity_grid(cmd.make_command(self.gait, **values))
+        """The instruction's gait and style phrase; ``values`` (what the task needs) win over the phrase."""
+        return on_velocity_grid(cmd.make_command(self.gait, **{**self.style_values, **values}))
 
     def stand(self, **values) -> np.ndarray:
         """The final command: T = 1 (the gait controller stands)."""

@@ -72,7 +72,7 @@ class DelayedPolicy(_Wrapped):
 
     def reset(self, privileged, rng):
         super().reset(privileged, rng)
-        self.queue = deque([cmd.make_command()] * int(rng.integers(3, 8)))
+        self.queue = deque([self.expert.style()] * int(rng.integers(3, 8)))  # standing, in the named gait
 
     def act(self, priv):
         self.queue.append(super().act(priv))
@@ -124,7 +124,7 @@ class EarlyStopPolicy(_Wrapped):
     def act(self, priv):
         self.steps += 1
         if self.steps > self.stop_after:
-            return cmd.make_command(self.expert.gait, T=1.0)
+            return self.expert.stand()  # the instruction's gait and style, T = 1
         return super().act(priv)
 
 

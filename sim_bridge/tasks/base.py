@@ -20,6 +20,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from more_ros.command import STYLE_PHRASES
 from sim_bridge import go2_model
 from sim_bridge.scene_objects import Placer
 from sim_bridge.suite import COLOURS, TASK_NAMES, Suite, TaskConfig, template_fields
@@ -78,8 +79,10 @@ class Task:
             self.gait_word = suite.default_gait
         self.speed_scale = float(suite.speeds[self.speed_word])
         self.gait = suite.gaits[self.gait_word]
+        # a {style} template draws its phrase last (no other template takes a draw for it)
+        self.style_phrase = str(rng.choice(list(suite.styles))) if "style" in named else ""
         self.instruction = template.format(colour=self.colour_word, object=self.object_word,
-                                           speed=self.speed_word, gait=self.gait_word)
+                                           speed=self.speed_word, gait=self.gait_word, style=self.style_phrase)
         self.model = None
 
     # -------------------------------------------------------------- for subclasses
@@ -166,7 +169,8 @@ class Task:
 
     def privileged(self, sim) -> dict:
         out = {"time_limit_s": self.config.time_limit_s, "speed_scale": self.speed_scale,
-               "gait_preset": self.gait, "colour": self.colour_word, "object": self.object_word,
+               "gait_preset": self.gait, "style_values": dict(STYLE_PHRASES.get(self.style_phrase, {})),
+               "colour": self.colour_word, "object": self.object_word,
                "start_pose": list(self.start_pose)}
         out.update(self.facts(sim))
         return out
