@@ -1,8 +1,10 @@
-"""`more-ros bench vla --json` prints the VLA speed figures its goals are stated in (action rate >= 50 Hz,
-KV-cache speed-up, MoE overhead) and the parameter counts; behaviour only: no speed is asserted."""
+"""`more-ros bench vla --json` prints the VLA speed figures its goals are stated in (action rate, roofline
+ratio, KV-cache speed-up, MoE overhead, training throughput) and the parameter counts; behaviour only:
+no speed is asserted. `bench fuyu8b` needs a GPU and says so."""
 import json
 
 import pytest
+import torch
 
 from more_ros import cli
 
@@ -27,3 +29,10 @@ def test_bench_vla_prints_one_json_object(capsys):
     assert 0 < params["trainable"] < params["total"] and 0 < params["active_per_token"] <= params["total"]
     fuyu8b = result["params_fuyu8b_more"]
     assert fuyu8b["total"] - fuyu8b["backbone"] == fuyu8b["trainable"] > 0  # the adapters are all that trains
+
+
+def test_bench_fuyu8b_refuses_without_cuda(capsys):
+    if torch.cuda.is_available():
+        pytest.skip("a GPU is here: scripts/gpu_check.sh runs this benchmark")
+    assert cli.main(["bench", "fuyu8b", "--json"]) == 2
+    assert "no CUDA device" in capsys.readouterr().err
