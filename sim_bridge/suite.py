@@ -232,8 +232,8 @@ class Suite:
             if not styles and any("style" in template_fields(t) for t in tasks[tname].templates):
                 raise SuiteError(f"{source}: tasks.{tname}.templates: a template names {{style}} but the suite "
                                  "has no styles to draw")
-            for key, field_name in (("speed", "speed"), ("gait", "gait")):
-                short = [t for t in tasks[tname].templates if field_name not in template_fields(t)]
+            for key in ("speed", "gait"):
+                short = [t for t in tasks[tname].templates if key not in template_fields(t)]
                 if short and key not in defaults:
                     raise SuiteError(f"{source}: tasks.{tname}.templates: {short[0]!r} names no {key}, "
                                      f"and the suite has no defaults.{key} to mean")

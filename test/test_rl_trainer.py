@@ -10,6 +10,9 @@ import pytest
 import torch
 
 from more_ros.config import config_path
+from more_ros.data.convert import convert
+from more_ros.data.dataset import MoreDataset
+from more_ros.data.synthetic_bags import write_synthetic_bag
 from more_ros.model.more import ModelConfig
 from more_ros.model.policy import MorePolicy
 from more_ros.model.tokens import patchify
@@ -25,6 +28,13 @@ def _one_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(threads)
+
+
+def converted(tmp_path, episodes: int, frames: int):
+    """A dataset converted from a synthetic recorded-schema bag of ``episodes`` x ``frames``."""
+    bag = write_synthetic_bag(tmp_path / "bag", num_episodes=episodes, frames_per_episode=frames)
+    convert([bag], tmp_path / "ds", workers=1, progress=False)
+    return tmp_path / "ds"
 
 
 def _config(**kw):
@@ -182,13 +192,7 @@ def test_ddp_two_processes_with_torchrun(tmp_path):
 
 def test_trains_from_a_converted_dataset(tmp_path):
     """Recorded-schema bags -> bag2dataset -> MoreDataset -> two training steps."""
-    from more_ros.data.convert import convert
-    from more_ros.data.dataset import MoreDataset
-    from more_ros.data.synthetic_bags import write_synthetic_bag
-
-    bag = write_synthetic_bag(tmp_path / "bag", num_episodes=2, frames_per_episode=4)
-    convert([bag], tmp_path / "ds", workers=1, progress=False)
-    data = MoreDataset(tmp_path / "ds", image_size=120)
+    data = MoreDataset(converted(tmp_path, episodes=2, frames=4), image_size=120)
     cfg = _config(steps=2, batch_size=2, checkpoint_every=2)
     history = Trainer(cfg, data, tmp_path / "run", ModelConfig(**TINY), progress=False).fit()
     assert [h["step"] for h in history] == [1, 2] and all(h["loss"] > 0 for h in history)
@@ -197,13 +201,7 @@ def test_trains_from_a_converted_dataset(tmp_path):
 
 def test_dataloader_workers_train_exactly_as_the_training_thread_and_resume(tmp_path):
     """data_workers builds the same batches ahead: the same losses and weights, killed and resumed too."""
-    from more_ros.data.convert import convert
-    from more_ros.data.dataset import MoreDataset
-    from more_ros.data.synthetic_bags import write_synthetic_bag
-
-    bag = write_synthetic_bag(tmp_path / "bag", num_episodes=3, frames_per_episode=5)
-    convert([bag], tmp_path / "ds", workers=1, progress=False)
-    data = MoreDataset(tmp_path / "ds", image_size=120)
+    data = MoreDataset(converted(tmp_path, episodes=3, frames=5), image_size=120)
     model_cfg = ModelConfig(**TINY)
     cfg = _config(steps=5, batch_size=3, checkpoint_every=2, log_every=1)
     inline = Trainer(cfg, data, tmp_path / "inline", model_cfg, progress=False).fit()
@@ -225,13 +223,8 @@ def test_dataloader_workers_train_exactly_as_the_training_thread_and_resume(tmp_
 
 
 def test_imitation_never_decodes_the_next_frame(tmp_path):
-    from more_ros.data.convert import convert
-    from more_ros.data.dataset import MoreDataset
-    from more_ros.data.synthetic_bags import write_synthetic_bag
-
-    bag = write_synthetic_bag(tmp_path / "bag", num_episodes=1, frames_per_episode=4)
-    convert([bag], tmp_path / "ds", workers=1, progress=False)
-    both, one = MoreDataset(tmp_path / "ds"), MoreDataset(tmp_path / "ds", next_image=False)
+    root = converted(tmp_path, episodes=1, frames=4)
+    both, one = MoreDataset(root), MoreDataset(root, next_image=False)
     assert not torch.equal(both[0]["next_image"], both[0]["image"])
     assert torch.equal(one[0]["next_image"], one[0]["image"]) and torch.equal(one[0]["image"], both[0]["image"])
 

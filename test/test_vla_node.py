@@ -6,8 +6,9 @@ import pytest
 from geometry_msgs.msg import Twist
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import Image
-from std_msgs.msg import Float32MultiArray, String
+from std_msgs.msg import Float32, Float32MultiArray, String
 
 from more_ros import command as cmd
 from more_ros import msgs, topics
@@ -40,12 +41,14 @@ def spin_for(executor, seconds):
 
 @pytest.fixture
 def graph(ros_context):
-    def build(policy):
-        vla = VlaNode(policy=policy, context=ros_context)
+    def build(policy, **parameters):
+        vla = VlaNode(policy=policy, context=ros_context,
+                      parameter_overrides=[Parameter(k, value=v) for k, v in parameters.items()])
         user = Node("vla_test_user", context=ros_context)
-        got = {"command": [], "twist": []}
+        got = {"command": [], "twist": [], "age": []}
         user.create_subscription(Float32MultiArray, topics.COMMAND, lambda m: got["command"].append(m), 10)
         user.create_subscription(Twist, topics.CMD_VEL, lambda m: got["twist"].append(m), 10)
+        user.create_subscription(Float32, topics.COMMAND_AGE, lambda m: got["age"].append(m.data), 10)
         pubs = {"image": user.create_publisher(Image, topics.CAMERA_IMAGE, 10),
                 "instruction": user.create_publisher(String, topics.INSTRUCTION, 10)}
         executor = SingleThreadedExecutor(context=ros_context)
@@ -156,8 +159,6 @@ def test_session_ends_only_on_confirmed_terminal():
 
 
 def test_terminal_confirmations_is_a_node_parameter(ros_context):
-    from rclpy.parameter import Parameter
-
     vla = VlaNode(policy=ScriptedPolicy(), context=ros_context,
                   parameter_overrides=[Parameter("terminal_confirmations", value=1)])
     try:
@@ -166,68 +167,39 @@ def test_terminal_confirmations_is_a_node_parameter(ros_context):
         vla.destroy_node()
 
 
-def test_first_step_of_an_episode_does_not_wait_for_the_timer(ros_context):
-    from rclpy.parameter import Parameter
+def test_first_step_of_an_episode_does_not_wait_a_period(graph):
+    executor, vla, pubs, got = graph(ScriptedPolicy(), rate_hz=0.2)  # a 5 s period
 
-    vla = VlaNode(policy=ScriptedPolicy(), context=ros_context,
-                  parameter_overrides=[Parameter("rate_hz", value=0.2)])  # a 5 s period
-    user = Node("vla_first_step_user", context=ros_context)
-    got = []
-    user.create_subscription(Float32MultiArray, topics.COMMAND, got.append, 10)
-    image_pub = user.create_publisher(Image, topics.CAMERA_IMAGE, 10)
-    instruction_pub = user.create_publisher(String, topics.INSTRUCTION, 10)
-    executor = SingleThreadedExecutor(context=ros_context)
-    executor.add_node(vla)
-    executor.add_node(user)
-    try:
-        spin_for(executor, 0.5)  # discovery
-        def stamped():  # a camera stamps its images with the time of capture
-            return msgs.array_to_image(np.full((48, 64, 3), 128, dtype=np.uint8), user.get_clock().now().to_msg())
+    def stamped():  # a camera stamps its images with the time of capture
+        return msgs.array_to_image(np.full((48, 64, 3), 128, dtype=np.uint8), vla.get_clock().now().to_msg())
 
-        instruction_pub.publish(String(data="go to the red ball"))
-        _stream_images(executor, image_pub, 1.0, stamped)
-        assert len(got) == 1  # acted on the first image; the timer's first step is seconds away
-        _stream_images(executor, image_pub, 0.3, stamped)  # a current image: a new instruction acts at once
-        instruction_pub.publish(String(data="crawl under the bar"))
-        spin_for(executor, 0.3)
-        assert len(got) == 2
-    finally:
-        executor.shutdown()
-        vla.destroy_node()
-        user.destroy_node()
+    pubs["instruction"].publish(String(data="go to the red ball"))
+    _stream_images(executor, pubs["image"], 1.0, stamped)
+    assert len(got["command"]) == 1  # acted on the first image; the next one is due a 5 s period later
+    _stream_images(executor, pubs["image"], 0.3, stamped)  # a current image: a new instruction acts at once
+    pubs["instruction"].publish(String(data="crawl under the bar"))
+    spin_for(executor, 0.3)
+    assert len(got["command"]) == 2
 
 
-def test_acts_at_rate_hz_by_the_image_stamps_and_ages_every_command(ros_context):
+def test_acts_at_rate_hz_by_the_image_stamps_and_ages_every_command(graph):
     """20 Hz camera stamps, rate_hz 5: one command per 200 ms of stamps, each with its age."""
     from builtin_interfaces.msg import Time
-    from rclpy.parameter import Parameter
-    from std_msgs.msg import Float32
 
-    vla = VlaNode(policy=ScriptedPolicy(), context=ros_context,
-                  parameter_overrides=[Parameter("rate_hz", value=5.0)])
-    user = Node("vla_rate_user", context=ros_context)
-    commands, ages = [], []
-    user.create_subscription(Float32MultiArray, topics.COMMAND, commands.append, 50)
-    user.create_subscription(Float32, topics.COMMAND_AGE, lambda m: ages.append(m.data), 50)
-    image_pub = user.create_publisher(Image, topics.CAMERA_IMAGE, 50)
-    instruction_pub = user.create_publisher(String, topics.INSTRUCTION, 10)
-    executor = SingleThreadedExecutor(context=ros_context)
-    executor.add_node(vla)
-    executor.add_node(user)
-    spin_for(executor, 0.5)  # discovery
-    instruction_pub.publish(String(data="go to the red ball"))
+    executor, vla, pubs, got = graph(ScriptedPolicy(), rate_hz=5.0)
+    pubs["instruction"].publish(String(data="go to the red ball"))
     spin_for(executor, 0.2)
     start_ns = vla.get_clock().now().nanoseconds - 3_000_000_000  # stamps 3 s in the past
     for k in range(40):  # 2 s of stamps, sent faster than real time
         t = start_ns + k * 50_000_000
         stamp = Time(sec=t // 1_000_000_000, nanosec=t % 1_000_000_000)
-        image_pub.publish(msgs.array_to_image(np.full((48, 64, 3), 128, dtype=np.uint8), stamp, "camera"))
+        pubs["image"].publish(msgs.array_to_image(np.full((48, 64, 3), 128, dtype=np.uint8), stamp, "camera"))
         spin_for(executor, 0.02)
     spin_for(executor, 0.3)
+    commands, ages = got["command"], got["age"]
     # due at stamps 0, 150, 350, ..., 1950 ms: one period after the last due time, a quarter early
     assert len(commands) in (10, 11), len(commands)
     assert len(ages) == len(commands)
     # arrival minus stamp: 3 s at first, less as the stamps (50 ms apart) outrun the sending (about 20 ms)
     assert all(1000.0 < a < 4000.0 for a in ages), ages
     assert ages == sorted(ages, reverse=True)
-    executor.shutdown()

@@ -21,26 +21,13 @@ their weight bytes over that bandwidth; ``bound_ms`` takes the larger of the two
 """
 from __future__ import annotations
 
-import statistics
-import time
-
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
 from more_ros import command
-from more_ros.model.lora import LoRALinear, MixLoRAFFN
+from more_ros.bench import median_seconds
+from more_ros.model.lora import DenseLoRAFFN, LoRALinear, MixLoRAFFN
 from more_ros.model.more import KVCache, MoreModel
-
-
-def _median_s(fn, repeats: int, warmup: int = 3) -> float:
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
 
 
 def _flops(fn) -> int:
@@ -62,8 +49,7 @@ def step_weight_bytes(model: MoreModel) -> int:
     for layer in model.layers:
         attn = layer.self_attn
         for linear in (attn.query_key_value, attn.dense):
-            w = linear.merged_weight if isinstance(linear, LoRALinear) and linear.merged_weight is not None \
-                else getattr(linear, "base", linear).weight
+            w = linear.merged_weight if getattr(linear, "merged_weight", None) is not None else _frozen(linear).weight
             total += w.numel() * w.element_size()
         mlp = layer.mlp
         if isinstance(mlp, MixLoRAFFN) and mlp.fused is not None:
@@ -77,21 +63,27 @@ def step_weight_bytes(model: MoreModel) -> int:
     return total + command.NUM_BINS * head.shape[1] * head.element_size()
 
 
+def _frozen(linear) -> torch.nn.Linear:
+    """The base nn.Linear of a LoRA-wrapped linear (the linear itself when unwrapped: the "full" variant)."""
+    return linear.base if isinstance(linear, LoRALinear) else linear
+
+
+def _ffn_linears(mlp) -> tuple[torch.nn.Linear, torch.nn.Linear]:
+    """The up and down projections of a decoder layer's FFN, whatever the variant wrapped it with."""
+    if isinstance(mlp, MixLoRAFFN):
+        return mlp.up_base, mlp.down_base
+    if isinstance(mlp, DenseLoRAFFN):
+        return mlp.up.base, mlp.down.base
+    return mlp.dense_h_to_4h, mlp.dense_4h_to_h
+
+
 def matmul_gflops(model: MoreModel, rows: int, repeats: int) -> float:
     """Sustained GFLOP/s of the model's own linear shapes at ``rows`` rows, timed back to back."""
     layer = model.layers[0]
-    shapes = [(m.weight.shape[1] if hasattr(m, "weight") else m.in_features,
-               m.weight.shape[0] if hasattr(m, "weight") else m.out_features)
-              for m in (getattr(layer.self_attn.query_key_value, "base", layer.self_attn.query_key_value),
-                        getattr(layer.self_attn.dense, "base", layer.self_attn.dense))]
-    mlp = layer.mlp
-    up, down = (mlp.up_base, mlp.down_base) if isinstance(mlp, MixLoRAFFN) else (None, None)
-    if up is None:  # dense / full: the FFN's own linears
-        linears = [m for m in mlp.modules() if isinstance(m, torch.nn.Linear)]
-        up, down = linears[0], linears[-1]
-    shapes += [(up.in_features, up.out_features), (down.in_features, down.out_features)]
-    vision = model.backbone.model.vision_embed_tokens
-    shapes += [(vision.in_features, vision.out_features), (model.backbone.lm_head.weight.shape[1], command.NUM_BINS)]
+    linears = (_frozen(layer.self_attn.query_key_value), _frozen(layer.self_attn.dense), *_ffn_linears(layer.mlp),
+               model.backbone.model.vision_embed_tokens)
+    shapes = [(m.in_features, m.out_features) for m in linears]
+    shapes.append((model.backbone.lm_head.weight.shape[1], command.NUM_BINS))  # one dimension's action head
     p = next(model.parameters())
     pairs = [(torch.randn(rows, k, dtype=p.dtype, device=p.device), torch.randn(k, n, dtype=p.dtype, device=p.device))
              for k, n in shapes]
@@ -102,7 +94,7 @@ def matmul_gflops(model: MoreModel, rows: int, repeats: int) -> float:
             torch.mm(a, b)
 
     inner = 20  # matmuls of well under a millisecond: time many per repeat
-    seconds = _median_s(lambda: [run() for _ in range(inner)], repeats) / inner
+    seconds = median_seconds(lambda: [run() for _ in range(inner)], repeats, warmup=3) / inner
     return flops / seconds / 1e9
 
 
@@ -110,7 +102,7 @@ def read_gbs(nbytes: int, repeats: int) -> float:
     """GB/s of a sum over a float32 buffer of ``nbytes`` (the size of a step's weights, so it sits in cache)."""
     buf = torch.rand(max(1, nbytes // 4))
     inner = 20
-    seconds = _median_s(lambda: [buf.sum() for _ in range(inner)], repeats) / inner
+    seconds = median_seconds(lambda: [buf.sum() for _ in range(inner)], repeats, warmup=3) / inner
     return buf.numel() * 4 / seconds / 1e9
 
 
@@ -134,18 +126,20 @@ def measure(policy, image, instruction: str, repeats: int) -> dict:
                 if bool(named.any()):
                     model.glyph_affinity(patches, letter, named)
 
+        prefix_matmuls = _flops(prefix)
         flops = {"embed": _flops(lambda: model.embed(patches, ids)), "glyph": _flops(glyph),
-                 "prefix": _flops(prefix) + attention_flops(model, embeds.shape[1], 0)}
+                 "prefix": prefix_matmuls + attention_flops(model, embeds.shape[1], 0)}
         steps = command.NUM_DIMS - 1
-        flops["decode_steps"] = (_flops(lambda: model.decode(patches, ids)) - flops["embed"] - _flops(prefix)
+        flops["decode_steps"] = (_flops(lambda: model.decode(patches, ids)) - flops["embed"] - prefix_matmuls
                                  + attention_flops(model, steps, embeds.shape[1]))
         flops["embed"] -= flops["glyph"]
-        seconds = {"act": _median_s(lambda: policy.act(image, instruction), repeats),
-                   "preprocess": _median_s(lambda: policy._inputs(image[None], [instruction]), repeats),
-                   "embed_all": _median_s(lambda: model.embed(patches, ids), repeats),
-                   "glyph": _median_s(glyph, repeats),
-                   "prefix": _median_s(prefix, repeats),
-                   "decode": _median_s(lambda: model.decode(patches, ids), repeats)}
+        def timed(fn) -> float:
+            return median_seconds(fn, repeats, warmup=3)
+
+        seconds = {"act": timed(lambda: policy.act(image, instruction)),
+                   "preprocess": timed(lambda: policy._inputs(image[None], [instruction])),
+                   "embed_all": timed(lambda: model.embed(patches, ids)), "glyph": timed(glyph),
+                   "prefix": timed(prefix), "decode": timed(lambda: model.decode(patches, ids))}
     ms = {"preprocess": seconds["preprocess"], "embed": seconds["embed_all"] - seconds["glyph"],
           "glyph": seconds["glyph"], "prefix": seconds["prefix"],
           "decode_steps": seconds["decode"] - seconds["embed_all"] - seconds["prefix"]}

@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import copy
 import os
-import statistics
 import tempfile
 import time
 from dataclasses import replace
@@ -35,35 +34,20 @@ import numpy as np
 import torch
 from transformers import FuyuConfig, FuyuForCausalLM
 
-from more_ros.bench import report, roofline
+from more_ros.bench import interleaved_seconds, median_seconds, report, roofline
+from more_ros.data.convert import convert
+from more_ros.data.dataset import MoreDataset
 from more_ros.model.more import ModelConfig, add_adapters
 from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
 from more_ros.model.tokens import patchify
-from more_ros.data.convert import convert
-from more_ros.data.dataset import MoreDataset
 from more_ros.rl.trainer import TrainConfig, Trainer
 
 # a suite instruction: its "a" names a letter, so the glyph features are computed (the costly case)
 INSTRUCTION = "go to the red cube and avoid the obstacle normally with a trotting gait"
 
 
-def _median_ms(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return 1000.0 * statistics.median(times)
-
-
-def _interleaved_ms(fns: dict, repeats: int) -> dict[str, float]:
-    times = {name: [] for name in fns}
-    for _ in range(repeats):
-        for name, fn in fns.items():
-            start = time.perf_counter()
-            fn()
-            times[name].append(time.perf_counter() - start)
-    return {name: 1000.0 * statistics.median(t) for name, t in times.items()}
+def interleaved_ms(fns: dict, repeats: int) -> dict[str, float]:
+    return {name: 1000.0 * s for name, s in interleaved_seconds(fns, repeats).items()}
 
 
 def fuyu8b_params() -> dict[str, int]:
@@ -114,13 +98,13 @@ def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, 
     image = np.random.default_rng(0).integers(0, 256, (120, 120, 3), dtype=np.uint8)
     for _ in range(3):
         policy.act(image, INSTRUCTION)
-    ms = _median_ms(lambda: policy.act(image, INSTRUCTION), repeats)
+    ms = 1000.0 * median_seconds(lambda: policy.act(image, INSTRUCTION), repeats)
 
     model = policy.model
     patches = patchify(torch.from_numpy(image)[None], model.cfg.patch_size)
     prefix = model.layout.prefix_ids([INSTRUCTION])
-    cache = _interleaved_ms({"cache": lambda: model.decode(patches, prefix, True),
-                             "no_cache": lambda: model.decode(patches, prefix, False)}, max(5, repeats // 3))
+    cache = interleaved_ms({"cache": lambda: model.decode(patches, prefix, True),
+                            "no_cache": lambda: model.decode(patches, prefix, False)}, max(5, repeats // 3))
 
     cfg = model.cfg
     same_base = {k: v for k, v in vars(cfg).items() if k != "variant"}
@@ -128,9 +112,9 @@ def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, 
     dense = MorePolicy.from_config(ModelConfig(**{**same_base, "variant": "dense"}))
     unfused = copy.deepcopy(more)
     unfused.model.fuse_adapters(False)  # the training weights as they are: the fusion's baseline
-    variants = _interleaved_ms({"more": lambda: more.act(image, INSTRUCTION),
-                                "dense": lambda: dense.act(image, INSTRUCTION),
-                                "more_unfused": lambda: unfused.act(image, INSTRUCTION)}, repeats)
+    variants = interleaved_ms({"more": lambda: more.act(image, INSTRUCTION),
+                               "dense": lambda: dense.act(image, INSTRUCTION),
+                               "more_unfused": lambda: unfused.act(image, INSTRUCTION)}, repeats)
     roof = roofline.measure(policy, image, INSTRUCTION, repeats)
     train = train_samples_per_s(train_steps, train_batch, model.cfg)
     result = {

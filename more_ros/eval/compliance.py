@@ -52,18 +52,21 @@ def walking_speed_mps(commands: np.ndarray) -> float | None:
     return float(np.percentile(walking, PERCENTILE)) if len(walking) >= MIN_WALKING else None
 
 
-def speed_compliance(commands: np.ndarray, speed_scale: float) -> bool | None:
-    speed = walking_speed_mps(commands)
+def _speed_matches(speed: float | None, speed_scale: float) -> bool | None:
     if speed is None:
         return None
     return abs(speed - expected_speed_mps(speed_scale)) <= SPEED_TOLERANCE_MPS + 1e-9
+
+
+def speed_compliance(commands: np.ndarray, speed_scale: float) -> bool | None:
+    return _speed_matches(walking_speed_mps(commands), speed_scale)
 
 
 def episode_compliance(commands, gait_preset: str, speed_scale: float) -> dict:
     """The figures of one episode, for its eval row."""
     speed = walking_speed_mps(commands)
     return {"gait_compliance": gait_compliance(commands, gait_preset),
-            "speed_compliance": speed_compliance(commands, speed_scale),
+            "speed_compliance": _speed_matches(speed, speed_scale),
             "walking_speed_mps": None if speed is None else round(speed, 3)}
 
 

@@ -99,9 +99,9 @@ class VlaNode(Node):
         self.session.set_instruction(text)
         self.next_due_ns = None
         # The first step acts on the current view if that is younger than one period, else on the next image.
-        if self.latest_image_ns is not None and \
-                0 <= self.get_clock().now().nanoseconds - self.latest_image_ns < self.period_ns:
-            self.act(self.latest_image, self.latest_image_ns, self.get_clock().now().nanoseconds, time.monotonic_ns())
+        now_ns = self.get_clock().now().nanoseconds
+        if self.latest_image_ns is not None and 0 <= now_ns - self.latest_image_ns < self.period_ns:
+            self.act(self.latest_image, self.latest_image_ns, now_ns, time.monotonic_ns())
 
     def on_image(self, msg: Image) -> None:
         arrived_ns, arrived_steady_ns = self.get_clock().now().nanoseconds, time.monotonic_ns()

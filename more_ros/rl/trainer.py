@@ -221,6 +221,8 @@ class Trainer:
         if not self.indices:
             raise ValueError(f"no training frames (data_filter={cfg.data_filter!r}, {len(dataset)} frames)")
         self.model_cfg = model_cfg or cfg.model()
+        self.step_batches = StepBatches(dataset, self.indices, cfg.seed, cfg.batch_size, self.world, self.rank,
+                                        self.model_cfg.image_size)
         self.model = (model or MoreModel(self.model_cfg)).to(self.device)
         self.names = sorted(self.model.trainable_state())
         params = dict(self.model.named_parameters())
@@ -240,12 +242,8 @@ class Trainer:
         self.initialised_from = None if self.resumed_from or not cfg.init_from else self._init_from(cfg.init_from)
 
     # -- data ---------------------------------------------------------------------
-    def step_batches(self) -> "StepBatches":
-        return StepBatches(self.dataset, self.indices, self.cfg.seed, self.cfg.batch_size, self.world, self.rank,
-                           self.model_cfg.image_size)
-
     def batch(self, step: int) -> dict:
-        return self.step_batches()[step]
+        return self.step_batches[step]
 
     def batches(self):
         """The batches of steps self.step .. cfg.steps - 1, in order: built on this thread, or ahead by
@@ -253,7 +251,7 @@ class Trainer:
         steps = range(self.step, self.cfg.steps)
         if self.cfg.data_workers <= 0:
             return (self.batch(s) for s in steps)
-        return iter(DataLoader(self.step_batches(), batch_size=None, sampler=steps,
+        return iter(DataLoader(self.step_batches, batch_size=None, sampler=steps,
                                num_workers=self.cfg.data_workers, prefetch_factor=self.cfg.prefetch_batches,
                                worker_init_fn=_one_thread_per_worker))
 
