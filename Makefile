@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: install test demo bench checkpoint lerobot-check clean
+.PHONY: install test demo bench checkpoint ablation lerobot-check clean
 
 install: $(STAMP)
 
@@ -36,6 +36,16 @@ RUNS ?= runs/train
 RECIPE ?= config/recipe.yaml
 checkpoint: $(STAMP)
 	$(VENV)/bin/more-ros recipe run $(RECIPE) --data-dir $(DATA) --runs-dir $(RUNS) --ship
+
+# The paper's Table II in our simulator: five rows trained on the same data and budget, each evaluated
+# on both suites (config/ablation.yaml), then docs/results/table2.{json,md,png}. Resumable like
+# `make checkpoint`; shares $(DATA)'s finetune_bags collection with it.
+EVALS ?= runs/eval
+RESULTS ?= docs/results
+ablation: $(STAMP)
+	$(VENV)/bin/more-ros recipe run config/ablation.yaml --data-dir $(DATA) --runs-dir $(RUNS) --eval-dir $(EVALS)
+	$(VENV)/bin/more-ros table2 --recipe config/ablation.yaml --data-dir $(DATA) --runs-dir $(RUNS) \
+	    --eval-dir $(EVALS) --out $(RESULTS)
 
 # LeRobot's own code loads, extends and merges a converted dataset (a separate venv; not in make test).
 lerobot-check:

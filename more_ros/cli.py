@@ -22,6 +22,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "up": ("more_ros.deploy.up", "start the node graph as processes (config/graph.yaml); Ctrl-C stops all"),
     "instruct": ("more_ros.deploy.instruct", "send the running graph an instruction, follow /task/status"),
     "recipe": ("more_ros.recipe", "run a training recipe (config/recipe.yaml: make checkpoint), resumably"),
+    "table2": ("more_ros.eval.table2", "the paper's Table II from the ablation recipe's runs (make ablation)"),
 }
 
 # more-ros bench NAME -> module

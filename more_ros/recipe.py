@@ -8,17 +8,20 @@ A recipe is a list of stages, each making one output from the outputs of earlier
 
 - ``collect``: ``more-ros collect`` into DATA/NAME (``dagger: STAGE``: that run drives);
 - ``convert``: ``more-ros bag2dataset`` of the named collections into DATA/NAME;
-- ``train``: ``more-ros train`` into RUNS/NAME (``init_from: STAGE``: start from that run).
+- ``train``: ``more-ros train`` into RUNS/NAME (``init_from: STAGE``: start from that run;
+  ``set: {KEY: VALUE}``: ``--set`` overrides of the config);
+- ``eval``: ``more-ros eval --direct`` of a train stage's model on a suite into EVAL/NAME.
 
 A stage is done when its output's marker exists and is newer than every input's marker (as make
 decides): a collection's ``NAME.done`` stamp, a dataset's ``meta/info.json``, a run's
-``model.safetensors``. Each is written only once the output is complete, so a killed recipe goes
+``model.safetensors``, an evaluation's ``eval.json``. Each is written only once the output is complete, so a killed recipe goes
 on where it stopped: a collection keeps its complete bags and redoes the unfinished one, a
 conversion replaces its dataset in one rename, and training resumes from its last checkpoint.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 import sys
 from dataclasses import dataclass, field
@@ -28,7 +31,7 @@ from more_ros import cli
 from more_ros.config import ConfigError, find, load_params
 
 SECTION = "recipe"
-KINDS = ("collect", "convert", "train")
+KINDS = ("collect", "convert", "train", "eval")
 SHIPPED = Path(__file__).resolve().parent / "assets" / "more_default.safetensors"
 
 
@@ -86,9 +89,16 @@ def _inputs(kind: str, spec, where: str) -> list[str]:
             if key not in spec:
                 raise ConfigError(f"{where}: collect: {key} is required")
         return [spec["dagger"]] if spec.get("dagger") else []
+    if kind == "eval":
+        for key in ("checkpoint", "suite"):
+            if key not in spec:
+                raise ConfigError(f"{where}: eval: {key} is required")
+        return [spec["checkpoint"]]
     for key in ("config", "data"):
         if key not in spec:
             raise ConfigError(f"{where}: train: {key} is required")
+    if not isinstance(spec.get("set", {}), dict):
+        raise ConfigError(f"{where}: train: set: expected a mapping of more_train parameters")
     return [spec["data"]] + ([spec["init_from"]] if spec.get("init_from") else [])
 
 
@@ -96,19 +106,20 @@ class Runner:
     """Where a recipe's outputs go and the command each stage runs."""
 
     def __init__(self, recipe: Recipe, data_dir: Path, runs_dir: Path, tiny: bool = False, workers: int = 2,
-                 threads: int = 2):
+                 threads: int = 2, eval_dir: Path = Path("runs/eval")):
         self.recipe, self.data, self.runs, self.tiny = recipe, Path(data_dir), Path(runs_dir), tiny
+        self.evals = Path(eval_dir)
         self.workers = int(recipe.tiny.get("workers", 1)) if tiny else workers
         self.threads = threads
         self.by_name = {s.name: s for s in recipe.stages}
 
     def output(self, stage: Stage) -> Path:
-        return (self.runs if stage.kind == "train" else self.data) / stage.name
+        return {"train": self.runs, "eval": self.evals}.get(stage.kind, self.data) / stage.name
 
     def marker(self, stage: Stage) -> Path:
         out = self.output(stage)
         return {"collect": out.with_name(out.name + ".done"), "convert": out / "meta" / "info.json",
-                "train": out / "model.safetensors"}[stage.kind]
+                "train": out / "model.safetensors", "eval": out / "eval.json"}[stage.kind]
 
     def done(self, stage: Stage) -> bool:
         marker = self.marker(stage)
@@ -132,6 +143,16 @@ class Runner:
             if self.tiny:
                 argv += ["--max-episode-s", str(self.recipe.tiny.get("max_episode_s", 2.0)), "--no-progress"]
             return argv
+        if stage.kind == "eval":
+            episodes = int(self.recipe.tiny.get("eval_episodes", 1)) if self.tiny else int(spec.get("episodes", 25))
+            argv = ["eval", "--direct", "--suite", str(spec["suite"]), "--episodes", str(episodes),
+                    "--workers", str(self.workers), "--threads", "1",
+                    "--checkpoint", str(self.marker(self.by_name[spec["checkpoint"]])), "--out", out]
+            if "seed_base" in spec:
+                argv += ["--seed-base", str(int(spec["seed_base"]))]
+            if self.tiny and self.recipe.tiny.get("eval_tasks"):
+                argv += ["--tasks", *map(str, self.recipe.tiny["eval_tasks"])]
+            return argv
         argv = ["train", "--threads", str(self.threads), "--config", str(spec["config"]), "--data",
                 str(self.output(self.by_name[spec["data"]])), "--out", out]
         if spec.get("init_from"):
@@ -139,6 +160,8 @@ class Runner:
         steps = self.recipe.tiny.get("steps", 2) if self.tiny else spec.get("steps")
         if steps is not None:
             argv += ["--steps", str(int(steps))]
+        for key, value in (spec.get("set") or {}).items():
+            argv += ["--set", f"{key}={json.dumps(value)}"]  # JSON is YAML: the trainer reads it back exactly
         if self.tiny:
             argv += ["--batch-size", str(int(self.recipe.tiny.get("batch_size", 4))), "--no-progress"]
         return argv
@@ -167,6 +190,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("recipe", nargs="?", default="recipe.yaml", help="recipe file (default config/recipe.yaml)")
     parser.add_argument("--data-dir", default="runs/data", help="where collections and datasets go")
     parser.add_argument("--runs-dir", default="runs/train", help="where training runs go")
+    parser.add_argument("--eval-dir", default="runs/eval", help="where evaluations go")
     parser.add_argument("--tiny", action="store_true",
                         help="every stage at the recipe's toy scale (a few episodes, a few steps)")
     parser.add_argument("--workers", type=int, default=2, help="collection worker processes")
@@ -182,7 +206,7 @@ def run(args) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     runner = Runner(recipe, args.data_dir, args.runs_dir, tiny=args.tiny, workers=args.workers,
-                    threads=args.threads)
+                    threads=args.threads, eval_dir=args.eval_dir)
     pending = runner.pending()
     if args.action == "plan":
         for stage in pending:

@@ -95,3 +95,21 @@ def test_imitation_loss_is_cross_entropy_of_action_ids():
     ids = LAYOUT.action_ids(torch.zeros(1, 12, dtype=torch.long))
     assert imitation_loss(logits, ids).item() == pytest.approx(math.log(V), rel=1e-5)
     assert command.NUM_BINS == 256
+
+
+def test_a_time_limit_end_bootstraps_and_a_terminal_one_does_not():
+    """The last frame of an episode cut by its time limit is no terminal state: its target is
+    r + gamma * max Q'(s_T); a fall or a success keeps the terminal target r."""
+    gamma = 0.9
+    target = torch.full((2, 12, V), -10.0)
+    next_first = torch.full((2, V), -10.0)
+    next_first[:, LAYOUT.dim_slice(0).start + 5] = 2.0
+    reward, done = torch.tensor([0.0, 0.0]), torch.tensor([True, True])
+    success, steps_to_end = torch.tensor([False, False]), torch.tensor([0, 0])
+    truncated = torch.tensor([True, False])
+    got = bellman_targets(target, next_first, LAYOUT, reward, done, success, steps_to_end, gamma,
+                          truncated=truncated)
+    assert got[0, 11].item() == pytest.approx(gamma * sig(2.0), abs=1e-6)
+    assert got[1, 11].item() == pytest.approx(0.0, abs=1e-6)
+    plain = bellman_targets(target, next_first, LAYOUT, reward, done, success, steps_to_end, gamma)
+    assert plain[0, 11].item() == pytest.approx(0.0, abs=1e-6)  # without it every end is terminal

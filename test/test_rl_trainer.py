@@ -270,3 +270,53 @@ def test_init_from_adds_patch_positions_and_glyph_affinity(tmp_path):
     run.fit()
     trained = MorePolicy.from_checkpoint(tmp_path / "third" / "model.safetensors").model
     assert trained.cfg.glyph_affinity and trained.glyph_affinity is not None
+
+
+def test_time_limit_ends_are_marked_truncated(tmp_path):
+    """Synthetic episodes alternate success and a time-limit failure: only the failure's last frame
+    is truncated (the sim's reason "time limit ..."), the success's is terminal."""
+    data = MoreDataset(converted(tmp_path, episodes=2, frames=3))
+    items = [data[i] for i in range(len(data))]
+    assert [bool(it["done"]) for it in items] == [False, False, True] * 2
+    assert [bool(it["truncated"]) for it in items] == [False] * 5 + [True]
+    assert [bool(it["success"]) for it in items] == [True] * 3 + [False] * 3
+
+
+def test_held_out_episodes_are_never_trained_and_feed_the_q_diagnostics(tmp_path):
+    data = SyntheticDataset(400, seed=3)  # 80 episodes of 5 frames
+    cfg = _config(steps=4, objective="rl", holdout_every=8, diagnostic_every=2, diagnostic_frames=20,
+                  truncation_bootstrap=True)
+    trainer = Trainer(cfg, data, tmp_path / "run", ModelConfig(**TINY), progress=False)
+    assert not any(int(data.episode_index[i]) % 8 == 7 for i in trainer.indices)
+    assert len(trainer.indices) == 400 - 10 * 5
+    history = trainer.fit()
+    diag = [h for h in history if "diag_agree" in h]
+    assert [h["step"] for h in diag] == [2, 4]
+    for h in diag:
+        assert h["diag_frames"] == 20 and 0.0 <= h["diag_agree"] <= 1.0
+        assert -1.0 <= h["diag_q_mc_spearman"] <= 1.0 and h["diag_action_gap_median"] >= 0.0
+        assert 0.0 < h["diag_q_success"] < 1.0 and 0.0 < h["diag_q_failure"] < 1.0
+    rows = (tmp_path / "run" / "metrics.csv").read_text().splitlines()
+    assert "diag_agree_vx" in rows[0] and len(rows) == 1 + 2  # one row per logged step, no duplicates
+    with pytest.raises(ValueError, match="holdout_every"):
+        TrainConfig(diagnostic_every=10)
+
+
+def test_bc_weight_adds_the_cross_entropy_and_is_named(tmp_path):
+    data = SyntheticDataset(100, seed=4)
+    model_cfg = ModelConfig(**TINY)
+    pure = Trainer(_config(objective="rl"), data, tmp_path / "a", model_cfg, progress=False)
+    mixed = Trainer(_config(objective="rl", bc_weight=0.5), data, tmp_path / "b", model_cfg, progress=False)
+    batch = pure.batch(0)
+    a, b = pure.losses(batch), mixed.losses(batch)
+    assert float(b["loss"].detach()) == pytest.approx(float(a["loss"].detach()) + 0.5 * float(a["il"].detach()), rel=1e-5)
+    assert pure.cfg.objective_name() == "offline RL (MoRE)"
+    assert "MoRE + BC" in mixed.cfg.objective_name()
+
+
+def test_set_overrides_any_parameter_as_yaml():
+    from more_ros.rl.trainer import parse_sets
+    assert parse_sets(["alpha=255", "truncation_bootstrap=true", "lr_schedule=cosine"]) == {
+        "alpha": 255, "truncation_bootstrap": True, "lr_schedule": "cosine"}
+    with pytest.raises(SystemExit, match="KEY=VALUE"):
+        parse_sets(["alpha"])

@@ -67,6 +67,15 @@ def read_episodes(root: str | Path) -> list[dict]:
     return sorted(rows, key=lambda r: r["episode_index"])
 
 
+def episode_truncated(row: dict) -> bool:
+    """Whether an episode row ended without a terminal state: by the task's time limit (the
+    sim's reason "time limit ..."), or cut off before any outcome. Rows without the columns
+    (appended by LeRobot's own tools) count as terminal."""
+    if "terminated" in row and row["terminated"] is False:
+        return True
+    return str(row.get("reason") or "").startswith("time limit")
+
+
 def _rgb(frame) -> np.ndarray:
     """A decoded frame as RGB, converted without swscale's thread pool: a pool made before a fork
     (DataLoader workers) deadlocks the children's conversions."""
@@ -132,6 +141,8 @@ class MoreDataset(_TorchDataset):
     - ``action_tokens``: int64 (12,) bins of ``action`` (more_ros.command.encode)
     - ``reward``: float32 scalar, 1.0 only on the success step
     - ``done``: bool scalar, the episode's last frame; ``success``: bool scalar, the episode's
+    - ``truncated``: bool scalar, the last frame of an episode that ended by its time limit or
+      was cut off (the bag ended): not a terminal state of the task, only the end of the record
     - ``steps_to_end``: int64 scalar, frames until the episode's last frame
     - ``episode_index``, ``frame_index``: int64 scalars
     - ``quality``: "expert" | "suboptimal" | "relabelled" (learner-driven, expert-labelled),
@@ -198,6 +209,8 @@ class MoreDataset(_TorchDataset):
         self.qualities = [by_episode[int(e)].get("quality") or "unknown" for e in self.episode_index]
         lengths = np.array([by_episode[int(e)]["length"] for e in self.episode_index], dtype=np.int64)
         self.steps_to_end = lengths - 1 - self.frame_index
+        cut = {e: episode_truncated(row) for e, row in by_episode.items()}
+        self.truncated = self.dones & np.array([cut[int(e)] for e in self.episode_index], dtype=bool)
         if isinstance(image_size, int):
             image_size = (image_size, image_size)
         self.image_size = tuple(image_size) if image_size is not None else None
@@ -234,6 +247,7 @@ class MoreDataset(_TorchDataset):
             "reward": torch.tensor(self.rewards[index], dtype=torch.float32),
             "done": torch.tensor(bool(self.dones[index])),
             "success": torch.tensor(bool(self.successes[index])),
+            "truncated": torch.tensor(bool(self.truncated[index])),
             "steps_to_end": torch.tensor(int(self.steps_to_end[index]), dtype=torch.int64),
             "episode_index": torch.tensor(int(self.episode_index[index]), dtype=torch.int64),
             "frame_index": torch.tensor(int(self.frame_index[index]), dtype=torch.int64),

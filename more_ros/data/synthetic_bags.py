@@ -69,7 +69,7 @@ def write_synthetic_bag(path: str | Path, num_episodes: int = 3, frames_per_epis
         end = t_ns + (ticks - 1) * tick_ns
         if topics.TASK_STATUS not in skip_topics:
             final = dict(status, phase="success" if success else "failure", success=success,
-                         reason="reached" if success else "timeout", time_s=(ticks - 1) / STATE_HZ)
+                         reason="reached" if success else "time limit 20 s", time_s=(ticks - 1) / STATE_HZ)
             out.status(end, final)
         bag.flush()
         t_ns = end + 10 * tick_ns

@@ -98,7 +98,9 @@ def run(args) -> int:
 
     result = summarise(rows, suite.name, checkpoint, mode, args.episodes)
     result["terminal_confirmations"] = args.terminal_confirmations
-    (out / "eval.json").write_text(json.dumps(result, indent=2))
+    tmp = out / "eval.json.tmp"  # whole or absent: the recipe's eval stages take eval.json as done
+    tmp.write_text(json.dumps(result, indent=2))
+    os.replace(tmp, out / "eval.json")
     plot_success(result["tasks"], out / "success.png",
                  f"{Path(checkpoint).name} on {suite.name} ({mode}), average {result['average']:.2f}")
     table = markdown_table(result)

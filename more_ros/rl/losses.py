@@ -38,7 +38,8 @@ def imitation_loss(logits: torch.Tensor, action_ids: torch.Tensor) -> torch.Tens
 @torch.no_grad()
 def bellman_targets(target_logits: torch.Tensor, target_next_first: torch.Tensor, layout: PromptLayout,
                     reward: torch.Tensor, done: torch.Tensor, success: torch.Tensor,
-                    steps_to_end: torch.Tensor, gamma: float, monte_carlo_bound: bool = True) -> torch.Tensor:
+                    steps_to_end: torch.Tensor, gamma: float, monte_carlo_bound: bool = True,
+                    truncated: torch.Tensor | None = None) -> torch.Tensor:
     """Targets (B, 12) of eq. 7 from the EMA target network's logits.
 
       i < 12:  max_{a^{i+1}} Q'(s_t, a^{1:i}, a^{i+1})                 (next dimension, same state)
@@ -46,11 +47,15 @@ def bellman_targets(target_logits: torch.Tensor, target_next_first: torch.Tensor
 
     Max runs over the valid bins of that dimension only. With the Monte Carlo
     bound (Q-Transformer), every target is at least gamma^steps_to_end * success,
-    the return of the logged episode from this step.
+    the return of the logged episode from this step. ``truncated`` (B,): last frames
+    that end the record but not the task (time limit, cut-off bag); they bootstrap
+    instead of counting as terminal (time is not observed, so a time-limit end is not
+    a property of the state). Their next frame is the frame itself.
     """
     q_next_dim = torch.sigmoid(layout.action_logits(target_logits).float())[:, 1:].amax(-1)   # (B, 11)
     q_next_state = torch.sigmoid(target_next_first[..., layout.dim_slice(0)].float()).amax(-1)  # (B,)
-    last = reward.float() + gamma * (1.0 - done.float()) * q_next_state
+    terminal = done if truncated is None else done & ~truncated
+    last = reward.float() + gamma * (1.0 - terminal.float()) * q_next_state
     targets = torch.cat([q_next_dim, last.unsqueeze(-1)], dim=-1)
     if monte_carlo_bound:
         mc = success.float() * gamma ** steps_to_end.float()

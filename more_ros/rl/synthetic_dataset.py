@@ -35,6 +35,7 @@ class SyntheticDataset(Dataset):
         self.x_offset = rng.uniform(-0.6, 0.6, self.num_episodes)      # of the image half-width
         self.suboptimal = rng.random(self.num_episodes) < suboptimal_fraction
         self.random_bins = rng.integers(0, command.NUM_BINS, (self.num_episodes, EPISODE_FRAMES, command.NUM_DIMS))
+        self.episode_index = np.repeat(np.arange(self.num_episodes), EPISODE_FRAMES)
         self.qualities = [q for e in range(self.num_episodes)
                           for q in ["suboptimal" if self.suboptimal[e] else "expert"] * EPISODE_FRAMES]
 
@@ -80,6 +81,7 @@ class SyntheticDataset(Dataset):
             "reward": torch.tensor(1.0 if (last and success) else 0.0, dtype=torch.float32),
             "done": torch.tensor(last),
             "success": torch.tensor(success),
+            "truncated": torch.tensor(False),
             "steps_to_end": torch.tensor(EPISODE_FRAMES - 1 - frame, dtype=torch.int64),
             "episode_index": torch.tensor(episode, dtype=torch.int64),
             "frame_index": torch.tensor(frame, dtype=torch.int64),

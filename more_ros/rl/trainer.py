@@ -35,8 +35,10 @@ import time
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
+import numpy as np
 import torch
 import torch.distributed as dist
+import yaml
 from torch.func import functional_call
 from torch.utils.data import DataLoader
 from torch.utils.data import Dataset as TorchDataset
@@ -51,6 +53,7 @@ from more_ros.model.more import ADDABLE_PARTS, ModelConfig, MoreModel
 from more_ros.model.tokens import patchify, prepare_images
 from more_ros.rl.losses import (LossWeights, bellman_targets, conservative_q_loss, imitation_loss,
                                 switch_load_balancing_loss)
+from more_ros.rl.diagnostics import QDiagnostics
 from more_ros.rl.synthetic_dataset import SyntheticDataset
 
 SECTION = "more_train"
@@ -78,6 +81,18 @@ class TrainConfig:
     invalid_weight: float = 0.5
     beta: float = 0.002
     monte_carlo_bound: bool = True
+    # Time-limit ends and cut-off records bootstrap (r + gamma max Q') instead of counting as
+    # terminal: the state does not show the clock, so "the time ran out" is not its value.
+    truncation_bootstrap: bool = False
+    # > 0: the objective "rl" adds bc_weight x the imitation cross-entropy of the logged tokens.
+    # That is a combined objective ("MoRE + BC"), not the paper's pure form.
+    bc_weight: float = 0.0
+    # Q diagnostics (more_ros.rl.diagnostics) every diagnostic_every steps (0: never) on up to
+    # diagnostic_frames frames of the held-out episodes: those whose index % holdout_every is
+    # holdout_every - 1 (0: none held out), which are then never trained on.
+    holdout_every: int = 0
+    diagnostic_every: int = 0
+    diagnostic_frames: int = 512
     checkpoint_every: int = 250
     keep_checkpoints: int = 3
     log_every: int = 10
@@ -113,6 +128,10 @@ class TrainConfig:
         unknown = [w for w in self.colour_fit_words if w not in COLOUR_SRGB]
         if unknown:
             raise ValueError(f"colour_fit_words {unknown} are not colour words of more_ros.model.colours")
+        if self.bc_weight < 0:
+            raise ValueError(f"bc_weight={self.bc_weight} must be >= 0")
+        if self.diagnostic_every and not self.holdout_every:
+            raise ValueError("diagnostic_every needs holdout_every > 0: the diagnostics read held-out episodes")
         for name in ("unseen_word_replace", "unseen_word_insert"):
             if not 0.0 <= getattr(self, name) < 1.0:
                 raise ValueError(f"{name}={getattr(self, name)} must be in [0, 1)")
@@ -145,14 +164,21 @@ class TrainConfig:
         return LossWeights(gamma=self.gamma, alpha=self.alpha, invalid_weight=self.invalid_weight,
                            beta=self.beta, monte_carlo_bound=self.monte_carlo_bound)
 
+    def objective_name(self) -> str:
+        """What the run optimises, as tables and the model card name it."""
+        if self.objective == "il":
+            return "imitation (cross-entropy)"
+        return f"offline RL + {self.bc_weight:g} x BC (MoRE + BC)" if self.bc_weight else "offline RL (MoRE)"
 
-def training_indices(dataset, data_filter: str, objective: str) -> list[int]:
+
+def training_indices(dataset, data_filter: str, objective: str, holdout_every: int = 0) -> list[int]:
     """The frames a run trains on.
 
     data_filter "expert" keeps the frames whose action an expert chose (expert and
     relabelled episodes); "all" keeps every frame. The RL objective never takes
     relabelled frames: their recorded action is the expert's label, not the
     action that produced the next state, so they are not transitions of the MDP.
+    ``holdout_every``: the held-out episodes (``held_out``) are left out.
     """
     qualities = getattr(dataset, "qualities", None)
     if qualities is None:
@@ -160,7 +186,19 @@ def training_indices(dataset, data_filter: str, objective: str) -> list[int]:
     keep = {"expert", "relabelled"} if data_filter == "expert" else set(QUALITIES)
     if objective == "rl":
         keep.discard("relabelled")
-    return [i for i, q in enumerate(qualities) if q in keep]
+    out = held_out(dataset, holdout_every)
+    return [i for i, q in enumerate(qualities) if q in keep and not out[i]]
+
+
+def held_out(dataset, holdout_every: int) -> np.ndarray:
+    """(frames,) bool: the frames of episodes whose index % holdout_every == holdout_every - 1."""
+    episodes = getattr(dataset, "episode_index", None)
+    if episodes is None:
+        episodes = [int(dataset[i]["episode_index"]) for i in range(len(dataset))]
+    episodes = np.asarray(episodes, dtype=np.int64)
+    if holdout_every <= 0:
+        return np.zeros(len(episodes), dtype=bool)
+    return episodes % holdout_every == holdout_every - 1
 
 
 class StepBatches(TorchDataset):
@@ -194,6 +232,7 @@ def collate(items: list[dict], image_size: int) -> dict:
         "reward": stack("reward").float().reshape(-1),
         "done": stack("done").bool().reshape(-1),
         "success": stack("success").bool().reshape(-1),
+        "truncated": stack("truncated").bool().reshape(-1),
         "steps_to_end": stack("steps_to_end").long().reshape(-1),
     }
 
@@ -217,7 +256,7 @@ class Trainer:
             torch.set_num_threads(cfg.threads)
         torch.manual_seed(cfg.seed)
         self.dataset = dataset
-        self.indices = training_indices(dataset, cfg.data_filter, cfg.objective)
+        self.indices = training_indices(dataset, cfg.data_filter, cfg.objective, cfg.holdout_every)
         if not self.indices:
             raise ValueError(f"no training frames (data_filter={cfg.data_filter!r}, {len(dataset)} frames)")
         self.model_cfg = model_cfg or cfg.model()
@@ -236,6 +275,15 @@ class Trainer:
         use_bf16 = cfg.mixed_precision == "bf16" or (cfg.mixed_precision == "auto" and self.device.type == "cuda")
         self.autocast = torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=use_bf16)
         self.weights = cfg.loss_weights()
+        self.diagnostics = None
+        if cfg.diagnostic_every and self.rank == 0:
+            out = held_out(dataset, cfg.holdout_every)
+            if out.any():
+                self.diagnostics = QDiagnostics(dataset, out, cfg.diagnostic_frames, self.model_cfg.image_size,
+                                                cfg.gamma)
+            else:  # a dataset with fewer than holdout_every episodes (a toy run): nothing to measure on
+                print(f"no episode is held out (holdout_every={cfg.holdout_every}, {len(dataset)} frames): "
+                      "no Q diagnostics", file=sys.stderr)
         self.step = 0
         self.progress = progress and self.rank == 0
         self.resumed_from = self._resume()
@@ -292,10 +340,11 @@ class Trainer:
         w = self.weights
         targets = bellman_targets(target_logits, next_first, layout, batch["reward"].to(dev), batch["done"].to(dev),
                                   batch["success"].to(dev), batch["steps_to_end"].to(dev), w.gamma,
-                                  w.monte_carlo_bound)
+                                  w.monte_carlo_bound,
+                                  truncated=batch["truncated"].to(dev) if self.cfg.truncation_bootstrap else None)
         out.update(conservative_q_loss(logits, bins, targets, layout))
         out["loss"] = (out["bellman"] + w.alpha * out["conservative"] + w.invalid_weight * out["invalid"]
-                       + w.beta * out["moe"])
+                       + w.beta * out["moe"] + self.cfg.bc_weight * out["il"])
         return out
 
     def train_step(self, batch: dict | None = None) -> dict[str, float]:
@@ -331,13 +380,19 @@ class Trainer:
                 window_samples += self.cfg.batch_size * self.world
                 metrics["step"] = self.step
                 history.append(metrics)
-                if self.step % self.cfg.log_every == 0 or self.step == self.cfg.steps:
+                diagnose = self.diagnostics is not None and (self.step % self.cfg.diagnostic_every == 0
+                                                             or self.step == self.cfg.steps)
+                if diagnose or self.step % self.cfg.log_every == 0 or self.step == self.cfg.steps:
                     now = time.perf_counter()
                     metrics["samples_per_s"] = window_samples / max(now - window_start, 1e-9)
-                    window_start, window_samples = now, 0
+                    if diagnose:
+                        found = self.diagnostics.measure(self.model, self.device, self.autocast)
+                        writer.add_histogram("diag/action_gap", found.pop("action_gaps"), self.step)
+                        metrics.update(found)
                     if self.rank == 0:
                         self._log(writer, rows, metrics)
                     bar.set_postfix(loss=f"{metrics['loss']:.4f}", acc=f"{metrics['accuracy']:.2f}")
+                    window_start, window_samples = time.perf_counter(), 0
                 bar.update(1)
                 if self.step % self.cfg.checkpoint_every == 0 or self.step == self.cfg.steps:
                     self.save_checkpoint()
@@ -348,7 +403,8 @@ class Trainer:
             if writer is not None:
                 writer.close()
         if self.rank == 0:
-            ckpt.save_model(self.model, self.out / "model.safetensors", self.step, {"train": asdict(self.cfg)})
+            ckpt.save_model(self.model, self.out / "model.safetensors", self.step,
+                            {"train": asdict(self.cfg), "frames": len(self.indices)})
         return history
 
     # -- checkpoints ---------------------------------------------------------------
@@ -493,15 +549,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="override unseen_word_replace: chance that a text token becomes an unseen word")
     parser.add_argument("--unseen-word-insert", type=float, metavar="P",
                         help="override unseen_word_insert: chance that an unseen word is inserted before a token")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override any more_train parameter (VALUE read as YAML), e.g. --set alpha=255 "
+                             "--set truncation_bootstrap=true; repeatable")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+def parse_sets(items: list[str]) -> dict:
+    """``["alpha=255", "lr_schedule=cosine"]`` -> {"alpha": 255, "lr_schedule": "cosine"}."""
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise SystemExit(f"more-ros train: --set {item!r}: expected KEY=VALUE")
+        out[key.strip()] = yaml.safe_load(value)
+    return out
+
+
 def run(args) -> int:
-    cfg = TrainConfig.from_yaml(args.config, steps=args.steps, batch_size=args.batch_size, seed=args.seed,
-                                threads=args.threads, init_from=args.init_from, lr=args.lr,
-                                data_workers=args.data_workers,
-                                unseen_word_replace=args.unseen_word_replace,
-                                unseen_word_insert=args.unseen_word_insert)
+    cfg = TrainConfig.from_yaml(args.config, **{
+        **parse_sets(args.set),
+        **dict(steps=args.steps, batch_size=args.batch_size, seed=args.seed, threads=args.threads,
+               init_from=args.init_from, lr=args.lr, data_workers=args.data_workers,
+               unseen_word_replace=args.unseen_word_replace, unseen_word_insert=args.unseen_word_insert)})
     model_cfg = cfg.model()
     dataset = load_dataset(args, model_cfg.image_size, cfg.objective)
     trainer = Trainer(cfg, dataset, args.out, model_cfg, progress=not args.no_progress)

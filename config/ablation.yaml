@@ -1,0 +1,44 @@
+# The paper's Table II in our simulator: `make ablation` (more-ros recipe run config/ablation.yaml,
+# then more-ros table2). A recipe like config/recipe.yaml: resumable, a finished stage is skipped.
+#
+# Every row trains on the same offline dataset (suite_train, 1,440 episodes: scripted experts and
+# 30 % sub-optimal policies; no DAgger data, as in the paper's setting), for the same number of
+# steps with the same seed, batch and learning rate, from the same architecture as the shipped
+# default, and holds out the same episodes (every 40th) for the Q diagnostics. Each row is then
+# evaluated 25 episodes per task on both suites, in-process (--direct: tick for tick the graph).
+# The rows differ only in what the paper's rows differ in: objective, experts (MixLoRA / one LoRA /
+# full fine-tuning) and data filter. The RL rows' settings are train_more.yaml's.
+# Measured on 2 CPU cores: collection about 20 min, imitation about 250 steps per min, the RL
+# objective about 140 (three forward passes a step), an evaluation about 2.5 min per suite.
+recipe:
+  ros__parameters:
+    tiny: {episodes: 2, max_episode_s: 1.5, steps: 2, batch_size: 4, workers: 1, eval_episodes: 1,
+           eval_tasks: [go_through]}
+    table:
+      rows: {more: table2_more, wo_rl: table2_wo_rl, wo_moe: table2_wo_moe, wo_suboptimal: table2_wo_suboptimal,
+             quart_like: table2_quart_like}
+      labels: {more: MoRE, wo_rl: w/o RL, wo_moe: w/o MoE, wo_suboptimal: w/o sub-optimal, quart_like: QUART-like}
+    stages:
+      # the same collection as config/recipe.yaml's finetune_bags: one DATA dir serves both
+      - {name: finetune_bags, collect: {suite: suite_train.yaml, episodes: 1440, suboptimal_fraction: 0.3}}
+      - {name: table2_ds, convert: [finetune_bags]}
+      # the rows, the most telling pairs first (a run stopped half-way has them)
+      - name: table2_more
+        train: {config: train_more.yaml, data: table2_ds, steps: 4000,
+                set: &held_out {holdout_every: 40, diagnostic_every: 500}}
+      - {name: table2_more_train, eval: {checkpoint: table2_more, suite: suite_train.yaml}}
+      - {name: table2_more_heldout, eval: {checkpoint: table2_more, suite: suite_heldout.yaml}}
+      - {name: table2_wo_rl, train: {config: train_wo_rl.yaml, data: table2_ds, steps: 4000, set: *held_out}}
+      - {name: table2_wo_rl_train, eval: {checkpoint: table2_wo_rl, suite: suite_train.yaml}}
+      - {name: table2_wo_rl_heldout, eval: {checkpoint: table2_wo_rl, suite: suite_heldout.yaml}}
+      - {name: table2_wo_suboptimal, train: {config: train_wo_suboptimal.yaml, data: table2_ds, steps: 4000,
+                                             set: *held_out}}
+      - {name: table2_wo_suboptimal_train, eval: {checkpoint: table2_wo_suboptimal, suite: suite_train.yaml}}
+      - {name: table2_wo_suboptimal_heldout, eval: {checkpoint: table2_wo_suboptimal, suite: suite_heldout.yaml}}
+      - {name: table2_wo_moe, train: {config: train_wo_moe.yaml, data: table2_ds, steps: 4000, set: *held_out}}
+      - {name: table2_wo_moe_train, eval: {checkpoint: table2_wo_moe, suite: suite_train.yaml}}
+      - {name: table2_wo_moe_heldout, eval: {checkpoint: table2_wo_moe, suite: suite_heldout.yaml}}
+      - {name: table2_quart_like, train: {config: train_quart_like.yaml, data: table2_ds, steps: 4000,
+                                          set: *held_out}}
+      - {name: table2_quart_like_train, eval: {checkpoint: table2_quart_like, suite: suite_train.yaml}}
+      - {name: table2_quart_like_heldout, eval: {checkpoint: table2_quart_like, suite: suite_heldout.yaml}}

@@ -1,0 +1,91 @@
+"""The Table II ablation recipe (config/ablation.yaml) runs at toy scale and its table is written."""
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from more_ros import cli
+from more_ros.config import ConfigError
+from more_ros.eval.table2 import differences, standard_error
+from more_ros.recipe import Recipe, Runner
+from more_ros.rl.trainer import TrainConfig
+
+ROOT = Path(__file__).resolve().parents[1]
+ROWS = ("more", "wo_rl", "wo_moe", "wo_suboptimal", "quart_like")
+
+
+def test_the_rows_differ_only_where_the_papers_rows_differ():
+    recipe = Recipe.load("ablation.yaml")
+    runner = Runner(recipe, Path("d"), Path("r"))
+    trains = {s.name: s for s in recipe.stages if s.kind == "train"}
+    assert len(trains) == 5
+    # the same data, steps and held-out episodes for every row
+    assert {s.spec["data"] for s in trains.values()} == {"table2_ds"}
+    assert len({s.spec["steps"] for s in trains.values()}) == 1
+    assert len({json.dumps(s.spec["set"], sort_keys=True) for s in trains.values()}) == 1
+    configs = {name: TrainConfig.from_yaml(s.spec["config"]) for name, s in trains.items()}
+    expected = {"table2_more": ("more", "rl", "all"), "table2_wo_rl": ("more", "il", "expert"),
+                "table2_wo_moe": ("dense", "rl", "all"), "table2_wo_suboptimal": ("more", "rl", "expert"),
+                "table2_quart_like": ("full", "il", "expert")}
+    for name, (variant, objective, data_filter) in expected.items():
+        c = configs[name]
+        assert (c.variant, c.objective, c.data_filter) == (variant, objective, data_filter), name
+        assert (c.batch_size, c.seed, c.model_config) == (16, 0, "model_small.yaml"), name
+    rl = [configs[n] for n in ("table2_more", "table2_wo_moe", "table2_wo_suboptimal")]
+    fields = ("alpha", "gamma", "target_tau", "truncation_bootstrap", "bc_weight", "monte_carlo_bound", "lr")
+    assert len({tuple(getattr(c, f) for f in fields) for c in rl}) == 1  # one RL method in every RL row
+    # every row is evaluated on both suites, 25 episodes per task
+    for name in trains:
+        evals = [s for s in recipe.stages if s.kind == "eval" and s.spec["checkpoint"] == name]
+        assert sorted(s.spec["suite"] for s in evals) == ["suite_heldout.yaml", "suite_train.yaml"]
+        assert all(runner.argv(s)[runner.argv(s).index("--episodes") + 1] == "25" for s in evals)
+
+
+def test_standard_errors_and_differences():
+    assert standard_error(0.5, 100) == pytest.approx(0.05)
+    rows = {"more": {"train": {"average": 0.6, "se": 0.03}}, "wo_rl": {"train": {"average": 0.5, "se": 0.04}}}
+    d = differences(rows, ["train"])["wo_rl"]["train"]
+    assert d["difference"] == pytest.approx(0.1) and d["se"] == pytest.approx(0.05)
+
+
+def test_a_table_row_that_names_no_train_stage_is_refused(tmp_path):
+    path = tmp_path / "ab.yaml"
+    path.write_text("recipe:\n  ros__parameters:\n"
+                    "    table: {rows: {more: nothing}}\n"
+                    "    stages: [{name: b, collect: {suite: suite_train.yaml, episodes: 2}}]\n")
+    assert cli.main(["table2", "--recipe", str(path), "--out", str(tmp_path / "out")]) == 2
+    with pytest.raises(ConfigError, match="eval: suite is required"):
+        bad = tmp_path / "bad.yaml"
+        bad.write_text("recipe:\n  ros__parameters:\n    stages: [{name: b, collect: {suite: s.yaml, episodes: 2}},"
+                       " {name: d, convert: [b]}, {name: t, train: {config: train_more.yaml, data: d}},"
+                       " {name: e, eval: {checkpoint: t}}]\n")
+        Recipe.load(bad)
+
+
+@pytest.mark.slow
+def test_the_tiny_ablation_trains_evaluates_and_tabulates_every_row(tmp_path):
+    dirs = ["--data-dir", str(tmp_path / "data"), "--runs-dir", str(tmp_path / "train"),
+            "--eval-dir", str(tmp_path / "eval")]
+    assert cli.main(["recipe", "run", "ablation.yaml", "--tiny", *dirs]) == 0
+    out = tmp_path / "results"
+    assert cli.main(["table2", *dirs, "--out", str(out)]) == 0
+    table = json.loads((out / "table2.json").read_text())
+    assert set(table["rows"]) == set(ROWS) and table["command"] == "make ablation"
+    for name in ROWS:
+        row = table["rows"][name]
+        assert row["steps"] == 2 and row["frames"] > 0
+        for suite in ("train", "heldout"):
+            assert set(row[suite]["tasks"]) == {"go_through"}  # the toy scale's one task
+            assert 0.0 <= row[suite]["average"] <= 1.0 and row[suite]["episodes"] == 1
+    assert set(table["differences_from_more"]) == set(ROWS) - {"more"}
+    assert (out / "table2.png").stat().st_size > 0 and "| MoRE | train |" in (out / "table2.md").read_text()
+
+
+@pytest.mark.skipif(shutil.which("make") is None, reason="needs make")
+def test_make_ablation_runs_the_recipe_then_the_table(tmp_path):
+    (tmp_path / ".installed").touch()
+    out = subprocess.run(["make", "-n", "--no-print-directory", "-C", str(ROOT), "ablation", f"VENV={tmp_path}",
+                          f"STAMP={tmp_path / '.installed'}"], capture_output=True, text=True, check=True).stdout
+    assert "recipe run config/ablation.yaml" in out and "table2 --recipe config/ablation.yaml" in out
