@@ -305,11 +305,18 @@ def test_held_out_episodes_are_never_trained_and_feed_the_q_diagnostics(tmp_path
 def test_bc_weight_adds_the_cross_entropy_and_is_named(tmp_path):
     data = SyntheticDataset(100, seed=4)
     model_cfg = ModelConfig(**TINY)
-    pure = Trainer(_config(objective="rl"), data, tmp_path / "a", model_cfg, progress=False)
-    mixed = Trainer(_config(objective="rl", bc_weight=0.5), data, tmp_path / "b", model_cfg, progress=False)
+    pure = Trainer(_config(objective="rl", batch_size=32), data, tmp_path / "a", model_cfg, progress=False)
+    mixed = Trainer(_config(objective="rl", batch_size=32, bc_weight=0.5), data, tmp_path / "b", model_cfg,
+                    progress=False)
     batch = pure.batch(0)
+    assert 0 < int(batch["expert"].sum()) < len(batch["expert"])  # a mixed batch
     a, b = pure.losses(batch), mixed.losses(batch)
-    assert float(b["loss"].detach()) == pytest.approx(float(a["loss"].detach()) + 0.5 * float(a["il"].detach()), rel=1e-5)
+    expert_only = Trainer(_config(objective="il"), data, tmp_path / "c", model_cfg, progress=False)
+    ce = expert_only.losses({k: (v[batch["expert"]] if torch.is_tensor(v) else
+                                 [x for x, e in zip(v, batch["expert"]) if e]) for k, v in batch.items()})["il"]
+    assert float(b["bc"].detach()) == pytest.approx(float(ce.detach()), rel=1e-5)  # expert frames only
+    assert float(b["loss"].detach()) == pytest.approx(float(a["loss"].detach()) + 0.5 * float(b["bc"].detach()),
+                                                      rel=1e-5)
     assert pure.cfg.objective_name() == "offline RL (MoRE)"
     assert "MoRE + BC" in mixed.cfg.objective_name()
 

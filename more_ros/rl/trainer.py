@@ -53,7 +53,7 @@ from more_ros.model.more import ADDABLE_PARTS, ModelConfig, MoreModel
 from more_ros.model.tokens import patchify, prepare_images
 from more_ros.rl.losses import (LossWeights, bellman_targets, conservative_q_loss, imitation_loss,
                                 switch_load_balancing_loss)
-from more_ros.rl.diagnostics import QDiagnostics
+from more_ros.rl.diagnostics import EXPERT_LABELLED, QDiagnostics
 from more_ros.rl.synthetic_dataset import SyntheticDataset
 
 SECTION = "more_train"
@@ -84,8 +84,9 @@ class TrainConfig:
     # Time-limit ends and cut-off records bootstrap (r + gamma max Q') instead of counting as
     # terminal: the state does not show the clock, so "the time ran out" is not its value.
     truncation_bootstrap: bool = False
-    # > 0: the objective "rl" adds bc_weight x the imitation cross-entropy of the logged tokens.
-    # That is a combined objective ("MoRE + BC"), not the paper's pure form.
+    # > 0: the objective "rl" adds bc_weight x the imitation cross-entropy of the expert-labelled
+    # frames' tokens (never a sub-optimal policy's). A combined objective ("MoRE + BC"), not the
+    # paper's pure form.
     bc_weight: float = 0.0
     # Q diagnostics (more_ros.rl.diagnostics) every diagnostic_every steps (0: never) on up to
     # diagnostic_frames frames of the held-out episodes: those whose index % holdout_every is
@@ -232,6 +233,7 @@ def collate(items: list[dict], image_size: int) -> dict:
         "reward": stack("reward").float().reshape(-1),
         "done": stack("done").bool().reshape(-1),
         "success": stack("success").bool().reshape(-1),
+        "expert": torch.tensor([it["quality"] in EXPERT_LABELLED for it in items]),
         "truncated": stack("truncated").bool().reshape(-1),
         "steps_to_end": stack("steps_to_end").long().reshape(-1),
     }
@@ -344,7 +346,12 @@ class Trainer:
                                   truncated=batch["truncated"].to(dev) if self.cfg.truncation_bootstrap else None)
         out.update(conservative_q_loss(logits, bins, targets, layout))
         out["loss"] = (out["bellman"] + w.alpha * out["conservative"] + w.invalid_weight * out["invalid"]
-                       + w.beta * out["moe"] + self.cfg.bc_weight * out["il"])
+                       + w.beta * out["moe"])
+        if self.cfg.bc_weight:
+            expert = batch["expert"].to(dev)
+            out["bc"] = (imitation_loss(logits[expert], action_ids[expert]) if expert.any()
+                         else logits.sum() * 0.0)
+            out["loss"] = out["loss"] + self.cfg.bc_weight * out["bc"]
         return out
 
     def train_step(self, batch: dict | None = None) -> dict[str, float]:
