@@ -7,7 +7,9 @@
 # default, and holds out the same episodes (every 40th) for the Q diagnostics. Each row is then
 # evaluated 25 episodes per task on both suites, in-process (--direct: tick for tick the graph).
 # The rows differ only in what the paper's rows differ in: objective, experts (MixLoRA / one LoRA /
-# full fine-tuning) and data filter. The RL rows' settings are train_more.yaml's.
+# full fine-tuning) and data filter. The RL rows' settings are train_more.yaml's ("MoRE + BC": see
+# there); the last row, MoRE (pure RL), is the MoRE row without the cross-entropy term. Every row:
+# 4,000 steps of batch 16, lr warm-up 200 steps then cosine to 1e-5 (QUART-like peaks at 1e-4).
 # Measured on 2 CPU cores: collection about 20 min, imitation about 250 steps per min, the RL
 # objective about 140 (three forward passes a step), an evaluation about 2.5 min per suite.
 recipe:
@@ -16,8 +18,9 @@ recipe:
            eval_tasks: [go_through]}
     table:
       rows: {more: table2_more, wo_rl: table2_wo_rl, wo_moe: table2_wo_moe, wo_suboptimal: table2_wo_suboptimal,
-             quart_like: table2_quart_like}
-      labels: {more: MoRE, wo_rl: w/o RL, wo_moe: w/o MoE, wo_suboptimal: w/o sub-optimal, quart_like: QUART-like}
+             quart_like: table2_quart_like, more_pure: table2_more_pure}
+      labels: {more: MoRE + BC, wo_rl: w/o RL, wo_moe: w/o MoE, wo_suboptimal: w/o sub-optimal,
+               quart_like: QUART-like, more_pure: MoRE (pure RL)}
     stages:
       # the same collection as config/recipe.yaml's finetune_bags: one DATA dir serves both
       - {name: finetune_bags, collect: {suite: suite_train.yaml, episodes: 1440, suboptimal_fraction: 0.3}}
@@ -25,20 +28,25 @@ recipe:
       # the rows, the most telling pairs first (a run stopped half-way has them)
       - name: table2_more
         train: {config: train_more.yaml, data: table2_ds, steps: 4000,
-                set: &held_out {holdout_every: 40, diagnostic_every: 500}}
+                set: &budget {holdout_every: 40, diagnostic_every: 500, lr_schedule: cosine, warmup_steps: 200,
+                              min_lr: 1.0e-5}}
       - {name: table2_more_train, eval: {checkpoint: table2_more, suite: suite_train.yaml}}
       - {name: table2_more_heldout, eval: {checkpoint: table2_more, suite: suite_heldout.yaml}}
-      - {name: table2_wo_rl, train: {config: train_wo_rl.yaml, data: table2_ds, steps: 4000, set: *held_out}}
+      - {name: table2_wo_rl, train: {config: train_wo_rl.yaml, data: table2_ds, steps: 4000, set: *budget}}
       - {name: table2_wo_rl_train, eval: {checkpoint: table2_wo_rl, suite: suite_train.yaml}}
       - {name: table2_wo_rl_heldout, eval: {checkpoint: table2_wo_rl, suite: suite_heldout.yaml}}
       - {name: table2_wo_suboptimal, train: {config: train_wo_suboptimal.yaml, data: table2_ds, steps: 4000,
-                                             set: *held_out}}
+                                             set: *budget}}
       - {name: table2_wo_suboptimal_train, eval: {checkpoint: table2_wo_suboptimal, suite: suite_train.yaml}}
       - {name: table2_wo_suboptimal_heldout, eval: {checkpoint: table2_wo_suboptimal, suite: suite_heldout.yaml}}
-      - {name: table2_wo_moe, train: {config: train_wo_moe.yaml, data: table2_ds, steps: 4000, set: *held_out}}
+      - {name: table2_wo_moe, train: {config: train_wo_moe.yaml, data: table2_ds, steps: 4000, set: *budget}}
       - {name: table2_wo_moe_train, eval: {checkpoint: table2_wo_moe, suite: suite_train.yaml}}
       - {name: table2_wo_moe_heldout, eval: {checkpoint: table2_wo_moe, suite: suite_heldout.yaml}}
       - {name: table2_quart_like, train: {config: train_quart_like.yaml, data: table2_ds, steps: 4000,
-                                          set: *held_out}}
+                                          set: *budget}}
       - {name: table2_quart_like_train, eval: {checkpoint: table2_quart_like, suite: suite_train.yaml}}
       - {name: table2_quart_like_heldout, eval: {checkpoint: table2_quart_like, suite: suite_heldout.yaml}}
+      # the objective's pure form (no cross-entropy term), last
+      - {name: table2_more_pure, train: {config: train_more_pure.yaml, data: table2_ds, steps: 4000, set: *budget}}
+      - {name: table2_more_pure_train, eval: {checkpoint: table2_more_pure, suite: suite_train.yaml}}
+      - {name: table2_more_pure_heldout, eval: {checkpoint: table2_more_pure, suite: suite_heldout.yaml}}

@@ -18,7 +18,7 @@ more_train:
     grad_clip: 1.0
     target_tau: 0.01         # Polyak rate of the EMA target network
     gamma: 0.98
-    alpha: 0.5               # conservative term (paper)
+    alpha: 0.5               # conservative term (paper: alpha / 255 per bin not taken)
     invalid_weight: 0.5      # suppression of invalid tokens
     beta: 0.002              # load balancing (paper)
     monte_carlo_bound: true

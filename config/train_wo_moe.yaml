@@ -1,5 +1,5 @@
-# Ablation "w/o MoE": one LoRA per linear (no experts, no router), offline RL.
-base: train_base.yaml
+# Ablation "w/o MoE": one LoRA per linear (no experts, no router), the MoRE row's objective.
+base: train_more.yaml
 more_train:
   ros__parameters:
     variant: dense

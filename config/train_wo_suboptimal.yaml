@@ -1,5 +1,5 @@
-# Ablation "w/o sub-optimal data": MoRE with offline RL on the expert episodes only.
-base: train_base.yaml
+# Ablation "w/o sub-optimal data": the MoRE row's objective on the expert episodes only.
+base: train_more.yaml
 more_train:
   ros__parameters:
     data_filter: expert

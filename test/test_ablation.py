@@ -13,14 +13,14 @@ from more_ros.recipe import Recipe, Runner
 from more_ros.rl.trainer import TrainConfig
 
 ROOT = Path(__file__).resolve().parents[1]
-ROWS = ("more", "wo_rl", "wo_moe", "wo_suboptimal", "quart_like")
+ROWS = ("more", "wo_rl", "wo_moe", "wo_suboptimal", "quart_like", "more_pure")
 
 
 def test_the_rows_differ_only_where_the_papers_rows_differ():
     recipe = Recipe.load("ablation.yaml")
     runner = Runner(recipe, Path("d"), Path("r"))
     trains = {s.name: s for s in recipe.stages if s.kind == "train"}
-    assert len(trains) == 5
+    assert len(trains) == 6
     # the same data, steps and held-out episodes for every row
     assert {s.spec["data"] for s in trains.values()} == {"table2_ds"}
     assert len({s.spec["steps"] for s in trains.values()}) == 1
@@ -28,7 +28,7 @@ def test_the_rows_differ_only_where_the_papers_rows_differ():
     configs = {name: TrainConfig.from_yaml(s.spec["config"]) for name, s in trains.items()}
     expected = {"table2_more": ("more", "rl", "all"), "table2_wo_rl": ("more", "il", "expert"),
                 "table2_wo_moe": ("dense", "rl", "all"), "table2_wo_suboptimal": ("more", "rl", "expert"),
-                "table2_quart_like": ("full", "il", "expert")}
+                "table2_quart_like": ("full", "il", "expert"), "table2_more_pure": ("more", "rl", "all")}
     for name, (variant, objective, data_filter) in expected.items():
         c = configs[name]
         assert (c.variant, c.objective, c.data_filter) == (variant, objective, data_filter), name
@@ -36,6 +36,8 @@ def test_the_rows_differ_only_where_the_papers_rows_differ():
     rl = [configs[n] for n in ("table2_more", "table2_wo_moe", "table2_wo_suboptimal")]
     fields = ("alpha", "gamma", "target_tau", "truncation_bootstrap", "bc_weight", "monte_carlo_bound", "lr")
     assert len({tuple(getattr(c, f) for f in fields) for c in rl}) == 1  # one RL method in every RL row
+    pure = configs["table2_more_pure"]
+    assert pure.bc_weight == 0.0 and all(getattr(pure, f) == getattr(rl[0], f) for f in fields if f != "bc_weight")
     # every row is evaluated on both suites, 25 episodes per task
     for name in trains:
         evals = [s for s in recipe.stages if s.kind == "eval" and s.spec["checkpoint"] == name]

@@ -157,8 +157,14 @@ def test_ablation_configs():
     for name, (variant, objective, data_filter) in expected.items():
         cfg = TrainConfig.from_yaml(config_path(name))
         assert (cfg.variant, cfg.objective, cfg.data_filter) == (variant, objective, data_filter), name
-        assert (cfg.alpha, cfg.beta) == (0.5, 0.002)
-        assert cfg.model().variant == variant
+        assert cfg.beta == 0.002 and cfg.model().variant == variant
+    paper = TrainConfig.from_yaml(config_path("train_base.yaml"))
+    assert (paper.alpha, paper.bc_weight, paper.truncation_bootstrap) == (0.5, 0.0, False)  # the paper's values
+    rows = [TrainConfig.from_yaml(config_path(n)) for n in ("train_more.yaml", "train_wo_moe.yaml",
+                                                            "train_wo_suboptimal.yaml")]
+    assert {(c.alpha, c.bc_weight, c.truncation_bootstrap) for c in rows} == {(255.0, 1.0, True)}
+    assert TrainConfig.from_yaml(config_path("train_more_pure.yaml")).objective_name() == "offline RL (MoRE)"
+    assert "MoRE + BC" in rows[0].objective_name()
 
 
 @pytest.mark.slow
