@@ -82,7 +82,7 @@ def test_the_tiny_ablation_trains_evaluates_and_tabulates_every_row(tmp_path):
             assert set(row[suite]["tasks"]) == {"go_through"}  # the toy scale's one task
             assert 0.0 <= row[suite]["average"] <= 1.0 and row[suite]["episodes"] == 1
     assert set(table["differences_from_more"]) == set(ROWS) - {"more"}
-    assert (out / "table2.png").stat().st_size > 0 and "| MoRE | train |" in (out / "table2.md").read_text()
+    assert (out / "table2.png").stat().st_size > 0 and "| MoRE + BC | train |" in (out / "table2.md").read_text()
 
 
 @pytest.mark.skipif(shutil.which("make") is None, reason="needs make")
