@@ -10,7 +10,7 @@ from more_ros import cli
 from more_ros.config import ConfigError
 from more_ros.eval.table2 import differences, standard_error
 from more_ros.recipe import Recipe, Runner
-from more_ros.rl.trainer import TrainConfig
+from more_ros.rl.trainer import TrainConfig, parse_sets
 
 ROOT = Path(__file__).resolve().parents[1]
 ROWS = ("more", "wo_rl", "wo_moe", "wo_suboptimal", "quart_like", "more_pure")
@@ -25,7 +25,12 @@ def test_the_rows_differ_only_where_the_papers_rows_differ():
     assert {s.spec["data"] for s in trains.values()} == {"table2_ds"}
     assert len({s.spec["steps"] for s in trains.values()}) == 1
     assert len({json.dumps(s.spec["set"], sort_keys=True) for s in trains.values()}) == 1
-    configs = {name: TrainConfig.from_yaml(s.spec["config"]) for name, s in trains.items()}
+    configs = {}
+    for name, stage in trains.items():  # the config as the stage's command line makes it
+        argv = runner.argv(stage)
+        sets = [argv[i + 1] for i, a in enumerate(argv) if a == "--set"]
+        configs[name] = cfg = TrainConfig.from_yaml(stage.spec["config"], **parse_sets(sets))
+        assert cfg.lr_schedule == "cosine" and 0 < cfg.lr_at(cfg.steps - 1) < cfg.lr_at(cfg.warmup_steps), name
     expected = {"table2_more": ("more", "rl", "all"), "table2_wo_rl": ("more", "il", "expert"),
                 "table2_wo_moe": ("dense", "rl", "all"), "table2_wo_suboptimal": ("more", "rl", "expert"),
                 "table2_quart_like": ("full", "il", "expert"), "table2_more_pure": ("more", "rl", "all")}

@@ -327,9 +327,20 @@ def test_bc_weight_adds_the_cross_entropy_and_is_named(tmp_path):
     assert "MoRE + BC" in mixed.cfg.objective_name()
 
 
+def test_a_float_parameter_written_without_a_dot_is_a_number(tmp_path):
+    path = tmp_path / "t.yaml"
+    path.write_text("more_train:\n  ros__parameters:\n    min_lr: 1e-5\n    alpha: 3\n")
+    cfg = TrainConfig.from_yaml(path)
+    assert cfg.min_lr == 1e-5 and isinstance(cfg.alpha, float)
+    path.write_text("more_train:\n  ros__parameters:\n    min_lr: tiny\n")
+    with pytest.raises(ValueError, match="min_lr='tiny' is not a number"):
+        TrainConfig.from_yaml(path)
+
+
 def test_set_overrides_any_parameter_as_yaml():
     from more_ros.rl.trainer import parse_sets
-    assert parse_sets(["alpha=255", "truncation_bootstrap=true", "lr_schedule=cosine"]) == {
-        "alpha": 255, "truncation_bootstrap": True, "lr_schedule": "cosine"}
+    assert parse_sets(["alpha=255", "truncation_bootstrap=true", "lr_schedule=cosine", "min_lr=1e-05",
+                       'variant="dense"']) == {"alpha": 255, "truncation_bootstrap": True, "lr_schedule": "cosine",
+                                              "min_lr": 1e-05, "variant": "dense"}
     with pytest.raises(SystemExit, match="KEY=VALUE"):
         parse_sets(["alpha"])

@@ -150,10 +150,16 @@ class TrainConfig:
     @classmethod
     def from_yaml(cls, path: str | Path, **overrides) -> "TrainConfig":
         values = {**load_params(find(path), SECTION), **{k: v for k, v in overrides.items() if v is not None}}
-        known = {f.name for f in fields(cls)}
-        unknown = set(values) - known
+        types = {f.name: f.type for f in fields(cls)}
+        unknown = set(values) - set(types)
         if unknown:
             raise ValueError(f"{path}: unknown {SECTION} parameters {sorted(unknown)}")
+        for name, value in values.items():  # YAML reads 1e-5 (no dot) as a string
+            if types[name] == "float" and isinstance(value, (str, int)) and not isinstance(value, bool):
+                try:
+                    values[name] = float(value)
+                except ValueError:
+                    raise ValueError(f"{path}: {SECTION} parameter {name}={value!r} is not a number") from None
         return cls(**values)
 
     def model(self) -> ModelConfig:
@@ -563,13 +569,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def parse_sets(items: list[str]) -> dict:
-    """``["alpha=255", "lr_schedule=cosine"]`` -> {"alpha": 255, "lr_schedule": "cosine"}."""
+    """``["alpha=255", "min_lr=1e-5", "lr_schedule=cosine"]`` -> {"alpha": 255, "min_lr": 1e-05, ...}:
+    each value as JSON if it is JSON (YAML would read 1e-5 as a string), else as YAML."""
     out = {}
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or not key.strip():
             raise SystemExit(f"more-ros train: --set {item!r}: expected KEY=VALUE")
-        out[key.strip()] = yaml.safe_load(value)
+        try:
+            out[key.strip()] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key.strip()] = yaml.safe_load(value)
     return out
 
 
