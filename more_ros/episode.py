@@ -25,7 +25,9 @@ The result keeps the sim's decision (success, reason, the deciding time).
 With a ``driver`` (DAgger): the driver, a VlaSession over a learned policy (as
 the VLA node runs it), chooses from the camera image the command the robot
 executes, while ``policy`` (the expert) labels every frame: the recorded
-command is the expert's, in the states the driver leads to.
+command is the expert's, in the states the driver leads to, and the command the
+driver executed goes beside it (topics.COMMAND_EXECUTED), so that the episode
+is also a transition of the MDP for offline RL.
 
 Bag stamps are sim time plus ``t0_ns``, so episodes of one bag follow each other.
 """
@@ -100,6 +102,9 @@ def run_episode(sim, controller, policy, task: str, seed: int, rng: np.random.Ge
                 driven = driver.step(image)  # None once its T = 1 ended the episode: the last
                 if driven is not None:       # command stays in force, as through the graph
                     decided = _as_sent(driven)
+                executed = decided if decided is not None else command  # what the robot does from here on
+                if writer is not None and executed is not None:
+                    writer.executed_command(stamp(), executed)
         if tick % odom_every == 0:
             velocity = sim.base_linear_velocity_body()
         imu = sim.imu()
@@ -121,6 +126,8 @@ def run_episode(sim, controller, policy, task: str, seed: int, rng: np.random.Ge
         _record_state(sim, writer, t)
         writer.image(t, sim.render_camera())
         writer.command(t, final)
+        if driver is not None and command is not None:
+            writer.executed_command(t, command)
         writer.status(t, outcome)
     return EpisodeResult(task, int(seed), info.instruction, policy.name, policy.quality, bool(outcome["success"]),
                          str(outcome["reason"]), float(decided_s), decisions + 1, stamp())

@@ -12,6 +12,8 @@ CLOCK = "/clock"
 INSTRUCTION = "/instruction"
 COMMAND = "/more/command"
 CMD_VEL = "/cmd_vel"
+# DAgger collection only: the command the learner executed, beside /more/command's expert label.
+COMMAND_EXECUTED = "/more/command_executed"
 COMMAND_AGE = "/more/command_age_ms"  # std_msgs/Float32 per command: its image's age when it went out
 JOINT_TORQUES = "/joint_torques"
 TASK_STATUS = "/task/status"
@@ -26,4 +28,8 @@ RECORDED_TOPICS: dict[str, str] = {
     JOINT_STATES: "sensor_msgs/msg/JointState",
     ODOM: "nav_msgs/msg/Odometry",
     TASK_STATUS: "std_msgs/msg/String",
+}
+# Recorded where there is something to record (a reader takes the bag without them).
+OPTIONAL_RECORDED_TOPICS: dict[str, str] = {
+    COMMAND_EXECUTED: "std_msgs/msg/Float32MultiArray",
 }

@@ -75,7 +75,7 @@ def test_dagger_driver_moves_the_robot_while_the_expert_labels(tmp_path):
     from sim_bridge.suite import Suite
 
     sim = Go2Sim(image_width=32, image_height=32, suite=Suite.load(SUITE))
-    bag = SplitBagWriter(tmp_path / "bag")
+    bag = SplitBagWriter(tmp_path / "bag", topics={**schema.RECORDED_TOPICS, **schema.OPTIONAL_TOPICS})
     try:
         result = run_episode(sim, GaitController(), make_expert("go_to"), "go_to", 0, np.random.default_rng(0),
                              RunWriter(bag), driver=VlaSession(_StandStill()))
@@ -88,10 +88,12 @@ def test_dagger_driver_moves_the_robot_while_the_expert_labels(tmp_path):
             conns = [c for c in reader.connections if c.topic == topic]
             return [reader.deserialize(d, c.msgtype) for c, _, d in reader.messages(connections=conns)]
         labels = np.array([m.data for m in read("/more/command")])
+        executed = np.array([m.data for m in read("/more/command_executed")])
         xy = np.array([(m.pose.pose.position.x, m.pose.pose.position.y) for m in read("/odom")])
     assert np.linalg.norm(xy[-1] - xy[0]) < 0.3  # the driver stood
     assert len(labels) == result.decisions
     assert (labels[:, cmd.INDEX["vx"]] > 0.1).mean() > 0.9  # while the expert kept asking to walk
+    assert len(executed) == len(labels) and np.abs(executed[:, cmd.INDEX["vx"]]).max() == 0.0  # what it did
 
 
 def test_dagger_collection_labels_its_episodes_relabelled(tmp_path):
@@ -106,7 +108,14 @@ def test_dagger_collection_labels_its_episodes_relabelled(tmp_path):
     info, errors = convert([tmp_path / "bag"], tmp_path / "ds", progress=False)
     assert errors == []
     episode = pq.read_table(tmp_path / "ds/meta/episodes/chunk-000/file-000.parquet").to_pylist()[0]
-    assert (episode["policy"], episode["quality"]) == ("dagger", "relabelled")
+    assert (episode["policy"], episode["quality"]) == ("dagger", "relabelled") and episode["executed_recorded"]
+    # the dataset holds both: the expert's labels and the learner's executed commands
+    from more_ros.data.dataset import MoreDataset
+    from more_ros.rl.trainer import training_indices
+
+    ds = MoreDataset(tmp_path / "ds")
+    assert ds.executed_known.all() and (ds.executed_tokens != ds.action_tokens).any()
+    assert training_indices(ds, "all", "rl") == list(range(len(ds)))  # transitions the RL objective may use
 
 
 KILLED_COLLECTION = """

@@ -64,7 +64,8 @@ def test_episode_columns_are_lerobots_then_ours(png):
                + ["meta/episodes/chunk_index", "meta/episodes/file_index"])
     assert table.column_names[:len(lerobot)] == lerobot
     assert table.column_names[len(lerobot):] == ["task_name", "seed", "instruction", "success", "terminated",
-                                                 "reason", "policy", "quality", "source", "last_frame_time_s"]
+                                                 "reason", "policy", "quality", "source", "last_frame_time_s",
+                                                 "executed_recorded"]
     types = {n: str(table.schema.field(n).type).replace("element:", "item:") for n in table.column_names}
     assert types["tasks"] == "list<item: string>"
     assert types["meta/episodes/chunk_index"] == types["meta/episodes/file_index"] == "int64"

@@ -55,13 +55,19 @@ def test_synthetic_items_follow_the_dataset_contract():
     assert all(ds.qualities[i] == "expert" for i in training_indices(ds, "expert", "rl"))
 
 
-def test_relabelled_frames_train_imitation_but_never_rl():
+def test_relabelled_frames_train_rl_only_with_their_executed_command():
     class Frames:
         qualities = ["expert", "suboptimal", "relabelled", "expert"]
+
+        def __len__(self):
+            return 4
     assert training_indices(Frames(), "expert", "il") == [0, 2, 3]
     assert training_indices(Frames(), "all", "il") == [0, 1, 2, 3]
-    assert training_indices(Frames(), "expert", "rl") == [0, 3]
+    assert training_indices(Frames(), "expert", "rl") == [0, 3]  # executed command unknown: no transition
     assert training_indices(Frames(), "all", "rl") == [0, 1, 3]
+    recorded = Frames()
+    recorded.executed_known = [True] * 4
+    assert training_indices(recorded, "all", "rl") == [0, 1, 2, 3]
 
 
 @pytest.mark.parametrize("objective,variant,drop", [("rl", "more", 0.8), ("il", "dense", 0.95)])
@@ -169,13 +175,14 @@ def test_ablation_configs():
 
 @pytest.mark.slow
 def test_ddp_two_processes_with_torchrun(tmp_path):
-    """2 gloo processes x batch 2 == 1 process x batch 4 (same draws; beta 0: every loss term is a mean)."""
+    """2 gloo processes x batch 2 == 1 process x batch 4 (same draws; beta 0 and bc_weight 0: every loss
+    term is then a mean over the batch; the added cross-entropy is a mean over a process's expert frames)."""
     model_yaml = tmp_path / "model_tiny.yaml"
     model_yaml.write_text("more_model:\n  ros__parameters:\n"
                           + "".join(f"    {k}: {v}\n" for k, v in TINY.items()))
     train_yaml = tmp_path / "train_tiny.yaml"
     train_yaml.write_text(f"base: {config_path('train_more.yaml')}\nmore_train:\n  ros__parameters:\n"
-                          f"    model_config: {model_yaml}\n    beta: 0.0\n")
+                          f"    model_config: {model_yaml}\n    beta: 0.0\n    bc_weight: 0.0\n")
     out = tmp_path / "run"
     env = dict(os.environ, OMP_NUM_THREADS="1")
     proc = subprocess.run(

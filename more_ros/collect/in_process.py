@@ -8,6 +8,7 @@ import numpy as np
 
 from more_ros.collect.plan import DAGGER, FINISH_S, POLICY_STREAM
 from more_ros.control.controller import GaitController
+from more_ros.data import schema
 from more_ros.data.bagwriter import RunWriter, SplitBagWriter
 from more_ros.data.episodes import POLICIES_KEY
 from more_ros.episode import run_episode
@@ -41,9 +42,11 @@ def collect_in_process(plan: list[dict], bag_path: Path, suite_path: str, image_
         suite = suite.with_time_limit(max_episode_s)
     sim = Go2Sim(image_width=image_size, image_height=image_size, suite=suite)
     controller = GaitController()
-    bag = SplitBagWriter(bag_path, compress=compress)
-    writer = RunWriter(bag)
     driver = learner_driver(dagger) if any(item["policy"] == DAGGER for item in plan) else None
+    # DAgger bags also hold the learner's executed commands beside the expert's labels
+    bag = SplitBagWriter(bag_path, topics={**schema.RECORDED_TOPICS, **schema.OPTIONAL_TOPICS} if driver else None,
+                         compress=compress)
+    writer = RunWriter(bag)
     labels, results, t0 = {}, [], 0
     try:
         for item in plan:

@@ -38,7 +38,7 @@ class SplitBagWriter:
     """Append-only rosbag2 MCAP writer with crash-safe flushes.
 
     ``topics`` maps topic name -> rosbag2 type name (default: the recorded
-    schema). ``write(topic, stamp_ns, data)`` takes CDR bytes; ``write_message``
+    schema; DAgger collection adds schema.OPTIONAL_TOPICS). ``write(topic, stamp_ns, data)`` takes CDR bytes; ``write_message``
     serializes a rosbags message first. ``custom_data`` (str -> str) lands in
     ``metadata.yaml`` at every flush. ``compress`` zstd-compresses the MCAP
     chunks (rosbag2's storage compression; readers decompress transparently).
@@ -181,6 +181,10 @@ class RunWriter:
 
     def command(self, stamp_ns: int, command12) -> None:
         self.bag.write_message(self._topics.COMMAND, stamp_ns, schema.command_message(command12))
+
+    def executed_command(self, stamp_ns: int, command12) -> None:
+        """The command that drove the robot when /more/command holds another policy's label (DAgger)."""
+        self.bag.write_message(self._topics.COMMAND_EXECUTED, stamp_ns, schema.command_message(command12))
 
     def joint_state(self, stamp_ns: int, positions, velocities, efforts=None) -> None:
         self.bag.write_message(self._topics.JOINT_STATES, stamp_ns,

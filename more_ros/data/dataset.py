@@ -139,6 +139,9 @@ class MoreDataset(_TorchDataset):
     - ``instruction``: str
     - ``action``: float32 (12,) continuous command (more_ros.command.NAMES order)
     - ``action_tokens``: int64 (12,) bins of ``action`` (more_ros.command.encode)
+    - ``executed_tokens``: int64 (12,) bins of the command that drove the robot: ``action_tokens``
+      but in DAgger episodes, where ``action`` is the expert's label; ``executed_known``: bool
+      scalar, whether that is known (False for relabelled frames of datasets without the column)
     - ``reward``: float32 scalar, 1.0 only on the success step
     - ``done``: bool scalar, the episode's last frame; ``success``: bool scalar, the episode's
     - ``truncated``: bool scalar, the last frame of an episode that ended by its time limit or
@@ -196,6 +199,7 @@ class MoreDataset(_TorchDataset):
 
         self.actions = matrix("action", np.float32)
         self.action_tokens = matrix("action.tokens", np.int64)
+        names = table.column_names
         self.states = matrix("observation.state", np.float32)
         self.rewards = table.column("next.reward").to_numpy().astype(np.float32)
         self.dones = table.column("next.done").to_numpy(zero_copy_only=False).astype(bool)
@@ -209,6 +213,17 @@ class MoreDataset(_TorchDataset):
         self.qualities = [by_episode[int(e)].get("quality") or "unknown" for e in self.episode_index]
         lengths = np.array([by_episode[int(e)]["length"] for e in self.episode_index], dtype=np.int64)
         self.steps_to_end = lengths - 1 - self.frame_index
+        if "action.executed" in names:
+            executed = matrix("action.executed", np.float32)
+            same = (executed == self.actions).all(axis=1, keepdims=True)
+            # the label's own tokens where it was executed (encoding the float32 copy could round a bin)
+            self.executed_tokens = np.where(same, self.action_tokens, cmd.encode(executed.astype(np.float64)))
+            known = {e: bool(row.get("executed_recorded", row.get("quality") != "relabelled"))
+                     for e, row in by_episode.items()}
+        else:  # written before the column existed: a relabelled frame's executed command is unknown
+            self.executed_tokens = self.action_tokens
+            known = {e: row.get("quality") != "relabelled" for e, row in by_episode.items()}
+        self.executed_known = np.array([known[int(e)] for e in self.episode_index], dtype=bool)
         cut = {e: episode_truncated(row) for e, row in by_episode.items()}
         self.truncated = self.dones & np.array([cut[int(e)] for e in self.episode_index], dtype=bool)
         if isinstance(image_size, int):
@@ -244,6 +259,8 @@ class MoreDataset(_TorchDataset):
             "instruction": self.instructions[index],
             "action": torch.from_numpy(self.actions[index].copy()),
             "action_tokens": torch.from_numpy(self.action_tokens[index].copy()),
+            "executed_tokens": torch.from_numpy(np.asarray(self.executed_tokens[index], dtype=np.int64).copy()),
+            "executed_known": torch.tensor(bool(self.executed_known[index])),
             "reward": torch.tensor(self.rewards[index], dtype=torch.float32),
             "done": torch.tensor(bool(self.dones[index])),
             "success": torch.tensor(bool(self.successes[index])),

@@ -43,6 +43,7 @@ from more_ros import topics
 from more_ros.data import schema
 
 REQUIRED_TOPICS = dict(schema.RECORDED_TOPICS)
+READ_TOPICS = {**REQUIRED_TOPICS, **schema.OPTIONAL_TOPICS}  # read when present
 POLICIES_KEY = "more_ros.policies"  # bag custom_data: JSON {"task:seed": {"policy", "quality"}}
 # "relabelled": a learner drove, the scripted expert labelled every frame (more-ros collect --dagger)
 QUALITIES = ("expert", "suboptimal", "relabelled")
@@ -85,6 +86,9 @@ class Episode:
     instructions: list[str] = field(repr=False)
     actions: np.ndarray = field(repr=False)  # (N, 12) float64
     states: np.ndarray = field(repr=False)  # (N, STATE_DIM) float32
+    # (N, 12) float64: the commands executed where ``actions`` are another policy's labels (DAgger);
+    # None when the bag has none for the episode (then ``actions`` were executed, unless relabelled)
+    executed: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def length(self) -> int:
@@ -154,8 +158,8 @@ def _split_spans(path: Path) -> list[tuple[str, int, int, str | None]] | None:
 
 def _merge(path: Path, recordings: list, bad: list) -> "Recording":
     stamps = {t: np.concatenate([r.stamps[t] for r in recordings] or [np.zeros(0, np.int64)])
-              for t in REQUIRED_TOPICS}
-    raw = {t: [m for r in recordings for m in r.raw[t]] for t in REQUIRED_TOPICS}
+              for t in READ_TOPICS}
+    raw = {t: [m for r in recordings for m in r.raw[t]] for t in READ_TOPICS}
     custom: dict[str, str] = {}
     for r in recordings:
         custom.update(r.custom_data)
@@ -165,20 +169,20 @@ def _merge(path: Path, recordings: list, bad: list) -> "Recording":
 
 
 def _sort_in_time(rec: "Recording") -> None:
-    for topic in REQUIRED_TOPICS:  # stable time order per topic
+    for topic in READ_TOPICS:  # stable time order per topic
         order = np.argsort(np.asarray(rec.stamps[topic], dtype=np.int64), kind="stable")
         rec.stamps[topic] = np.asarray(rec.stamps[topic], dtype=np.int64)[order]
         rec.raw[topic] = [rec.raw[topic][i] for i in order]
 
 
 def _read(paths: list[Path], path: Path, check_missing: bool = True) -> "Recording":
-    stamps: dict[str, list[int]] = {t: [] for t in REQUIRED_TOPICS}
-    raw: dict[str, list[bytes]] = {t: [] for t in REQUIRED_TOPICS}
+    stamps: dict[str, list[int]] = {t: [] for t in READ_TOPICS}
+    raw: dict[str, list[bytes]] = {t: [] for t in READ_TOPICS}
     try:
         with AnyReader(paths) as reader:
             wanted = []
             for conn in reader.connections:
-                expected = REQUIRED_TOPICS.get(conn.topic)
+                expected = READ_TOPICS.get(conn.topic)
                 if expected is None:
                     continue  # extra topics are allowed and ignored
                 if conn.msgtype != expected:
@@ -274,10 +278,11 @@ def episodes(rec: Recording, fps: float = 5.0, default_quality: str = "expert",
         raise BagError(rec.path, "no episode: /task/status never reports a task")
     policies = _policies(rec)
     img_t, cmd_t = rec.stamps[topics.CAMERA_IMAGE], rec.stamps[topics.COMMAND]
+    exec_t = rec.stamps.get(topics.COMMAND_EXECUTED, np.zeros(0, np.int64))
     js_t, odom_t = rec.stamps[topics.JOINT_STATES], rec.stamps[topics.ODOM]
     ins_t = rec.stamps[topics.INSTRUCTION]
     period_ns = int(1e9 / fps)
-    types = REQUIRED_TOPICS
+    types = READ_TOPICS
     for n, span in enumerate(spans):
         lost = [name for name, _, start, end in rec.bad_splits if start <= span.end_ns and span.start_ns <= end]
         if lost:  # part of this episode was in a split that could not be read: never half an episode
@@ -308,7 +313,8 @@ def episodes(rec: Recording, fps: float = 5.0, default_quality: str = "expert",
             o = _latest(odom_t, t, span.start_ns)
             if c is None or j is None or o is None:
                 continue  # before the first command / state of the episode
-            frames.append((i, c, j, o, _latest(ins_t, t, span.start_ns)))
+            frames.append((i, c, j, o, _latest(ins_t, t, span.start_ns),
+                           _latest(exec_t, horizon, span.start_ns) if len(exec_t) else None))
         label = f"episode {span.status.get('task')} seed {span.status.get('seed')} at {span.start_ns} ns"
         if not frames:
             err = BagError(rec.path, f"empty {label}: no frame with image, command and state")
@@ -322,12 +328,16 @@ def episodes(rec: Recording, fps: float = 5.0, default_quality: str = "expert",
             actions = np.stack([schema.command_array(schema.deserialize(rec.raw[topics.COMMAND][c],
                                                                         types[topics.COMMAND]))
                                 for _, c, *_ in frames])
+            executed = None  # all or nothing: a transition needs the executed command of every frame
+            if all(f[5] is not None for f in frames):
+                executed = np.stack([schema.command_array(schema.deserialize(
+                    rec.raw[topics.COMMAND_EXECUTED][f[5]], types[topics.COMMAND_EXECUTED])) for f in frames])
             states = np.stack([schema.state_vector(
                 schema.deserialize(rec.raw[topics.JOINT_STATES][j], types[topics.JOINT_STATES]),
-                schema.deserialize(rec.raw[topics.ODOM][o], types[topics.ODOM])) for _, _, j, o, _ in frames])
+                schema.deserialize(rec.raw[topics.ODOM][o], types[topics.ODOM])) for _, _, j, o, *_ in frames])
             instructions = [
                 schema.deserialize(rec.raw[topics.INSTRUCTION][k], types[topics.INSTRUCTION]).data
-                if k is not None else str(span.status.get("instruction", "")) for *_, k in frames]
+                if k is not None else str(span.status.get("instruction", "")) for *_, k, _ in frames]
         except Exception as exc:
             err = BagError(rec.path, f"{label}: bad message ({type(exc).__name__}: {exc})")
             if errors is None:
@@ -347,4 +357,4 @@ def episodes(rec: Recording, fps: float = 5.0, default_quality: str = "expert",
             terminated=span.terminated, reason=str(span.final.get("reason", "")),
             policy=str(label_info.get("policy", "unknown")), quality=quality,
             timestamps_s=np.array([(img_t[i] - t0) / 1e9 for i, *_ in frames]),
-            images=images, instructions=instructions, actions=actions, states=states)
+            images=images, instructions=instructions, actions=actions, states=states, executed=executed)

@@ -12,8 +12,10 @@
                                               dataset_to_index, stats/<feature>/<stat>,
                                               meta/episodes/chunk_index / file_index), then ours
                                               (task family, seed, success, quality, policy, source,
-                                              last_frame_time_s)
-    data/chunk-000/file-000.parquet           one row per frame, one row group per episode
+                                              last_frame_time_s, executed_recorded)
+    data/chunk-000/file-000.parquet           one row per frame, one row group per episode (action:
+                                              the recorded label; action.executed: what drove the
+                                              robot, the same but in DAgger episodes)
     videos/observation.images.front/chunk-000/file-000.mp4   only with videos=True
 
 Timestamps are on LeRobot's grid: frame k of an episode is at k / fps. The
@@ -76,7 +78,7 @@ VIDEO_CODECS = {
 VIDEO_PIX_FMT = "yuv420p"
 # Episode columns that are ours, not LeRobot's (MoreDataset and `more-ros dataset info` read them)
 EXTRA_EPISODE_COLUMNS = ("task_name", "seed", "instruction", "success", "terminated", "reason", "policy",
-                         "quality", "source", "last_frame_time_s")
+                         "quality", "source", "last_frame_time_s", "executed_recorded")
 
 
 def encode_png(rgb: np.ndarray, level: int = 1) -> bytes:
@@ -309,6 +311,7 @@ class LeRobotWriter:
             ("observation.state", pa.list_(pa.float32(), schema.STATE_DIM)),
             ("action", pa.list_(pa.float32(), cmd.NUM_DIMS)),
             ("action.tokens", pa.list_(pa.int64(), cmd.NUM_DIMS)),
+            ("action.executed", pa.list_(pa.float32(), cmd.NUM_DIMS)),
             ("next.reward", pa.float32()),
             ("next.done", pa.bool_()),
             ("next.success", pa.bool_()),
@@ -354,6 +357,8 @@ class LeRobotWriter:
             "observation.state": np.asarray(ep.states, dtype=np.float32),
             "action": actions.astype(np.float32),
             "action.tokens": tokens.astype(np.int64),
+            # the command that drove the robot: the action itself unless another policy's label (DAgger)
+            "action.executed": (actions if ep.executed is None else np.asarray(ep.executed)).astype(np.float32),
             "next.reward": reward,
             "next.done": done,
             "next.success": np.full(n, bool(ep.success)),
@@ -397,7 +402,9 @@ class LeRobotWriter:
         row.update({"task_name": ep.task, "seed": ep.seed, "instruction": ep.instruction,
                     "success": bool(ep.success), "terminated": bool(ep.terminated), "reason": ep.reason,
                     "policy": ep.policy, "quality": ep.quality, "source": ep.source,
-                    "last_frame_time_s": float(stamps[-1] - stamps[0])})
+                    "last_frame_time_s": float(stamps[-1] - stamps[0]),
+                    # whether action.executed is what drove the robot: recorded, or the action itself
+                    "executed_recorded": ep.executed is not None or ep.quality != "relabelled"})
         self._episodes.append(row)
         self._frames += n
         data_file = self.root / self._file(DATA_PATH, self._file_index)
@@ -439,6 +446,7 @@ class LeRobotWriter:
             "observation.state": {"dtype": "float32", "shape": [schema.STATE_DIM], "names": list(schema.STATE_NAMES)},
             "action": {"dtype": "float32", "shape": [cmd.NUM_DIMS], "names": list(cmd.NAMES)},
             "action.tokens": {"dtype": "int64", "shape": [cmd.NUM_DIMS], "names": list(cmd.NAMES)},
+            "action.executed": {"dtype": "float32", "shape": [cmd.NUM_DIMS], "names": list(cmd.NAMES)},
             "next.reward": scalar("float32"),
             "next.done": scalar("bool"),
             "next.success": scalar("bool"),

@@ -28,6 +28,7 @@ from more_ros.msgs import COMMAND_LABEL, MessageError, image_to_array, multiarra
 SPLIT_SHA256_KEY = "more_ros.split_sha256"
 
 RECORDED_TOPICS: dict[str, str] = dict(topics.RECORDED_TOPICS)
+OPTIONAL_TOPICS: dict[str, str] = dict(topics.OPTIONAL_RECORDED_TOPICS)
 
 STATE_NAMES: tuple[str, ...] = (
     tuple(f"{j}.pos" for j in go2.JOINT_NAMES)

@@ -78,6 +78,8 @@ class SyntheticDataset(Dataset):
             "instruction": f"go to the {self.colour[episode]} {self.shape[episode]}",
             "action": torch.tensor(command.decode(bins), dtype=torch.float32),
             "action_tokens": torch.tensor(bins, dtype=torch.int64),
+            "executed_tokens": torch.tensor(bins, dtype=torch.int64),
+            "executed_known": torch.tensor(True),
             "reward": torch.tensor(1.0 if (last and success) else 0.0, dtype=torch.float32),
             "done": torch.tensor(last),
             "success": torch.tensor(success),

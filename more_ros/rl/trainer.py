@@ -183,29 +183,32 @@ def training_indices(dataset, data_filter: str, objective: str, holdout_every: i
 
     data_filter "expert" keeps the frames whose action an expert chose (expert and
     relabelled episodes); "all" keeps every frame. The RL objective never takes
-    relabelled frames: their recorded action is the expert's label, not the
-    action that produced the next state, so they are not transitions of the MDP.
-    ``holdout_every``: the held-out episodes (``held_out``) are left out.
+    relabelled frames whose executed command is unknown: their recorded action is
+    the expert's label, not the action that produced the next state, so without the
+    executed one (datasets of DAgger bags recorded before it was) they are no
+    transitions of the MDP. ``holdout_every``: the held-out episodes (``held_out``)
+    are left out.
     """
     qualities = getattr(dataset, "qualities", None)
     if qualities is None:
         qualities = [dataset[i]["quality"] for i in range(len(dataset))]
+    known = getattr(dataset, "executed_known", None)
+    if known is None:
+        known = [q != "relabelled" for q in qualities]
     keep = {"expert", "relabelled"} if data_filter == "expert" else set(QUALITIES)
-    if objective == "rl":
-        keep.discard("relabelled")
     out = held_out(dataset, holdout_every)
-    return [i for i, q in enumerate(qualities) if q in keep and not out[i]]
+    return [i for i, q in enumerate(qualities)
+            if q in keep and not out[i] and (objective != "rl" or known[i])]
 
 
 def held_out(dataset, holdout_every: int) -> np.ndarray:
     """(frames,) bool: the frames of episodes whose index % holdout_every == holdout_every - 1."""
+    if holdout_every <= 0:
+        return np.zeros(len(dataset), dtype=bool)
     episodes = getattr(dataset, "episode_index", None)
     if episodes is None:
         episodes = [int(dataset[i]["episode_index"]) for i in range(len(dataset))]
-    episodes = np.asarray(episodes, dtype=np.int64)
-    if holdout_every <= 0:
-        return np.zeros(len(episodes), dtype=bool)
-    return episodes % holdout_every == holdout_every - 1
+    return np.asarray(episodes, dtype=np.int64) % holdout_every == holdout_every - 1
 
 
 class StepBatches(TorchDataset):
@@ -240,6 +243,7 @@ def collate(items: list[dict], image_size: int) -> dict:
         "done": stack("done").bool().reshape(-1),
         "success": stack("success").bool().reshape(-1),
         "expert": torch.tensor([it["quality"] in EXPERT_LABELLED for it in items]),
+        "executed_tokens": stack("executed_tokens").long(),
         "truncated": stack("truncated").bool().reshape(-1),
         "steps_to_end": stack("steps_to_end").long().reshape(-1),
     }
@@ -330,10 +334,24 @@ class Trainer:
         layout, dev, p = self.model.layout, self.device, self.model_cfg.patch_size
         patches = patchify(batch["image"], p).to(dev)
         prefix, unseen = self.noisy_prefix(batch["instruction"])
-        bins = batch["action_tokens"].to(dev)
+        # Imitation learns the recorded labels; the RL objective the executed actions (they differ
+        # only in DAgger episodes: the expert's label beside the learner's command).
+        labels = batch["action_tokens"].to(dev)
+        bins = labels if self.cfg.objective == "il" else batch["executed_tokens"].to(dev)
         action_ids = layout.action_ids(bins)
+        # The added cross-entropy (bc_weight) learns expert labels. Where a label is not what was
+        # executed (relabelled DAgger frames), its frame goes through the model a second time,
+        # teacher forced with the label: extra rows of the one forward pass (one pass for DDP).
+        expert = batch["expert"].to(dev)
+        extra = (expert & (labels != bins).any(-1)) if self.cfg.objective == "rl" and self.cfg.bc_weight else None
+        rows = (patches, prefix, action_ids, unseen)
+        if extra is not None and extra.any():
+            rows = (torch.cat([patches, patches[extra]]), torch.cat([prefix, prefix[extra]]),
+                    torch.cat([action_ids, layout.action_ids(labels[extra])]),
+                    None if unseen is None else tuple(torch.cat([u, u[extra]]) for u in unseen))
         with self.autocast:
-            logits = self.net(patches, prefix, action_ids, unseen=unseen)
+            logits_all = self.net(*rows[:3], unseen=rows[3])
+        logits, label_logits = logits_all[:len(bins)], logits_all[len(bins):]
         out = {"il": imitation_loss(logits, action_ids),
                "moe": switch_load_balancing_loss(self.model.router_probs()).to(dev),
                "accuracy": (layout.action_logits(logits.detach()).argmax(-1) == bins).float().mean()}
@@ -354,9 +372,10 @@ class Trainer:
         out["loss"] = (out["bellman"] + w.alpha * out["conservative"] + w.invalid_weight * out["invalid"]
                        + w.beta * out["moe"])
         if self.cfg.bc_weight:
-            expert = batch["expert"].to(dev)
-            out["bc"] = (imitation_loss(logits[expert], action_ids[expert]) if expert.any()
-                         else logits.sum() * 0.0)
+            same = expert & ~extra
+            bc_logits = torch.cat([logits[same], label_logits])
+            bc_ids = layout.action_ids(torch.cat([labels[same], labels[extra]]))
+            out["bc"] = imitation_loss(bc_logits, bc_ids) if len(bc_ids) else logits.sum() * 0.0
             out["loss"] = out["loss"] + self.cfg.bc_weight * out["bc"]
         return out
 
