@@ -162,8 +162,7 @@ def run(args) -> int:
     per_task = sorted({r[s]["episodes"] // max(len(r[s]["tasks"]), 1) for r in rows.values() for s in suites
                        if s in r})
     seed_bases = sorted({s.spec.get("seed_base", 100000) for s in recipe.stages if s.kind == "eval"})
-    result = {"rows": {n: {k: v for k, v in r.items() if k not in ("label",)} | {"label": r["label"]}
-                       for n, r in rows.items()},
+    result = {"rows": rows,
               "differences_from_more": differences(rows, suites),
               "episodes_per_task": per_task[0] if len(per_task) == 1 else per_task,
               "seeds": f"scene seeds {', '.join(map(str, seed_bases))} + 0..episodes_per_task-1 per task "

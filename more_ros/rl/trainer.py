@@ -16,11 +16,14 @@ resumed run follows the same schedule. ``--init-from CKPT`` starts a fresh run
 from another run's policy weights (fine-tuning; resuming takes precedence).
 
 One step (objective "rl", paper eqs. 7-10):
-    logits   = model(s_t, a_t)               online, teacher forced
+    logits   = model(s_t, a_t)               online, teacher forced with the executed action
     targets  = eq. 7 from the EMA target network on (s_t, a_t) and s_{t+1}
     L        = bellman + alpha * conservative + invalid_weight * invalid + beta * L_MoE
+               [+ bc_weight * cross-entropy of the expert-labelled frames' labels: "MoRE + BC"]
     target  <- (1 - tau) target + tau online  (Polyak, trainable weights only)
-Objective "il": L = cross-entropy(a_t) + beta * L_MoE.
+Objective "il": L = cross-entropy(a_t) + beta * L_MoE, a_t the recorded label.
+With holdout_every and diagnostic_every, rl/diagnostics.py measures the Q-function on
+held-out episodes (metrics diag_*).
 """
 from __future__ import annotations
 
@@ -582,8 +585,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--unseen-word-insert", type=float, metavar="P",
                         help="override unseen_word_insert: chance that an unseen word is inserted before a token")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help="override any more_train parameter (VALUE read as YAML), e.g. --set alpha=255 "
-                             "--set truncation_bootstrap=true; repeatable")
+                        help="override any more_train parameter (VALUE read as JSON, else as YAML), e.g. "
+                             "--set alpha=255 --set truncation_bootstrap=true; repeatable")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
