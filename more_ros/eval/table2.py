@@ -70,7 +70,7 @@ def markdown(rows: dict, suites: list[str]) -> str:
     tasks = [t for t in TASK_ORDER if any(t in r.get(s, {}).get("tasks", {}) for r in rows.values() for s in suites)]
     head = "| row | suite | " + " | ".join(tasks) + " | average (SE) | steps | frames |"
     lines = [head, "|" + "---|" * (len(tasks) + 5)]
-    for name, r in rows.items():
+    for r in rows.values():
         for s in suites:
             res = r.get(s)
             if res is None:

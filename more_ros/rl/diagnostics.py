@@ -90,8 +90,8 @@ class QDiagnostics:
                 top2 = q.topk(2, dim=-1).values
                 gaps.append((top2[..., 0] - top2[..., 1]).cpu().numpy())
                 bins_all.append(b["bins"].numpy())
-                for k in keep:
-                    keep[k].append(b[k])
+                for k, values in keep.items():
+                    values.append(b[k])
         finally:
             model.train(was_training)
         q_last, greedy, gaps, bins = (np.concatenate(v) for v in (q_taken, greedy, gaps, bins_all))

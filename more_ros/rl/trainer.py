@@ -54,9 +54,9 @@ from more_ros.model import checkpoint as ckpt
 from more_ros.model.colours import COLOUR_SRGB
 from more_ros.model.more import ADDABLE_PARTS, ModelConfig, MoreModel
 from more_ros.model.tokens import patchify, prepare_images
+from more_ros.rl.diagnostics import EXPERT_LABELLED, QDiagnostics
 from more_ros.rl.losses import (LossWeights, bellman_targets, conservative_q_loss, imitation_loss,
                                 switch_load_balancing_loss)
-from more_ros.rl.diagnostics import EXPERT_LABELLED, QDiagnostics
 from more_ros.rl.synthetic_dataset import SyntheticDataset
 
 SECTION = "more_train"
@@ -606,11 +606,10 @@ def parse_sets(items: list[str]) -> dict:
 
 
 def run(args) -> int:
-    cfg = TrainConfig.from_yaml(args.config, **{
-        **parse_sets(args.set),
-        **dict(steps=args.steps, batch_size=args.batch_size, seed=args.seed, threads=args.threads,
-               init_from=args.init_from, lr=args.lr, data_workers=args.data_workers,
-               unseen_word_replace=args.unseen_word_replace, unseen_word_insert=args.unseen_word_insert)})
+    flags = {"steps": args.steps, "batch_size": args.batch_size, "seed": args.seed, "threads": args.threads,
+             "init_from": args.init_from, "lr": args.lr, "data_workers": args.data_workers,
+             "unseen_word_replace": args.unseen_word_replace, "unseen_word_insert": args.unseen_word_insert}
+    cfg = TrainConfig.from_yaml(args.config, **{**parse_sets(args.set), **flags})  # a flag wins over --set
     model_cfg = cfg.model()
     dataset = load_dataset(args, model_cfg.image_size, cfg.objective)
     trainer = Trainer(cfg, dataset, args.out, model_cfg, progress=not args.no_progress)
