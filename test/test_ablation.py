@@ -57,6 +57,16 @@ def test_standard_errors_and_differences():
     assert d["difference"] == pytest.approx(0.1) and d["se"] == pytest.approx(0.05)
 
 
+def test_the_table_takes_each_rows_last_q_diagnostics(tmp_path):
+    from more_ros.eval.table2 import last_diagnostics
+
+    csv = tmp_path / "metrics.csv"
+    csv.write_text("step,loss,diag_agree,diag_agree_vx,diag_q_mc_spearman\n10,1.0,,,\n500,0.5,0.9,0.8,0.1\n"
+                   "510,0.4,,,\n1000,0.3,0.95,0.85,-0.2\n1010,0.3,,,\n")
+    assert last_diagnostics(csv) == {"step": 1000, "agree": 0.95, "agree_vx": 0.85, "q_mc_spearman": -0.2}
+    assert last_diagnostics(tmp_path / "none.csv") == {}
+
+
 def test_a_table_row_that_names_no_train_stage_is_refused(tmp_path):
     path = tmp_path / "ab.yaml"
     path.write_text("recipe:\n  ros__parameters:\n"

@@ -11,6 +11,7 @@ standard error, tasks; steps and frames trained), ``table2.png`` (bars per row a
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import math
 import os
@@ -52,6 +53,9 @@ def collect_rows(recipe_path: str | Path, runner: Runner) -> dict:
             entry.update(steps=int(meta.get("step", 0)), frames=int(extra.get("frames", 0)),
                          objective=train.get("objective"), variant=train.get("variant"),
                          data_filter=train.get("data_filter"))
+        diag = last_diagnostics(runner.output(stage) / "metrics.csv")
+        if diag:
+            entry["diagnostics"] = diag
         for ev in (s for s in runner.recipe.stages if s.kind == "eval" and s.spec["checkpoint"] == stage_name):
             path = runner.marker(ev)
             if not path.exists():
@@ -64,6 +68,22 @@ def collect_rows(recipe_path: str | Path, runner: Runner) -> dict:
                 "eval": str(path)}
         rows[row] = entry
     return rows
+
+
+DIAGNOSTICS = ("diag_agree", "diag_agree_vx", "diag_agree_wz", "diag_q_mc_spearman", "diag_action_gap_median",
+               "diag_q_success", "diag_q_failure")
+
+
+def last_diagnostics(metrics_csv: Path) -> dict:
+    """The run's last Q diagnostics (more_ros.rl.diagnostics) from its metrics.csv; {} without any."""
+    if not metrics_csv.is_file():
+        return {}
+    with metrics_csv.open() as f:
+        rows = [r for r in csv.DictReader(f) if r.get("diag_agree")]
+    if not rows:
+        return {}
+    last = rows[-1]
+    return {"step": int(last["step"]), **{k.removeprefix("diag_"): float(last[k]) for k in DIAGNOSTICS if last.get(k)}}
 
 
 def markdown(rows: dict, suites: list[str]) -> str:
@@ -80,6 +100,13 @@ def markdown(rows: dict, suites: list[str]) -> str:
             cells = " | ".join(f"{res['tasks'][t]:.2f}" if t in res["tasks"] else "-" for t in tasks)
             lines.append(f"| {r['label']} | {s} | {cells} | **{res['average']:.3f}** ({res['se']:.3f}) | "
                          f"{r.get('steps', '-')} | {r.get('frames', '-')} |")
+    diag = [(r["label"], r["diagnostics"]) for r in rows.values() if r.get("diagnostics")]
+    if diag:
+        names = [k.removeprefix("diag_") for k in DIAGNOSTICS]
+        lines += ["", "| row (Q diagnostics, held-out episodes, last step) | " + " | ".join(names) + " |",
+                  "|" + "---|" * (len(names) + 1)]
+        lines += [f"| {label} | " + " | ".join(f"{d[n]:.3f}" if n in d else "-" for n in names) + " |"
+                  for label, d in diag]
     return "\n".join(lines)
 
 
@@ -113,8 +140,8 @@ def plot(rows: dict, suites: list[str], path: Path) -> Path:
         values = [rows[n].get(s, {}).get("average", 0.0) for n in names]
         errors = [rows[n].get(s, {}).get("se", 0.0) for n in names]
         ax.bar(xs, values, width, yerr=errors, capsize=3, color=colours[k % len(colours)], label=f"suite_{s}")
-        for x, v, n in zip(xs, values, names):
-            ax.text(x, v + 0.03, f"{v:.2f}" if s in rows[n] else "not run", ha="center", fontsize=7)
+        for x, v, e, n in zip(xs, values, errors, names):
+            ax.text(x, v + e + 0.02, f"{v:.2f}" if s in rows[n] else "not run", ha="center", fontsize=7)
     for i, n in enumerate(names):
         if n in PAPER_AVERAGE:
             ax.plot([i - 0.4, i + 0.4], [PAPER_AVERAGE[n]] * 2, "k--", lw=1,
