@@ -28,14 +28,11 @@ from tqdm import tqdm
 from more_ros.config import config_path
 from more_ros.control.controller import GaitController
 from more_ros.episode import run_episode
-from more_ros.eval import compliance
+from more_ros.eval import TASK_ORDER, compliance
 from more_ros.eval.direct import VlaRolloutPolicy
 from more_ros.eval.media import plot_success, write_video
 from more_ros.model.vla_session import TERMINAL_CONFIRMATIONS
 from sim_bridge.suite import Suite
-
-# The paper's column order (Table I).
-TASK_ORDER = ("distinguish", "go_to", "go_avoid", "go_through", "crawl", "unload")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

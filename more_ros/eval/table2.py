@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 from more_ros.config import ConfigError, find, load_params
-from more_ros.eval.runner import TASK_ORDER
+from more_ros.eval import TASK_ORDER
 from more_ros.model import checkpoint as ckpt
 from more_ros.recipe import SECTION, Recipe, Runner
 
