@@ -357,7 +357,7 @@ class LeRobotWriter:
             "observation.state": np.asarray(ep.states, dtype=np.float32),
             "action": actions.astype(np.float32),
             "action.tokens": tokens.astype(np.int64),
-            # the command that drove the robot: the action itself unless another policy's label (DAgger)
+            # the command that drove the robot: the recorded one, except where that is a label (DAgger)
             "action.executed": (actions if ep.executed is None else np.asarray(ep.executed)).astype(np.float32),
             "next.reward": reward,
             "next.done": done,
