@@ -10,8 +10,8 @@
 # full fine-tuning) and data filter. The RL rows' settings are train_more.yaml's ("MoRE + BC": see
 # there); the last row, MoRE (pure RL), is the MoRE row without the cross-entropy term. Every row:
 # 4,000 steps of batch 16, lr warm-up 200 steps then cosine to 1e-5 (QUART-like peaks at 1e-4).
-# Measured on 2 CPU cores: collection about 20 min, imitation about 250 steps per min, the RL
-# objective about 140 (three forward passes a step), an evaluation about 2.5 min per suite.
+# Measured on 2 CPU cores: collection 14 min, imitation about 300 steps per min, the RL
+# objective about 160 (three forward passes a step), an evaluation about 2.5 min per suite.
 recipe:
   ros__parameters:
     tiny: {episodes: 2, max_episode_s: 1.5, steps: 2, batch_size: 4, workers: 1, eval_episodes: 1,
