@@ -1,6 +1,7 @@
 """Pictures people would rather look at than read: episode videos, trajectory plots, success bars."""
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -44,7 +45,7 @@ def plot_trajectory(topdown: np.ndarray, extent: tuple[float, float, float, floa
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_title(title, fontsize=9)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_success(tasks: dict[str, dict], path: str | Path, title: str) -> Path:
@@ -73,13 +74,17 @@ def plot_success(tasks: dict[str, dict], path: str | Path, title: str) -> Path:
     ax.set_ylim(0, 1.15)
     ax.set_ylabel("rate")
     ax.set_title(title, fontsize=9)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
-def _save(fig, path) -> Path:
+def save_figure(fig, path, dpi: int = 100) -> Path:
+    """Write ``fig`` to ``path`` whole or not at all (a temporary file, then a rename)."""
     import matplotlib.pyplot as plt  # heavy: loaded (on Agg) by the plot that made ``fig``
 
+    path = Path(path)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    tmp = path.with_name(path.stem + ".tmp" + path.suffix)
+    fig.savefig(tmp, dpi=dpi)
     plt.close(fig)
-    return Path(path)
+    os.replace(tmp, path)
+    return path

@@ -20,6 +20,7 @@ from pathlib import Path
 
 from more_ros.config import ConfigError, find, load_params
 from more_ros.eval import TASK_ORDER
+from more_ros.eval.media import save_figure
 from more_ros.model import checkpoint as ckpt
 from more_ros.recipe import SECTION, Recipe, Runner
 
@@ -151,13 +152,8 @@ def plot(rows: dict, suites: list[str], path: Path) -> Path:
     ax.set_ylabel("success rate (25 episodes per task)")
     ax.legend(fontsize=7, loc="upper right")
     ax.set_title("Table II ablation in our simulator (bars: mean; whiskers: one standard error)", fontsize=9)
-    fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.stem + ".tmp.png")
-    fig.savefig(tmp, dpi=120)
-    plt.close(fig)
-    os.replace(tmp, path)
-    return path
+    return save_figure(fig, path, dpi=120)
 
 
 def _atomic_text(path: Path, text: str) -> None:
