@@ -9,12 +9,14 @@
 #
 # The recipe: imitation ("w/o RL") on expert and sub-optimal episodes, then three DAgger rounds
 # (the last policy drives, the scripted expert labels every frame), then colour grounding with the
-# colour-augmentation suite, then glyph affinity with paired-target and letter scenes.
+# colour-augmentation suite, then glyph affinity with paired-target and letter scenes, then
+# locomotion in the language: every gait, speed and style word and many phrasings
+# (suite_train_language.yaml), with a DAgger round that the glyph stage drives.
 # Measured on 2 CPU cores: collecting 1,440 episodes takes about 12 min (2 workers), 480 DAgger
 # episodes 10-12 min, converting 1,920 episodes 1 min, training about 250 steps/min.
 recipe:
   ros__parameters:
-    ship: more_glyphs          # the stage whose model.safetensors becomes the shipped default
+    ship: more_language        # the stage whose model.safetensors becomes the shipped default
     # `--tiny`: the same stages at toy scale, so that `make test` runs the whole recipe
     tiny: {episodes: 2, max_episode_s: 1.5, steps: 2, batch_size: 4, workers: 1}
     stages:
@@ -45,3 +47,11 @@ recipe:
         convert: [finetune_bags, more_stage4_dagger_bags, colour_bags, paired_bags, letter_bags, letter_dagger_bags]
       - name: more_glyphs
         train: {config: train_glyph_affinity.yaml, data: more_glyphs_ds, init_from: more_colours}
+      # locomotion in the language on top of the glyph stage, beside the data of the earlier stages
+      # (`--from language_bags` runs only these, given the shipped weights as RUNS/more_glyphs)
+      - {name: language_bags, collect: {suite: suite_train_language.yaml, episodes: 1440, suboptimal_fraction: 0.3}}
+      - {name: language_dagger_bags, collect: {suite: suite_train_language.yaml, episodes: 480, dagger: more_glyphs}}
+      - name: more_language_ds
+        convert: [finetune_bags, colour_bags, paired_bags, letter_bags, language_bags, language_dagger_bags]
+      - name: more_language
+        train: {config: train_language_finetune.yaml, data: more_language_ds, init_from: more_glyphs}

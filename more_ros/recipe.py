@@ -3,6 +3,7 @@
     more-ros recipe run config/recipe.yaml                 # what `make checkpoint` runs
     more-ros recipe run config/recipe.yaml --tiny          # every stage at toy scale (a test)
     more-ros recipe plan config/recipe.yaml                # the commands it would run now
+    more-ros recipe run config/recipe.yaml --from language_bags  # only the last stages, on outputs in place
 
 A recipe is a list of stages, each making one output from the outputs of earlier ones:
 
@@ -14,9 +15,14 @@ A recipe is a list of stages, each making one output from the outputs of earlier
 
 A stage is done when its output's marker exists and is newer than every input's marker (as make
 decides): a collection's ``NAME.done`` stamp, a dataset's ``meta/info.json``, a run's
-``model.safetensors``, an evaluation's ``eval.json``. Each is written only once the output is complete, so a killed recipe goes
-on where it stopped: a collection keeps its complete bags and redoes the unfinished one, a
-conversion replaces its dataset in one rename, and training resumes from its last checkpoint.
+``model.safetensors``, an evaluation's ``eval.json``. Each is written only once the output is
+complete, so a killed recipe goes on where it stopped: a collection keeps its complete bags and
+redoes the unfinished one, a conversion replaces its dataset in one rename, and training resumes
+from its last checkpoint.
+
+``--from STAGE`` runs that stage and the ones after it only: the earlier stages are taken as given,
+so the outputs that the later ones read must already be in place (for example the shipped
+checkpoint copied to RUNS/more_glyphs/model.safetensors, to run only the recipe's last round).
 """
 from __future__ import annotations
 
@@ -106,12 +112,22 @@ class Runner:
     """Where a recipe's outputs go and the command each stage runs."""
 
     def __init__(self, recipe: Recipe, data_dir: Path, runs_dir: Path, tiny: bool = False, workers: int = 2,
-                 threads: int = 2, eval_dir: Path = Path("runs/eval")):
+                 threads: int = 2, eval_dir: Path = Path("runs/eval"), start: str | None = None):
         self.recipe, self.data, self.runs, self.tiny = recipe, Path(data_dir), Path(runs_dir), tiny
         self.evals = Path(eval_dir)
         self.workers = int(recipe.tiny.get("workers", 1)) if tiny else workers
         self.threads = threads
         self.by_name = {s.name: s for s in recipe.stages}
+        names = [s.name for s in recipe.stages]
+        if start is not None and start not in self.by_name:
+            raise ConfigError(f"--from {start}: no such stage (the stages: {', '.join(names)})")
+        self.given = set(names[:names.index(start)]) if start else set()  # taken as done, never run
+
+    def missing_given(self) -> list[str]:
+        """The given stages whose outputs a stage still to run reads, but that are not in place."""
+        read = {i for s in self.recipe.stages if s.name not in self.given for i in s.inputs}
+        return [f"{n} ({self.marker(self.by_name[n])})" for n in sorted(read & self.given)
+                if not self.marker(self.by_name[n]).exists()]
 
     def output(self, stage: Stage) -> Path:
         return {"train": self.runs, "eval": self.evals}.get(stage.kind, self.data) / stage.name
@@ -125,9 +141,11 @@ class Runner:
         marker = self.marker(stage)
         if not marker.exists():
             return False
+        if stage.name in self.given:
+            return True
         mtime = marker.stat().st_mtime
-        return all(self.done(self.by_name[i]) and self.marker(self.by_name[i]).stat().st_mtime <= mtime
-                   for i in stage.inputs)
+        return all(self.done(self.by_name[i]) and (i in self.given or self.marker(self.by_name[i]).stat().st_mtime
+                                                   <= mtime) for i in stage.inputs)
 
     def argv(self, stage: Stage) -> list[str]:
         """The ``more-ros`` arguments of the stage (its command line, minus ``more-ros``)."""
@@ -167,7 +185,7 @@ class Runner:
         return argv
 
     def pending(self) -> list[Stage]:
-        return [s for s in self.recipe.stages if not self.done(s)]
+        return [s for s in self.recipe.stages if s.name not in self.given and not self.done(s)]
 
     def run_stage(self, stage: Stage) -> None:
         marker = self.marker(stage)
@@ -193,6 +211,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--eval-dir", default="runs/eval", help="where evaluations go")
     parser.add_argument("--tiny", action="store_true",
                         help="every stage at the recipe's toy scale (a few episodes, a few steps)")
+    parser.add_argument("--from", dest="start", metavar="STAGE",
+                        help="run this stage and the later ones only; the earlier stages' outputs that they read "
+                             "must be in place")
     parser.add_argument("--workers", type=int, default=2, help="collection worker processes")
     parser.add_argument("--threads", type=int, default=2, help="torch threads of training")
     parser.add_argument("--ship", action="store_true",
@@ -202,11 +223,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args) -> int:
     try:
         recipe = Recipe.load(args.recipe)
+        runner = Runner(recipe, args.data_dir, args.runs_dir, tiny=args.tiny, workers=args.workers,
+                        threads=args.threads, eval_dir=args.eval_dir, start=args.start)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    runner = Runner(recipe, args.data_dir, args.runs_dir, tiny=args.tiny, workers=args.workers,
-                    threads=args.threads, eval_dir=args.eval_dir)
+    missing = runner.missing_given()
+    if missing:
+        print(f"error: --from {args.start}: the outputs of earlier stages that it reads are missing: "
+              f"{', '.join(missing)}", file=sys.stderr)
+        return 2
     pending = runner.pending()
     if args.action == "plan":
         for stage in pending:
@@ -215,7 +241,7 @@ def run(args) -> int:
     print(f"[recipe] {len(recipe.stages) - len(pending)} of {len(recipe.stages)} stages done; "
           f"running {len(pending)}", file=sys.stderr)
     for stage in recipe.stages:  # in order: a stage may depend on one redone before it
-        if not runner.done(stage):
+        if stage.name not in runner.given and not runner.done(stage):
             runner.run_stage(stage)
     if args.ship and recipe.ship:
         source = runner.marker(runner.by_name[recipe.ship])

@@ -61,6 +61,37 @@ def test_a_finished_recipe_skips_everything_and_a_deleted_output_redoes_what_fol
         os.utime(stamp, ns=(saved.st_atime_ns, saved.st_mtime_ns))
 
 
+@pytest.mark.slow
+def test_from_a_stage_runs_only_it_and_the_later_ones(tiny_run, capsys):
+    runner, dirs = tiny_run
+    stamp = runner.marker(runner.by_name["language_bags"])
+    saved = stamp.stat()
+    stamp.touch()  # newer than what reads it: the language dataset and run are redone
+    # and an earlier stage made stale as well: --from leaves it alone
+    early = runner.marker(runner.by_name["more_stage1"])
+    early_saved = early.stat()
+    early.touch()
+    try:
+        assert cli.main(["recipe", "plan", *dirs, "--tiny", "--from", "language_bags"]) == 0
+        planned = [line.split()[1] for line in capsys.readouterr().out.splitlines()]
+        assert planned == ["bag2dataset", "train"]  # more_language_ds and more_language
+        assert "more_stage2" in [s.name for s in runner.pending()]  # what --from leaves alone
+        later = Runner(runner.recipe, runner.data, runner.runs, tiny=True, start="language_bags")
+        assert [s.name for s in later.pending()] == ["more_language_ds", "more_language"]
+    finally:
+        for path, st in ((stamp, saved), (early, early_saved)):
+            os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns))
+
+
+def test_from_a_stage_refuses_to_start_without_the_outputs_it_reads(tmp_path, capsys):
+    dirs = ["--data-dir", str(tmp_path / "data"), "--runs-dir", str(tmp_path / "train")]
+    assert cli.main(["recipe", "run", *dirs, "--from", "language_bags"]) == 2
+    err = capsys.readouterr().err
+    assert "more_glyphs" in err and "finetune_bags" in err and "more_stage1" not in err  # only what it reads
+    assert cli.main(["recipe", "plan", *dirs, "--from", "no_such_stage"]) == 2
+    assert "no such stage" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("stages, message", [
     ("[{name: ds, convert: [bags]}]", "no earlier stage makes"),
     ("[{name: a, collect: {suite: suite_train.yaml, episodes: 2}}, {name: a, convert: [a]}]", "defined twice"),
