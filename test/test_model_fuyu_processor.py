@@ -91,6 +91,27 @@ def test_a_local_fuyu_acts_as_fuyu_itself_computes(fuyu_dir):
     assert decoded.shape == (1, 12) and decoded.max() < command.NUM_BINS
 
 
+def test_a_padded_prefix_is_masked_as_fuyu_masks_the_processors_padding(fuyu_dir):
+    """Two instructions of different lengths in one batch: each row as FuyuForCausalLM computes it with the
+    attention mask, and the cached decode equals the uncached one."""
+    model = MoreModel(ModelConfig(backbone_dir=str(fuyu_dir), max_text_tokens=8, **TINY)).eval()
+    patches = patchify(torch.from_numpy(np.stack([image(0), image(1)])), PATCH)
+    prefix = model.layout.prefix_ids(["go to the red cube", "crawl under"])
+    attended = model.layout.attended(prefix)
+    assert not attended.all() and (attended.sum(1) < prefix.shape[1]).all()  # both rows are padded
+    bins = torch.randint(0, command.NUM_BINS, (2, command.NUM_DIMS), generator=torch.Generator().manual_seed(1))
+    ids = model.layout.action_ids(bins)
+    full = torch.cat([prefix, ids[:, :-1]], 1)
+    with torch.no_grad():
+        ours = model(patches, prefix, ids)
+        theirs = model.backbone(input_ids=full, pixel_values=patches, attention_mask=(full != 0).long(),
+                                use_cache=False).logits[:, -12:]
+        unmasked = model.backbone(input_ids=full, pixel_values=patches, use_cache=False).logits[:, -12:]
+    assert torch.allclose(ours, theirs, atol=1e-4), (ours - theirs).abs().max()
+    assert not torch.allclose(ours, unmasked, atol=1e-4)  # the padding would have changed the answer
+    assert torch.equal(model.decode(patches, prefix), model.decode(patches, prefix, use_cache=False))
+
+
 def test_refusals_name_the_directory_and_the_missing_part(fuyu_dir, tmp_path):
     with pytest.raises(FileNotFoundError, match="config.json"):
         MoreModel(ModelConfig(backbone_dir=str(tmp_path / "absent")))

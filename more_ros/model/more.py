@@ -412,16 +412,25 @@ class MoreModel(nn.Module):
         rotated = torch.cat([-rot[..., half:], rot[..., :half]], dim=-1)
         return torch.cat([rot * cos + rotated * sin, rest], dim=-1)
 
-    def decoder(self, h: torch.Tensor, start: int = 0, cache: KVCache | None = None) -> torch.Tensor:
+    def decoder(self, h: torch.Tensor, start: int = 0, cache: KVCache | None = None,
+                attended: torch.Tensor | None = None) -> torch.Tensor:
         """Hidden states (B, T, d) at positions [start, start+T) -> final-normed states.
 
         With ``cache``: keys/values are written at those positions and the
         queries attend to everything cached before them (causal). Without:
         plain causal self-attention over the T positions (start must be 0).
+        ``attended`` (B, start+T) bool: the keys that may be read (PromptLayout.attended);
+        None: all of them.
         """
         b, t, d = h.shape
         if t > 1 and start > 0:
             raise ValueError("multi-token steps after a cached prefix are not supported")
+        mask = None
+        if attended is not None:
+            mask = attended[:, None, None, :start + t]
+            if t > 1:  # causal, and each position itself, so that a padding row is not empty
+                causal = torch.ones(t, t, dtype=torch.bool, device=h.device).tril()
+                mask = (mask & causal) | torch.eye(t, dtype=torch.bool, device=h.device)
         for i, layer in enumerate(self.layers):
             attn = layer.self_attn
             qkv = attn.query_key_value(layer.input_layernorm(h)).view(b, t, self.num_heads, 3, self.head_dim)
@@ -433,7 +442,10 @@ class MoreModel(nn.Module):
                 cache.k[i][:, :, start:start + t] = k
                 cache.v[i][:, :, start:start + t] = v
                 k, v = cache.k[i][:, :, :start + t], cache.v[i][:, :, :start + t]
-            out = F.scaled_dot_product_attention(q, k, v, is_causal=t > 1)
+            if mask is None:
+                out = F.scaled_dot_product_attention(q, k, v, is_causal=t > 1)
+            else:
+                out = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
             h = h + attn.dense(out.transpose(1, 2).reshape(b, t, d))
             h = h + layer.mlp(layer.post_attention_layernorm(h))
         return self.backbone.model.language_model.final_layernorm(h)
@@ -452,7 +464,7 @@ class MoreModel(nn.Module):
         ``unseen``: prefix positions with replaced embeddings (see ``embed``).
         """
         ids = prefix_ids if action_ids is None else torch.cat([prefix_ids, action_ids[:, :-1]], dim=1)
-        h = self.decoder(self.embed(patches, ids, unseen))
+        h = self.decoder(self.embed(patches, ids, unseen), attended=self.layout.attended(ids))
         n = 1 if action_ids is None else command.NUM_DIMS
         return self.lm_head(h[:, -n:])
 
@@ -468,11 +480,14 @@ class MoreModel(nn.Module):
         b = prefix_ids.shape[0]
         bins = torch.empty(b, command.NUM_DIMS, dtype=torch.long, device=prefix_ids.device)
         embeds = self.embed(patches, prefix_ids)
+        attended = self.layout.attended(prefix_ids)
+        if attended is not None:  # room for the action tokens, which are always read
+            attended = F.pad(attended, (0, command.NUM_DIMS), value=True)
         cache = None
         if use_cache:
             p = next(self.parameters())
             cache = KVCache(len(self.layers), b, self.num_heads, self.max_len, self.head_dim, p.dtype, p.device)
-        h = self.decoder(embeds, 0, cache)[:, -1]
+        h = self.decoder(embeds, 0, cache, attended)[:, -1]
         pos = embeds.shape[1]
         embed_tokens = self.backbone.model.language_model.embed_tokens
         for dim in range(command.NUM_DIMS):
@@ -481,11 +496,11 @@ class MoreModel(nn.Module):
                 break
             token = embed_tokens(self.layout.action_offset + dim * command.NUM_BINS + bins[:, dim:dim + 1])
             if use_cache:
-                h = self.decoder(token, pos, cache)[:, -1]
+                h = self.decoder(token, pos, cache, attended)[:, -1]
                 pos += 1
             else:
                 embeds = torch.cat([embeds, token], dim=1)
-                h = self.decoder(embeds)[:, -1]
+                h = self.decoder(embeds, attended=attended)[:, -1]
         return bins
 
     # -- bookkeeping ---------------------------------------------------------------

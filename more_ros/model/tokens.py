@@ -98,6 +98,15 @@ class PromptLayout:
 
     newline_id = None  # FuyuPromptLayout: the token after each row of image patches
 
+    def attended(self, prefix_ids: torch.Tensor) -> torch.Tensor | None:
+        """The positions (B, T) bool that attention may read, or None for all of them.
+
+        The small model is trained with its padded text slots attended (fixed positions); a
+        pretrained backbone never saw padding, so FuyuPromptLayout masks it as FuyuProcessor's
+        attention mask does.
+        """
+        return None
+
     def __init__(self, tokenizer, *, num_patches: int, max_text_tokens: int, vocab_size: int,
                  pad_id: int, bos_id: int, image_id: int, boa_id: int, action_offset: int):
         if action_offset + NUM_ACTION_TOKENS > vocab_size:
@@ -209,6 +218,10 @@ class FuyuPromptLayout(PromptLayout):
                           f"{instruction!r}", stacklevel=3)
             text = text[:self.max_text_tokens] + [self.boa_id]
         return image + [self.bos_id] + text
+
+    def attended(self, prefix_ids: torch.Tensor) -> torch.Tensor:
+        """Everything but the left padding (FuyuProcessor's attention mask)."""
+        return prefix_ids != self.pad_id
 
     def prefix_ids(self, instructions: list[str]) -> torch.Tensor:
         rows = [self.prompt_ids(str(t)) for t in instructions]
