@@ -23,7 +23,7 @@ STARTED = re.compile(r"^\[up\] started (\S+) \(pid (\d+)\)", re.M)
 KEYS = {
     "falls", "falls_odom", "fall_method", "node_restarts", "crashes", "exits", "rss_growth_mb", "rss_mb",
     "command_age_ms_p50", "command_age_ms_p99", "command_age_method", "instructions", "episodes", "successes",
-    "minutes", "load_avg", "episodes_cut", "sim_realtime_factor", "interrupted",
+    "minutes", "load_avg", "episodes_cut", "sim_realtime_factor", "interrupted", "suite",
 }
 NODES = {"sim_node", "gait_controller_node", "vla_node"}
 
@@ -41,7 +41,8 @@ def gone(pid: int) -> bool:
 def test_a_one_minute_soak_sends_instructions_and_crashes_nothing():
     t0 = time.monotonic()
     proc = subprocess.run([sys.executable, "-m", "more_ros.cli", "bench", "soak", "--minutes", "1", "--json",
-                           "--domain-id", str(DOMAIN)], capture_output=True, text=True, timeout=200, cwd=ROOT)
+                           "--domain-id", str(DOMAIN), "--suite", "suite_train_language.yaml"],
+                          capture_output=True, text=True, timeout=200, cwd=ROOT)
     elapsed = time.monotonic() - t0
     log = proc.stderr[-6000:]
     assert proc.returncode == 0, log
@@ -55,6 +56,7 @@ def test_a_one_minute_soak_sends_instructions_and_crashes_nothing():
     assert result["crashes"] == 0, (result["exits"], log)
     assert result["instructions"] >= 2, log
     assert result["interrupted"] is False
+    assert result["suite"] == "suite_train_language.yaml"  # the scenes and instructions it was told to draw
     assert elapsed < 120, elapsed  # the run's own deadlines: a minute, plus start and stop
     pids = {int(pid) for _, pid in STARTED.findall(proc.stderr)}
     assert len(pids) >= 4  # the three nodes and the driver

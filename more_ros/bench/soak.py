@@ -6,8 +6,8 @@ What runs: the node graph of ``more-ros up`` (config/graph.yaml; sim_node in ``r
 gait_controller_node, vla_node), each its own process, started and supervised with
 :mod:`more_ros.deploy.up`'s Supervisor; and the soak driver, a separate process (this module
 with ``--driver``) that talks to the graph over DDS only. Every ``--period-s`` the driver
-draws a task and a seed of the suite (config/suite_train.yaml; sim_node is given the same
-file), resets the scene on /sim/reset, reads the scene's instruction from the /task/status
+draws a task and a seed of the suite (``--suite``, config/suite_train.yaml by default;
+sim_node is given the same file), resets the scene on /sim/reset, reads the scene's instruction from the /task/status
 that confirms the reset and sends it on /instruction: :class:`more_ros.deploy.instruct.Instructor`
 does the reset, the waiting and the following. The driver reports to this process as JSON
 lines on its stdout; everything else (node logs, progress) goes to stderr, and ONE JSON
@@ -131,6 +131,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--grace-s", type=float, default=3.0,
                         help="how much longer than its period an undecided episode may run (default 3)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the driver's task and scene draws")
+    parser.add_argument("--suite", default=SUITE, metavar="SUITE_YAML",
+                        help=f"the scenes and instructions drawn (default {SUITE}; suite_train_language.yaml "
+                             "names every gait and speed)")
     parser.add_argument("--checkpoint", default=None, metavar="PATH", help="MoRE checkpoint for vla_node")
     parser.add_argument("--domain-id", type=int, default=None, metavar="N",
                         help="ROS_DOMAIN_ID of the run (default: $ROS_DOMAIN_ID, else one from the pid)")
@@ -196,7 +199,7 @@ class Driver:
         self.args = args
         self.end = time.monotonic() + float(args.seconds)
         self.rng = random.Random(args.seed)
-        self.suite = Suite.load(SUITE)
+        self.suite = Suite.load(args.suite)
         self.tasks = sorted(self.suite.tasks)
         # the Instructor's own options: its reset and follow steps read them
         options = argparse.Namespace(instruction="", task="", seed=0, timeout=args.period_s, json=True,
@@ -460,7 +463,7 @@ class Soak:
                                      checkpoint=self.args.checkpoint, domain_id=domain)
         graph, children = up.build(options)  # the graph as `more-ros up` would start it
         sim = graph.node(up.SIM, "soak")
-        sim.parameters.update(mode="realtime", suite=SUITE)  # the scenes the driver draws from
+        sim.parameters.update(mode="realtime", suite=self.args.suite)  # the scenes the driver draws from
         if not graph.node(up.VLA, "soak").enabled:
             raise up.GraphError(f"{graph.path}: vla_node is not enabled")
         children = [up.Child(spec.name, up.node_command(spec)) for spec in graph.nodes.values() if spec.enabled]
@@ -470,7 +473,8 @@ class Soak:
     def driver_child(self, seconds: float):
         argv = [sys.executable, "-m", "more_ros.bench.soak", "--driver", "--seconds", f"{seconds:.3f}",
                 "--period-s", str(self.args.period_s), "--grace-s", str(self.args.grace_s),
-                "--seed", str(self.args.seed + 1000 * self.driver_restarts), "--domain-id", str(self.domain)]
+                "--seed", str(self.args.seed + 1000 * self.driver_restarts), "--domain-id", str(self.domain),
+                "--suite", str(self.args.suite)]
         return up.Child(DRIVER, argv)
 
     def say(self, line: str) -> None:
@@ -666,6 +670,7 @@ class Soak:
         return {
             "minutes": round(self.duration_s / 60.0, 2),
             "period_s": self.args.period_s,
+            "suite": str(self.args.suite),
             "instructions": self.count("instruction"),
             "episodes": len(done),
             "successes": sum(e["outcome"] == "success" for e in done),
