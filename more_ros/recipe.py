@@ -22,7 +22,8 @@ from its last checkpoint.
 
 ``--from STAGE`` runs that stage and the ones after it only: the earlier stages are taken as given,
 so the outputs that the later ones read must already be in place (for example the shipped
-checkpoint copied to RUNS/more_glyphs/model.safetensors, to run only the recipe's last round).
+checkpoint copied to RUNS/more_glyphs/model.safetensors, to run only the recipe's last round);
+a given output newer than what was made from it still has that redone.
 """
 from __future__ import annotations
 
@@ -141,11 +142,11 @@ class Runner:
         marker = self.marker(stage)
         if not marker.exists():
             return False
-        if stage.name in self.given:
+        if stage.name in self.given:  # as it is: its own inputs are not asked about
             return True
         mtime = marker.stat().st_mtime
-        return all(self.done(self.by_name[i]) and (i in self.given or self.marker(self.by_name[i]).stat().st_mtime
-                                                   <= mtime) for i in stage.inputs)
+        return all(self.done(self.by_name[i]) and self.marker(self.by_name[i]).stat().st_mtime <= mtime
+                   for i in stage.inputs)
 
     def argv(self, stage: Stage) -> list[str]:
         """The ``more-ros`` arguments of the stage (its command line, minus ``more-ros``)."""
