@@ -2,8 +2,9 @@
 
 sim_node (lockstep) + gait_controller_node + vla_node with the shipped
 checkpoint; a user node publishes the instruction on /instruction. Prints the
-outcome and writes ``runs/demo/``: the camera video, a top-down trajectory plot,
-the first camera frame and a JSON summary.
+outcome and the gait and speed it commanded, and writes ``runs/demo/``: the video
+(the robot's camera beside a view of the robot from its side, where the gait
+shows), a top-down trajectory plot, the first camera frame and a JSON summary.
 """
 from __future__ import annotations
 
@@ -13,7 +14,8 @@ import sys
 from pathlib import Path
 
 from more_ros.config import config_path
-from more_ros.eval.media import plot_trajectory, write_video
+from more_ros.eval.compliance import commanded_gait, walking_speed_mps
+from more_ros.eval.media import episode_video, plot_trajectory
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -50,7 +52,7 @@ def run(args) -> int:
         context.try_shutdown()
     files = {}
     if outcome.frames:
-        files["video"] = str(write_video(outcome.frames, out / "demo.mp4"))
+        files["video"] = str(episode_video(outcome, out / "demo.mp4"))
         files["first_frame"] = str(out / "camera_first.png")
         imwrite(files["first_frame"], outcome.frames[0])
     if outcome.topdown is not None:
@@ -58,13 +60,20 @@ def run(args) -> int:
         files["trajectory"] = str(plot_trajectory(outcome.topdown, outcome.extent, outcome.trajectory,
                                                   out / "trajectory.png",
                                                   f"{outcome.instruction!r}: {verdict} at {outcome.time_s:.1f} s"))
+    gait, share = commanded_gait(outcome.commands)
+    speed = walking_speed_mps(outcome.commands)
     summary = {"task": args.task, "seed": args.seed, "instruction": outcome.instruction,
                "success": outcome.success, "reason": outcome.reason, "sim_time_s": round(outcome.time_s, 2),
-               "wall_time_s": round(outcome.wall_s, 2), "checkpoint": checkpoint, "files": files}
+               "wall_time_s": round(outcome.wall_s, 2), "gait": gait, "gait_share": round(share, 3),
+               "walking_speed_mps": None if speed is None else round(speed, 2), "checkpoint": checkpoint,
+               "files": files}
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     print(f"\ninstruction: {outcome.instruction!r}")
     print(f"result:      {'SUCCESS' if outcome.success else 'FAILURE'} ({outcome.reason}) after "
           f"{outcome.time_s:.1f} s sim time, {outcome.wall_s:.1f} s wall time")
+    speed_text = "" if speed is None else f", walking at {speed:.2f} m/s"
+    print(f"commanded:   {gait or 'no gait preset'} in {100 * share:.0f} % of {len(outcome.commands)} commands"
+          f"{speed_text}")
     for name, path in files.items():
         print(f"{name + ':':<13}{path}")
     return 0

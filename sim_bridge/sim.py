@@ -233,6 +233,14 @@ class Go2Sim:
         return self._ensure_renderer().render_camera(self.data, self._camera_id, self.image_width,
                                                      self.image_height)
 
+    def render_follow(self, width: int = 320, height: int = 240, distance_m: float = 1.4,
+                      side_deg: float = 70.0, elevation_deg: float = -12.0) -> np.ndarray:
+        """The robot from beside and a little behind it, following it: where a gait shows."""
+        x, y, z = self.base_position()
+        azimuth = np.degrees(self.base_yaw_rad()) + side_deg  # MuJoCo's azimuth: the direction looked along
+        return self._ensure_renderer().render_free(self.data, (x, y, max(z - 0.1, 0.1)), distance_m, azimuth,
+                                                   elevation_deg, width, height)
+
     def render_topdown(self, width: int = 480, height: int = 480) -> np.ndarray:
         """The scene from straight above (x right, y up), centred between robot and task area."""
         return self.render_topdown_with_extent(width, height)[0]

@@ -18,6 +18,15 @@ def test_gait_compliance_is_the_share_of_commands_in_the_named_gait():
     assert compliance.gait_compliance(np.zeros((0, 12)), "trot") is None
 
 
+def test_the_commanded_gait_is_the_preset_most_commands_are_in():
+    commands = np.concatenate([episode("bound", 0.5, 7), episode("trot", 0.5, 3)])
+    gait, share = compliance.commanded_gait(commands)
+    assert gait == "bound" and share == pytest.approx(0.7)
+    off_preset = episode("trot", 0.5, theta1=0.25)  # between the presets
+    assert compliance.commanded_gait(off_preset) == (None, 0.0)
+    assert compliance.commanded_gait(np.zeros((0, 12))) == (None, 0.0)
+
+
 def test_speed_compliance_judges_the_upright_walking_speed_against_the_speed_word():
     assert compliance.expected_speed_mps(0.67) == pytest.approx(0.67)
     assert compliance.expected_speed_mps(0.1) == pytest.approx(0.2)  # the experts' slowest walk

@@ -7,6 +7,7 @@ import pytest
 from more_ros.config import config_path
 from more_ros.eval import runner
 from more_ros.eval.graph_episode import run_graph_episode
+from more_ros.eval.media import beside
 from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
 
 SUITE = str(config_path("suite_train.yaml"))
@@ -39,6 +40,14 @@ def test_shipped_checkpoint_moves_the_robot_through_the_graph(ros_context, polic
     assert len(xy) > 10 and outcome.time_s > 0.5
     assert np.linalg.norm(xy[-1] - xy[0]) > 0.5, "the VLA-driven robot did not walk"
     assert outcome.frames and outcome.frames[0].shape == (120, 120, 3)
+    # the robot from beside it at 25 Hz of sim time, each with the camera frame of its moment
+    indices = [i for i, _ in outcome.follow_frames]
+    assert abs(len(indices) - 25 * outcome.time_s) <= 3 and indices == sorted(indices)
+    assert indices[-1] == len(outcome.frames) - 1 and outcome.follow_frames[0][1].shape == (240, 320, 3)
+    video = beside(outcome.frames, outcome.follow_frames)
+    index, side = outcome.follow_frames[-1]
+    assert video[-1].shape == (240, 560, 3) and np.array_equal(video[-1][:, 240:], side)
+    assert np.array_equal(video[-1][:240:2, :240:2], outcome.frames[index])  # the camera frame, scaled x2
 
 
 @pytest.mark.slow

@@ -43,6 +43,13 @@ def gait_compliance(commands: np.ndarray, gait_preset: str) -> float | None:
     return float(np.mean((cmd.encode(commands)[:, _THETA] == want).all(axis=1)))
 
 
+def commanded_gait(commands: np.ndarray) -> tuple[str | None, float]:
+    """The gait preset that most of ``commands`` are in, and the share of them; (None, 0.0) for none."""
+    shares = {gait: gait_compliance(commands, gait) or 0.0 for gait in cmd.GAIT_PRESETS}
+    gait = max(shares, key=shares.get)
+    return (gait, shares[gait]) if shares[gait] > 0 else (None, 0.0)
+
+
 def walking_speed_mps(commands: np.ndarray) -> float | None:
     """The PERCENTILE-th percentile of the planar speed over the upright walking commands, or None."""
     c = np.asarray(commands, dtype=np.float64).reshape(-1, cmd.NUM_DIMS)

@@ -19,6 +19,7 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Float32MultiArray, String
 
 from more_ros import msgs, topics
+from more_ros.eval.media import FOLLOW_HZ
 from more_ros.nodes.gait_controller_node import GaitControllerNode
 from more_ros.nodes.graph import InProcessGraph, params
 from more_ros.nodes.vla_node import VlaNode
@@ -40,16 +41,24 @@ class EpisodeOutcome:
     extent: tuple = ()  # (x0, x1, y0, y1) metres that ``topdown`` covers
     commands: list = field(default_factory=list)  # the policy's 12-D commands, in order
     locomotion: dict = field(default_factory=dict)  # the instruction's speed and gait (scene facts)
+    # when recording: (index of the latest camera frame, the robot seen from beside it) at FOLLOW_HZ
+    follow_frames: list = field(default_factory=list)
 
 
 class EpisodeMonitor(Node):
     """Watches /task/status (and, when recording, the camera and odometry)."""
 
-    def __init__(self, record: bool, **kwargs):
+    def __init__(self, record: bool, follow=None, **kwargs):
+        """``follow``: when recording, a callable rendering the robot from beside it, called on /odom
+        at media.FOLLOW_HZ of sim time (the simulator in this process: the single-threaded executor
+        never steps it meanwhile). The camera's 5 Hz is too slow to show a 3 Hz gait."""
         super().__init__("episode_monitor", **kwargs)
         self.status: dict | None = None
         self.record = record
+        self.follow = follow
         self.frames: list[np.ndarray] = []
+        self.follow_frames: list[tuple[int, np.ndarray]] = []
+        self.next_follow_s = -1.0
         self.trajectory: list[tuple[float, float, float]] = []
         self.commands: list[np.ndarray] = []
         self.create_subscription(String, topics.TASK_STATUS, self.on_status, 10)
@@ -67,7 +76,11 @@ class EpisodeMonitor(Node):
 
     def on_odom(self, msg: Odometry) -> None:
         p = msg.pose.pose.position
-        self.trajectory.append((msgs.stamp_to_seconds(msg.header.stamp), p.x, p.y))
+        t = msgs.stamp_to_seconds(msg.header.stamp)
+        self.trajectory.append((t, p.x, p.y))
+        if self.follow is not None and self.frames and t >= self.next_follow_s:
+            self.follow_frames.append((len(self.frames) - 1, self.follow()))
+            self.next_follow_s = max(self.next_follow_s + 1.0 / FOLLOW_HZ, t)
 
     def on_image(self, msg: Image) -> None:
         self.frames.append(msgs.image_to_array(msg))
@@ -98,7 +111,7 @@ def run_graph_episode(context, policy, task: str, seed: int, *, suite: str = "",
         graph.add(GaitControllerNode(context=context, parameter_overrides=params(use_sim_time=True)))
         vla_params = {} if terminal_confirmations is None else {"terminal_confirmations": int(terminal_confirmations)}
         graph.add(VlaNode(policy=policy, context=context, parameter_overrides=params(use_sim_time=True, **vla_params)))
-        monitor = graph.add(EpisodeMonitor(record, context=context))
+        monitor = graph.add(EpisodeMonitor(record, follow=sim.sim.render_follow if record else None, context=context))
         wall_start = time.monotonic()
         graph.wait_linked([(sim.pub_joints, 1), (sim.pub_image, 1), (monitor.instruction_pub, 1),
                            (sim.pub_status, 1)], timeout_s=20.0)
@@ -111,7 +124,8 @@ def run_graph_episode(context, policy, task: str, seed: int, *, suite: str = "",
         outcome = EpisodeOutcome(task, seed, text, bool(status.get("success")),
                                  str(status.get("reason", "wall-clock timeout")), float(sim.sim.time_s),
                                  time.monotonic() - wall_start, monitor.frames, monitor.trajectory,
-                                 commands=list(monitor.commands), locomotion=locomotion(sim.sim))
+                                 commands=list(monitor.commands), locomotion=locomotion(sim.sim),
+                                 follow_frames=monitor.follow_frames)
         if record:
             outcome.topdown, outcome.extent = sim.sim.render_topdown_with_extent()
         return outcome

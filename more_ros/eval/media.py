@@ -7,7 +7,17 @@ from pathlib import Path
 import numpy as np
 
 
-def write_video(frames: list[np.ndarray], path: str | Path, fps: float = 5.0) -> Path:
+CAMERA_HZ = 5.0  # sim_node's image rate: the video rate of camera frames alone
+FOLLOW_HZ = 25.0  # the follow view's rate (graph_episode renders it): fast enough to show a gait
+
+
+def episode_video(outcome, path: str | Path) -> Path:
+    """An episode's video: camera frames beside the follow view where recorded (at FOLLOW_HZ), else alone."""
+    frames = beside(outcome.frames, outcome.follow_frames)
+    return write_video(frames, path, fps=FOLLOW_HZ if outcome.follow_frames else CAMERA_HZ)
+
+
+def write_video(frames: list[np.ndarray], path: str | Path, fps: float = CAMERA_HZ) -> Path:
     """Camera frames (uint8 HxWx3) -> an H.264 mp4 (imageio + PyAV)."""
     import imageio.v3 as iio  # heavy (and PyAV behind it): only the video needs it
 
@@ -16,6 +26,28 @@ def write_video(frames: list[np.ndarray], path: str | Path, fps: float = 5.0) ->
     frames = [_even(f) for f in frames]
     iio.imwrite(path, np.stack(frames), fps=fps, codec="libx264", plugin="pyav")
     return path
+
+
+def beside(camera: list[np.ndarray], follow: list[tuple[int, np.ndarray]]) -> list[np.ndarray]:
+    """Video frames: at each follow view (camera frame index, view), that camera frame scaled up
+    by whole pixels to the view's height, left of the view.
+
+    Without follow views (``eval --direct``), the camera frames as they are.
+    """
+    if not follow:
+        return list(camera)
+    out = []
+    for index, side in follow:
+        cam = camera[index]
+        k = max(1, side.shape[0] // cam.shape[0])
+        big = cam.repeat(k, axis=0).repeat(k, axis=1)
+        height = max(big.shape[0], side.shape[0])
+        out.append(np.concatenate([_pad_to(big, height), _pad_to(side, height)], axis=1))
+    return out
+
+
+def _pad_to(frame: np.ndarray, height: int) -> np.ndarray:
+    return np.pad(frame, ((0, height - frame.shape[0]), (0, 0), (0, 0)))
 
 
 def _even(frame: np.ndarray) -> np.ndarray:

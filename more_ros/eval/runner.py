@@ -30,7 +30,7 @@ from more_ros.control.controller import GaitController
 from more_ros.episode import run_episode
 from more_ros.eval import TASK_ORDER, compliance
 from more_ros.eval.direct import VlaRolloutPolicy
-from more_ros.eval.media import plot_success, write_video
+from more_ros.eval.media import episode_video, plot_success
 from more_ros.model.vla_session import TERMINAL_CONFIRMATIONS
 from sim_bridge.suite import Suite
 
@@ -120,7 +120,7 @@ def _run_episodes(args, policy, episodes, out: Path, progress: bool, log=None) -
                 log.write(json.dumps(rows[-1]) + "\n")
                 log.flush()
             if args.videos and outcome.frames:
-                write_video(outcome.frames, out / "videos" / f"{task}-{seed}.mp4")
+                episode_video(outcome, out / "videos" / f"{task}-{seed}.mp4")
     finally:
         runner.close()
     return rows
