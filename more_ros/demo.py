@@ -21,11 +21,41 @@ from more_ros.eval.media import episode_video, plot_trajectory
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--task", default="go_to", help="task scene (go_to, go_avoid, go_through, crawl, "
                                                          "distinguish, unload)")
-    parser.add_argument("--seed", type=int, default=100_000, help="scene seed (eval seeds start at 100000)")
+    parser.add_argument("--seed", type=int, default=None,
+                        help="scene seed (eval seeds start at 100000; default 100000, or with --instruction the "
+                             "first scene from 100000 whose target is the colour and object the instruction names)")
     parser.add_argument("--instruction", default=None, help="instruction to publish (default: the scene's own)")
     parser.add_argument("--checkpoint", default="", help="MoRE checkpoint (default: the shipped one)")
     parser.add_argument("--out", default="runs/demo", help="output folder")
     parser.add_argument("--image-size", type=int, default=120)
+
+
+SCENE_SEED = 100_000
+SCENE_SEARCH = 200  # scenes tried for one whose target the instruction names
+
+
+def scene_for(task: str, instruction: str | None, suite_path: str) -> tuple[int, str]:
+    """The first scene seed from SCENE_SEED whose own instruction names the colour and object words that
+    ``instruction`` names (success is judged on the scene's target), and why it was chosen."""
+    if instruction is None:
+        return SCENE_SEED, "the default scene"
+    from sim_bridge.sim import Go2Sim
+    from sim_bridge.suite import Suite
+
+    suite = Suite.load(suite_path)
+    spec = suite.task(task)
+    words = set(instruction.lower().split())
+    wanted = [w for w in (*spec.colours, *spec.objects) if w in words]
+    if not wanted:
+        return SCENE_SEED, "the default scene (the instruction names none of the task's colours and objects)"
+    sim = Go2Sim(64, 64, suite=suite)
+    try:
+        for seed in range(SCENE_SEED, SCENE_SEED + SCENE_SEARCH):
+            if set(wanted) <= set(sim.reset(task, seed).instruction.lower().split()):
+                return seed, f"the first scene whose target is the {' '.join(wanted)}"
+    finally:
+        sim.close()
+    return SCENE_SEED, f"the default scene (no {' '.join(wanted)} target in {SCENE_SEARCH} scenes)"
 
 
 def run(args) -> int:
@@ -44,10 +74,12 @@ def run(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     context = rclpy.Context()
     rclpy.init(context=context)
+    suite = str(config_path("suite_train.yaml"))
+    seed, why = (args.seed, "--seed") if args.seed is not None else scene_for(args.task, args.instruction, suite)
     try:
-        print(f"demo: task {args.task}, seed {args.seed}, checkpoint {checkpoint}", file=sys.stderr)
-        outcome = run_graph_episode(context, policy, args.task, args.seed, suite=str(config_path("suite_train.yaml")),
-                                    image_size=args.image_size, instruction=args.instruction, record=True)
+        print(f"demo: task {args.task}, seed {seed} ({why}), checkpoint {checkpoint}", file=sys.stderr)
+        outcome = run_graph_episode(context, policy, args.task, seed, suite=suite, image_size=args.image_size,
+                                    instruction=args.instruction, record=True)
     finally:
         context.try_shutdown()
     files = {}
@@ -62,7 +94,7 @@ def run(args) -> int:
                                                   f"{outcome.instruction!r}: {verdict} at {outcome.time_s:.1f} s"))
     gait, share = commanded_gait(outcome.commands)
     speed = walking_speed_mps(outcome.commands)
-    summary = {"task": args.task, "seed": args.seed, "instruction": outcome.instruction,
+    summary = {"task": args.task, "seed": seed, "instruction": outcome.instruction,
                "success": outcome.success, "reason": outcome.reason, "sim_time_s": round(outcome.time_s, 2),
                "wall_time_s": round(outcome.wall_s, 2), "gait": gait, "gait_share": round(share, 3),
                "walking_speed_mps": None if speed is None else round(speed, 2), "checkpoint": checkpoint,
