@@ -12,7 +12,7 @@ from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
 
 SUITE = str(config_path("suite_train.yaml"))
 # Scenes (eval seeds) on which the two paths are compared.
-AGREEMENT_EPISODES = [("go_to", 100_001), ("go_avoid", 100_012)]  # a success and a failure with --direct
+AGREEMENT_EPISODES = [("go_to", 100_001), ("distinguish", 100_010)]  # a success and a failure (wrong letter)
 
 
 @pytest.fixture(scope="module")
@@ -52,16 +52,19 @@ def test_shipped_checkpoint_moves_the_robot_through_the_graph(ros_context, polic
 
 @pytest.mark.slow
 def test_graph_and_direct_agree(ros_context, policy):
+    outcomes = set()
     for task, seed in AGREEMENT_EPISODES:
         graph = run_graph_episode(ros_context, policy, task, seed, suite=SUITE)
         direct = _direct(policy, task, seed)
         assert graph.instruction == direct.instruction
         assert graph.success == direct.success, (task, seed, graph.reason, direct.reason)
+        outcomes.add(graph.success)
         # the same episode tick for tick, not just the same outcome (rollout mirrors the graph's timing)
         assert graph.time_s == pytest.approx(direct.time_s, abs=1e-6)
         odom = {round(t, 3): (x, y) for t, x, y in graph.trajectory}  # 50 Hz; direct's is at 5 Hz decisions
         common = [(odom[round(t, 3)], (x, y)) for t, x, y in direct.trajectory if round(t, 3) in odom]
         assert len(common) > 10 and np.allclose([g for g, _ in common], [d for _, d in common], atol=1e-9)
+    assert outcomes == {True, False}  # a success and a failure
 
 
 def test_summary_and_table():

@@ -4,6 +4,8 @@ import pytest
 
 from more_ros import command as cmd
 from more_ros.eval import compliance
+from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
+from sim_bridge.sim import Go2Sim
 from sim_bridge.suite import Suite, SuiteError
 from sim_bridge.tasks import make as make_task
 
@@ -105,3 +107,28 @@ def test_a_style_template_draws_a_phrase_and_the_expert_commands_it():
     command = expert.act(priv)
     assert priv["style_values"] == {"hzf": 0.12}
     assert command[cmd.INDEX["hzf"]] == pytest.approx(0.12)
+
+
+@pytest.fixture(scope="module")
+def scene_frames():
+    """The first camera frame of eight Go to scenes and eight Go avoid scenes (evaluation seeds)."""
+    sim = Go2Sim(120, 120, suite=Suite.load("suite_train.yaml"))
+    frames = []
+    for task in ("go_to", "go_avoid"):
+        for seed in range(100_000, 100_008):
+            sim.reset(task, seed)
+            frames.append(sim.render_camera())
+    sim.close()
+    return frames
+
+
+@pytest.mark.parametrize("instruction, preset", [
+    ("go to the red ball quickly with a pacing gait", "pace"),  # pairs the training suite has
+    ("walk over to the red ball with a bounding gait", "bound"),
+    ("please go to the blue cube slowly with a pronking gait", "pronk"),
+    ("head to the green cylinder", "trot"),  # no gait word: the default
+])
+def test_the_default_policy_walks_in_the_gait_its_instruction_names(scene_frames, instruction, preset):
+    policy = MorePolicy.from_checkpoint(DEFAULT_CHECKPOINT)
+    commands = np.stack([policy.act(frame, instruction) for frame in scene_frames])
+    assert compliance.gait_compliance(commands, preset) == 1.0, cmd.encode(commands)[:, 3:6]
