@@ -39,6 +39,7 @@ def scene_for(task: str, instruction: str | None, suite_path: str) -> tuple[int,
     ``instruction`` names (success is judged on the scene's target), and why it was chosen."""
     if instruction is None:
         return SCENE_SEED, "the default scene"
+    # MuJoCo loads only when a scene is searched for: `more-ros demo --help` stays fast
     from sim_bridge.sim import Go2Sim
     from sim_bridge.suite import Suite
 
