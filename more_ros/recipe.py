@@ -139,11 +139,11 @@ class Runner:
                 "train": out / "model.safetensors", "eval": out / "eval.json"}[stage.kind]
 
     def done(self, stage: Stage) -> bool:
+        if stage.name in self.given:  # taken as it is (run() refuses a missing one that is read)
+            return True
         marker = self.marker(stage)
         if not marker.exists():
             return False
-        if stage.name in self.given:  # as it is: its own inputs are not asked about
-            return True
         mtime = marker.stat().st_mtime
         return all(self.done(self.by_name[i]) and self.marker(self.by_name[i]).stat().st_mtime <= mtime
                    for i in stage.inputs)
@@ -186,7 +186,7 @@ class Runner:
         return argv
 
     def pending(self) -> list[Stage]:
-        return [s for s in self.recipe.stages if s.name not in self.given and not self.done(s)]
+        return [s for s in self.recipe.stages if not self.done(s)]
 
     def run_stage(self, stage: Stage) -> None:
         marker = self.marker(stage)
@@ -242,7 +242,7 @@ def run(args) -> int:
     print(f"[recipe] {len(recipe.stages) - len(pending)} of {len(recipe.stages)} stages done; "
           f"running {len(pending)}", file=sys.stderr)
     for stage in recipe.stages:  # in order: a stage may depend on one redone before it
-        if stage.name not in runner.given and not runner.done(stage):
+        if not runner.done(stage):
             runner.run_stage(stage)
     if args.ship and recipe.ship:
         source = runner.marker(runner.by_name[recipe.ship])

@@ -7,11 +7,11 @@ gait_controller_node, vla_node), each its own process, started and supervised wi
 :mod:`more_ros.deploy.up`'s Supervisor; and the soak driver, a separate process (this module
 with ``--driver``) that talks to the graph over DDS only. Every ``--period-s`` the driver
 draws a task and a seed of the suite (``--suite``, config/suite_train.yaml by default;
-sim_node is given the same file), resets the scene on /sim/reset, reads the scene's instruction from the /task/status
-that confirms the reset and sends it on /instruction: :class:`more_ros.deploy.instruct.Instructor`
-does the reset, the waiting and the following. The driver reports to this process as JSON
-lines on its stdout; everything else (node logs, progress) goes to stderr, and ONE JSON
-object goes to stdout at the end.
+sim_node is given the same file), resets the scene on /sim/reset, reads the scene's
+instruction from the /task/status that confirms the reset and sends it on /instruction:
+:class:`more_ros.deploy.instruct.Instructor` does the reset, the waiting and the following.
+The driver reports to this process as JSON lines on its stdout; everything else (node logs,
+progress) goes to stderr, and ONE JSON object goes to stdout at the end.
 
 The figures:
 
