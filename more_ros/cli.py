@@ -31,6 +31,7 @@ BENCHES: dict[str, tuple[str, str]] = {
     "gait": ("more_ros.bench.gait", "gait controller tick time and command tracking"),
     "vla": ("more_ros.bench.vla", "MoRE action latency against the roofline, KV cache, MoE, training speed"),
     "convert": ("more_ros.bench.convert", "bag-to-dataset conversion speed"),
+    "late": ("more_ros.bench.late", "falls when the gait controller's torques arrive late (real-time timing)"),
     "soak": ("more_ros.bench.soak", "the deployed graph for minutes: falls, restarts, RSS growth, command age"),
     "fuyu8b": ("more_ros.bench.fuyu8b", "the fuyu-8b-shaped MoRE on a CUDA GPU: a training step, ms per action, memory"),
 }

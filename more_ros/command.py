@@ -69,7 +69,9 @@ INDEX: dict[str, int] = {d.name: d.index for d in DIMENSIONS}
 LOW = np.array([d.low for d in DIMENSIONS], dtype=np.float64)
 HIGH = np.array([d.high for d in DIMENSIONS], dtype=np.float64)
 
-# (theta1, theta2, theta3) of the named gaits (walk-these-ways).
+# The dimensions a gait preset sets, and (theta1, theta2, theta3) of the named gaits (walk-these-ways).
+GAIT_DIMS: tuple[str, ...] = ("theta1", "theta2", "theta3")
+GAIT_INDICES: list[int] = [INDEX[n] for n in GAIT_DIMS]
 GAIT_PRESETS: dict[str, tuple[float, float, float]] = {
     "trot": (0.5, 0.0, 0.0),
     "pronk": (0.0, 0.0, 0.0),
@@ -143,7 +145,7 @@ def make_command(gait: str = "trot", **values: float) -> np.ndarray:
     if unknown:
         raise CommandError(f"unknown command dimensions {sorted(unknown)}; known: {', '.join(NAMES)}")
     merged = dict(_DEFAULTS)
-    merged.update(zip(("theta1", "theta2", "theta3"), GAIT_PRESETS[gait]))
+    merged.update(zip(GAIT_DIMS, GAIT_PRESETS[gait]))
     merged.update(values)
     return np.array([merged[n] for n in NAMES], dtype=np.float64)
 

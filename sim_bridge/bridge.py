@@ -73,10 +73,17 @@ class SimLoop:
     Without valid torques the legs get a joint damping command (-kd * qdot), also once the last
     valid torques are older than ``torque_timeout_s`` of sim time: a controller that died must
     not leave its last torques in force, as a motor driver's watchdog would not.
+
+    Late answers (real-time mode): torques computed for the state of tick k and still in force
+    at tick j > k are corrected by a motor-side PD on how the joints moved since k,
+    ``tau + late_kp (q_k - q_j) + late_kd (dq_k - dq_j)``, as a motor driver's local position
+    loop would; held unchanged, they are an open loop for as long as the controller's process
+    waits for a core. An answer to the current tick (lockstep) is applied as it is, bit for bit.
     """
 
     def __init__(self, sim, image_rate_hz: float = 5.0, odom_rate_hz: float = ODOM_RATE_HZ,
-                 status_rate_hz: float = 1.0, damping_kd: float = 2.0, torque_timeout_s: float = 0.1):
+                 status_rate_hz: float = 1.0, damping_kd: float = 2.0, torque_timeout_s: float = 0.1,
+                 late_kp: float = 0.0, late_kd: float = 0.0):
         for name, rate in (("image_rate_hz", image_rate_hz), ("odom_rate_hz", odom_rate_hz),
                            ("status_rate_hz", status_rate_hz)):
             if not rate > 0:
@@ -89,9 +96,14 @@ class SimLoop:
         if not torque_timeout_s > 0:
             raise ValueError(f"torque_timeout_s must be positive, got {torque_timeout_s}")
         self.torque_timeout_ticks = max(1, int(round(torque_timeout_s / go2.CONTROL_DT_S)))
+        if late_kp < 0 or late_kd < 0:
+            raise ValueError(f"late_kp={late_kp} and late_kd={late_kd} must be >= 0")
+        self.late_kp, self.late_kd = float(late_kp), float(late_kd)
         self.tick = 0
         self.last_torques: np.ndarray | None = None
         self._torques_tick = 0  # the tick the last valid torques arrived on
+        self._answered: tuple[int, np.ndarray, np.ndarray] | None = None  # tick, q, dq of the state they answer
+        self._states: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # tick -> (q, dq), the last few ticks
         self._last_status = None
 
     @property
@@ -102,18 +114,29 @@ class SimLoop:
         self.sim.reset(task, seed)
         self.tick = 0
         self.last_torques = None
+        self._answered = None
+        self._states.clear()
         self._last_status = None
         return self._due()
 
-    def set_torques(self, torques: np.ndarray) -> None:
-        """Valid torques (JOINT_NAMES order) that stay in force until newer ones or the timeout."""
+    def set_torques(self, torques: np.ndarray, stamp_ns: int | None = None) -> None:
+        """Valid torques (JOINT_NAMES order) that stay in force until newer ones or the timeout;
+        ``stamp_ns``: the stamp of the state they answer (None: the current one)."""
         self.last_torques = np.asarray(torques, dtype=np.float64)
         self._torques_tick = self.tick
+        answered = self.tick if stamp_ns is None else stamp_ns // CONTROL_DT_NS
+        state = self._states.get(answered) if answered <= self.tick else None
+        self._answered = None if state is None else (answered, *state)
 
     def fallback_torques(self) -> np.ndarray:
-        if self.last_torques is not None and self.tick - self._torques_tick <= self.torque_timeout_ticks:
+        if self.last_torques is None or self.tick - self._torques_tick > self.torque_timeout_ticks:
+            return -self.damping_kd * self.sim.joint_velocities()
+        if self._answered is None or self._answered[0] == self.tick:
             return self.last_torques
-        return -self.damping_kd * self.sim.joint_velocities()
+        _, q_k, dq_k = self._answered
+        tau = (self.last_torques + self.late_kp * (q_k - self.sim.joint_positions())
+               + self.late_kd * (dq_k - self.sim.joint_velocities()))
+        return np.clip(tau, -go2.TORQUE_LIMITS_NM, go2.TORQUE_LIMITS_NM)
 
     def advance(self, torques: np.ndarray | None) -> Due:
         """One tick with ``torques`` (validated, JOINT_NAMES order) or, if None, the fallback."""
@@ -123,7 +146,14 @@ class SimLoop:
         self.tick += 1
         return self._due()
 
+    def _remember_state(self) -> None:
+        """The state of this tick, for answers that arrive after it (late_kp, late_kd)."""
+        if self.late_kp or self.late_kd:
+            self._states[self.tick] = (self.sim.joint_positions(), self.sim.joint_velocities())
+            self._states.pop(self.tick - self.torque_timeout_ticks - 1, None)
+
     def _due(self) -> Due:
+        self._remember_state()
         p = self.periods_ticks
         status = self.sim.task_status()
         key = (status["phase"], status["task"], status["seed"])

@@ -8,7 +8,9 @@ matched by name) and the reset topic (String JSON {"task": ..., "seed": ...}).
 
 Modes: ``lockstep`` steps one tick only when torques stamped with the current
 state's time arrive (deterministic); ``realtime`` steps on a wall timer with
-the latest valid torques. Refused torque messages and reset requests are
+the latest valid torques, corrected by a motor-side PD (``late_torque_kp``,
+``late_torque_kd``) for the joint motion since the state they answer
+(SimLoop). Refused torque messages and reset requests are
 counted per kind in ``faults`` and logged at most once per kind per
 faults.FAULT_LOG_PERIOD_S; the last valid torques (or joint damping) stay in
 force, and in lockstep a refused message for the current tick still advances it
@@ -44,7 +46,8 @@ from sim_bridge.suite import Suite, SuiteError
 PARAMETERS = {
     "mode": "lockstep", "image_rate_hz": 5.0, "image_width": 224, "image_height": 224,
     "odom_rate_hz": ODOM_RATE_HZ, "status_rate_hz": 1.0, "publish_clock": True, "publish_instruction": True,
-    "realtime_factor": 1.0, "damping_kd": 2.0, "torque_timeout_s": 0.1, "task": "", "seed": 0, "suite": "",
+    "realtime_factor": 1.0, "damping_kd": 2.0, "torque_timeout_s": 0.1,
+    "late_torque_kp": 40.0, "late_torque_kd": 1.5, "task": "", "seed": 0, "suite": "",
     "base_frame": "base", "odom_frame": "odom", "camera_frame": go2_model.CAMERA_NAME,
     "image_topic": topics.CAMERA_IMAGE, "camera_info_topic": topics.CAMERA_INFO,
     "joint_states_topic": topics.JOINT_STATES, "imu_topic": topics.IMU, "odom_topic": topics.ODOM,
@@ -78,7 +81,7 @@ class SimNode(Node):
             suite = Suite.load(p["suite"])
         self.sim = Go2Sim(int(p["image_width"]), int(p["image_height"]), suite=suite)
         self.loop = SimLoop(self.sim, p["image_rate_hz"], p["odom_rate_hz"], p["status_rate_hz"], p["damping_kd"],
-                            p["torque_timeout_s"])
+                            p["torque_timeout_s"], p["late_torque_kp"], p["late_torque_kd"])
         self.refused = 0  # torque messages refused so far
         self.faults = FaultLog(self.get_logger())  # refused messages, per kind
         # no QoS-event handlers: each is one more entity that every executor wait scans, 500 times a second
@@ -125,7 +128,7 @@ class SimNode(Node):
             torques = None
         if self.p["mode"] == "realtime":
             if torques is not None:
-                self.loop.set_torques(torques)
+                self.loop.set_torques(torques, msgs.stamp_to_ns(msg.header.stamp))
             return
         if msgs.stamp_to_ns(msg.header.stamp) != self.loop.stamp_ns:
             return  # an answer to an older tick (or another episode)

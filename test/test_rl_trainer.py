@@ -6,6 +6,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -16,8 +17,10 @@ from more_ros.data.synthetic_bags import write_synthetic_bag
 from more_ros.model.more import ModelConfig
 from more_ros.model.policy import MorePolicy
 from more_ros.model.tokens import patchify
+from more_ros.rl import trainer as trainer_module
 from more_ros.rl.synthetic_dataset import SyntheticDataset
-from more_ros.rl.trainer import TrainConfig, Trainer, collate, training_indices
+from more_ros import command as cmd
+from more_ros.rl.trainer import StepBatches, TrainConfig, Trainer, collate, gait_weights, training_indices
 
 TINY = dict(hidden_size=64, num_layers=2, num_heads=2, intermediate_size=256, max_text_tokens=32)
 
@@ -68,6 +71,26 @@ def test_relabelled_frames_train_rl_only_with_their_executed_command():
     recorded = Frames()
     recorded.executed_known = [True] * 4
     assert training_indices(recorded, "all", "rl") == [0, 1, 2, 3]
+
+
+def test_gait_balance_draws_every_gait_equally_often(monkeypatch):
+    class Frames:  # six trotting frames, two pacing: trot, trot, trot, pace, twice
+        action_tokens = np.stack([cmd.encode(cmd.make_command(g)) for g in ["trot"] * 3 + ["pace"]] * 2)
+    indices = list(range(8))
+    assert gait_weights(Frames(), indices, 0.0) is None
+    w = gait_weights(Frames(), indices, 1.0)
+    assert np.allclose(w[[0, 1, 2, 4, 5, 6]], 1 / 12) and np.allclose(w[[3, 7]], 1 / 4)
+    half = gait_weights(Frames(), indices, 0.5)  # n ** -0.5: 6 trot frames weigh sqrt(6), 2 pace sqrt(2)
+    assert np.isclose(half[[3, 7]].sum() / half.sum(), np.sqrt(2) / (np.sqrt(2) + np.sqrt(6)))
+
+    monkeypatch.setattr(trainer_module, "collate", lambda items, image_size: np.asarray(items))
+    batches = [StepBatches(range(8), indices, seed=3, batch_size=4000, world=1, rank=0, image_size=120, weights=w)
+               for _ in range(2)]
+    drawn = batches[0][7]
+    assert (drawn == batches[1][7]).all()  # a function of the step
+    assert abs(np.isin(drawn, [3, 7]).mean() - 0.5) < 0.05  # the two pacing frames: half of the draws
+    with pytest.raises(ValueError, match="gait_balance"):
+        TrainConfig(gait_balance=1.5)
 
 
 @pytest.mark.parametrize("objective,variant,drop", [("rl", "more", 0.8), ("il", "dense", 0.95)])

@@ -210,6 +210,39 @@ def test_torques_by_name_and_loop_schedule():
     sim.close()
 
 
+def test_late_torques_get_the_motor_side_pd_on_the_motion_since_their_state():
+    from sim_bridge.sim import Go2Sim  # the sim is built in the tests that need it (MuJoCo, EGL)
+
+    sim = Go2Sim(32, 32)
+    loop = SimLoop(sim, late_kp=40.0, late_kd=1.5)
+    loop.reset(None, 0)
+    hold = lambda: 60.0 * (go2.HOME_POSE - sim.joint_positions()) - 4.0 * sim.joint_velocities()  # noqa: E731
+    for _ in range(5):
+        loop.advance(hold())
+    q5, dq5, stamp5 = sim.joint_positions(), sim.joint_velocities(), loop.stamp_ns
+    tau = hold() + 3.0  # a push that moves every joint
+    loop.set_torques(tau, stamp5)  # an answer to the current state (lockstep): applied as it is
+    np.testing.assert_array_equal(loop.fallback_torques(), tau)
+    for _ in range(3):  # the answer stays in force while the joints move on
+        loop.advance(None)
+    want = np.clip(tau + 40.0 * (q5 - sim.joint_positions()) + 1.5 * (dq5 - sim.joint_velocities()),
+                   -go2.TORQUE_LIMITS_NM, go2.TORQUE_LIMITS_NM)
+    np.testing.assert_allclose(loop.fallback_torques(), want)
+    assert np.abs(want - tau).min() > 0.01
+    loop.set_torques(tau, stamp5)  # the same answer arriving three ticks late: corrected the same way
+    np.testing.assert_allclose(loop.fallback_torques(), want)
+    loop.set_torques(tau, stamp5 + 10**9)  # a stamp that is no tick of this episode: held as it came
+    np.testing.assert_array_equal(loop.fallback_torques(), tau)
+    plain = SimLoop(sim)  # late_kp = late_kd = 0: held as they came
+    plain.reset(None, 0)
+    plain.advance(None)
+    plain.set_torques(tau, 0)
+    np.testing.assert_array_equal(plain.fallback_torques(), tau)
+    with pytest.raises(ValueError, match="late_kp"):
+        SimLoop(sim, late_kp=-1.0)
+    sim.close()
+
+
 def test_realtime_mode_steps_on_the_wall_clock_with_latest_torques(ros_context, graph):
     import time
 

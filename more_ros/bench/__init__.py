@@ -1,4 +1,4 @@
-"""The benchmarks, one module each (``more-ros bench NAME``): sim, gait, vla, convert, soak, fuyu8b.
+"""The benchmarks, one module each (``more-ros bench NAME``): sim, gait, late, vla, convert, soak, fuyu8b.
 
 :func:`report` is how every one prints: one JSON object with --json, else aligned lines;
 :func:`median_seconds` and :func:`interleaved_seconds` are how they time a call.

@@ -26,7 +26,6 @@ PERCENTILE = 90
 MIN_WALKING = 3
 SPEED_TOLERANCE_MPS = VELOCITY_GRID["vx"]  # one step of the experts' velocity grid (1/6 m/s)
 CROUCHED_HZ_M = 0.5 * float(cmd.LOW[cmd.INDEX["hz"]])
-_THETA = [cmd.INDEX[n] for n in ("theta1", "theta2", "theta3")]
 
 
 def expected_speed_mps(speed_scale: float) -> float:
@@ -39,8 +38,8 @@ def gait_compliance(commands: np.ndarray, gait_preset: str) -> float | None:
     commands = np.asarray(commands, dtype=np.float64).reshape(-1, cmd.NUM_DIMS)
     if not len(commands):
         return None
-    want = cmd.encode(cmd.make_command(gait_preset))[_THETA]
-    return float(np.mean((cmd.encode(commands)[:, _THETA] == want).all(axis=1)))
+    want = cmd.encode(cmd.make_command(gait_preset))[cmd.GAIT_INDICES]
+    return float(np.mean((cmd.encode(commands)[:, cmd.GAIT_INDICES] == want).all(axis=1)))
 
 
 def commanded_gait(commands: np.ndarray) -> tuple[str | None, float]:

@@ -47,6 +47,7 @@ from torch.utils.data import DataLoader
 from torch.utils.data import Dataset as TorchDataset
 from tqdm import tqdm
 
+from more_ros import command as cmd
 from more_ros.config import config_path, find, load_params
 from more_ros.data.dataset import MoreDataset
 from more_ros.data.episodes import QUALITIES
@@ -111,6 +112,11 @@ class TrainConfig:
     # replaced by, and that one is inserted before it, a word with a fresh random embedding.
     unseen_word_replace: float = 0.0
     unseen_word_insert: float = 0.0
+    # Gait-balanced sampling: a frame is drawn with weight n_g ** -gait_balance, n_g the number of
+    # training frames whose gait phases (theta1..3 bins) are its own. 0: every frame alike; 1: every
+    # gait equally often. Data where most episodes trot teach "normally" to mean "trot" unless the
+    # other gaits are drawn up to it.
+    gait_balance: float = 0.0
     # Colour grounding (more_ros.model.colours): overrides the model config's colour_grounding
     # unless None. Fine-tuning an ungrounded checkpoint with it on fits the new colour map on
     # colour_fit_words, the colours that checkpoint was trained on (the train suite's
@@ -136,6 +142,8 @@ class TrainConfig:
             raise ValueError(f"bc_weight={self.bc_weight} must be >= 0")
         if self.diagnostic_every and not self.holdout_every:
             raise ValueError("diagnostic_every needs holdout_every > 0: the diagnostics read held-out episodes")
+        if not 0.0 <= self.gait_balance <= 1.0:
+            raise ValueError(f"gait_balance={self.gait_balance} must be in [0, 1]")
         for name in ("unseen_word_replace", "unseen_word_insert"):
             if not 0.0 <= getattr(self, name) < 1.0:
                 raise ValueError(f"{name}={getattr(self, name)} must be in [0, 1)")
@@ -204,6 +212,20 @@ def training_indices(dataset, data_filter: str, objective: str, holdout_every: i
             if q in keep and not out[i] and (objective != "rl" or known[i])]
 
 
+def gait_weights(dataset, indices: list[int], balance: float) -> np.ndarray | None:
+    """Sampling weight of each of ``indices`` (gait_balance), normalised to sum 1; None when uniform."""
+    if not balance or not indices:
+        return None
+    tokens = getattr(dataset, "action_tokens", None)
+    if tokens is None:
+        theta = np.stack([np.asarray(dataset[i]["action_tokens"])[cmd.GAIT_INDICES] for i in indices])
+    else:
+        theta = np.asarray(tokens)[np.asarray(indices)][:, cmd.GAIT_INDICES]
+    _, group, counts = np.unique(theta, axis=0, return_inverse=True, return_counts=True)
+    weights = counts[group.reshape(-1)].astype(np.float64) ** -balance
+    return weights / weights.sum()
+
+
 def held_out(dataset, holdout_every: int) -> np.ndarray:
     """(frames,) bool: the frames of episodes whose index % holdout_every == holdout_every - 1."""
     if holdout_every <= 0:
@@ -220,13 +242,17 @@ class StepBatches(TorchDataset):
     can build batches ahead and a resumed run draws what the uninterrupted one would have."""
 
     def __init__(self, dataset, indices: list[int], seed: int, batch_size: int, world: int, rank: int,
-                 image_size: int):
+                 image_size: int, weights: np.ndarray | None = None):
+        """``weights``: per index, its chance of being drawn (None: uniform)."""
         self.dataset, self.indices, self.seed = dataset, indices, seed
         self.batch_size, self.world, self.rank, self.image_size = batch_size, world, rank, image_size
+        self.weights = None if weights is None else torch.as_tensor(weights, dtype=torch.float64)
 
     def __getitem__(self, step: int) -> dict:
         gen = torch.Generator().manual_seed(self.seed * 1_000_003 + step)
-        picks = torch.randint(len(self.indices), (self.batch_size * self.world,), generator=gen)
+        n = self.batch_size * self.world
+        picks = (torch.randint(len(self.indices), (n,), generator=gen) if self.weights is None
+                 else torch.multinomial(self.weights, n, replacement=True, generator=gen))
         mine = picks[self.rank * self.batch_size:(self.rank + 1) * self.batch_size]
         return collate([self.dataset[self.indices[int(i)]] for i in mine], self.image_size)
 
@@ -276,7 +302,8 @@ class Trainer:
             raise ValueError(f"no training frames (data_filter={cfg.data_filter!r}, {len(dataset)} frames)")
         self.model_cfg = model_cfg or cfg.model()
         self.step_batches = StepBatches(dataset, self.indices, cfg.seed, cfg.batch_size, self.world, self.rank,
-                                        self.model_cfg.image_size)
+                                        self.model_cfg.image_size,
+                                        gait_weights(dataset, self.indices, cfg.gait_balance))
         self.model = (model or MoreModel(self.model_cfg)).to(self.device)
         self.names = sorted(self.model.trainable_state())
         params = dict(self.model.named_parameters())
