@@ -15,8 +15,9 @@ sim_node:
     torque_timeout_s: 0.1     # sim s: older torques give way to the damping (a lost gait controller)
     # realtime mode: torques answering an earlier tick's state get a motor-side PD on the joint
     # motion since that state, tau + kp (q_k - q) + kd (dq_k - dq), as a motor driver's local loop
-    late_torque_kp: 40.0      # N m/rad (0 with late_torque_kd 0: held as they came)
-    late_torque_kd: 1.5       # N m s/rad
+    # (the gait controller's stance gains; `more-ros bench late` measures the falls it saves)
+    late_torque_kp: 60.0      # N m/rad (0 with late_torque_kd 0: held as they came)
+    late_torque_kd: 2.0       # N m s/rad
     task: ""                  # "" = flat empty arena; else go_to | go_avoid | go_through | crawl | distinguish | unload
     seed: 0
     suite: ""                 # "" = config/suite_train.yaml; a path, or a file name in config/ (suite_heldout.yaml)

@@ -47,7 +47,7 @@ PARAMETERS = {
     "mode": "lockstep", "image_rate_hz": 5.0, "image_width": 224, "image_height": 224,
     "odom_rate_hz": ODOM_RATE_HZ, "status_rate_hz": 1.0, "publish_clock": True, "publish_instruction": True,
     "realtime_factor": 1.0, "damping_kd": 2.0, "torque_timeout_s": 0.1,
-    "late_torque_kp": 40.0, "late_torque_kd": 1.5, "task": "", "seed": 0, "suite": "",
+    "late_torque_kp": 60.0, "late_torque_kd": 2.0, "task": "", "seed": 0, "suite": "",
     "base_frame": "base", "odom_frame": "odom", "camera_frame": go2_model.CAMERA_NAME,
     "image_topic": topics.CAMERA_IMAGE, "camera_info_topic": topics.CAMERA_INFO,
     "joint_states_topic": topics.JOINT_STATES, "imu_topic": topics.IMU, "odom_topic": topics.ODOM,

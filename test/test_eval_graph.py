@@ -64,6 +64,8 @@ def test_graph_and_direct_agree(ros_context, policy):
         odom = {round(t, 3): (x, y) for t, x, y in graph.trajectory}  # 50 Hz; direct's is at 5 Hz decisions
         common = [(odom[round(t, 3)], (x, y)) for t, x, y in direct.trajectory if round(t, 3) in odom]
         assert len(common) > 10 and np.allclose([g for g, _ in common], [d for _, d in common], atol=1e-9)
+        # the commands vla_node published are the ones --direct reports (compliance is computed on them)
+        np.testing.assert_array_equal(np.float32(graph.commands), np.float32(direct.commands))
     assert outcomes == {True, False}  # a success and a failure
 
 

@@ -108,7 +108,7 @@ def run(args) -> int:
             progress.update()
         result[name] = {"late_torque_kp": row_kp, "late_torque_kd": row_kd, "falls": falls, "runs": args.runs}
     progress.close()
+    stands = f"stand for {STAND_S:g} s every {args.toggle_s:g} s" if args.toggle_s > 0 else "no stands"
     result["timing"] = (f"answers after each {BATCH_TICKS}-tick batch; stalls of {args.stall_ms:g} ms with chance "
-                        f"{args.stall_chance:g} per batch; stand for {STAND_S:g} s every {args.toggle_s:g} s; "
-                        f"{args.seconds:g} s runs")
+                        f"{args.stall_chance:g} per batch; {stands}; {args.seconds:g} s runs")
     return report(result, args.json)

@@ -21,7 +21,8 @@ class VlaRolloutPolicy(Policy):
         self.record = record
         self.frames: list[np.ndarray] = []
         self.trajectory: list[tuple[float, float, float]] = []
-        self.commands: list[np.ndarray] = []  # what vla_node would have published
+        self.commands: list[np.ndarray] = []  # what the session returned, one per act that returned one
+        self.last_act_commanded = False
 
     def reset(self, privileged: dict, rng: np.random.Generator) -> None:
         super().reset(privileged, rng)
@@ -30,6 +31,7 @@ class VlaRolloutPolicy(Policy):
         self.frames.clear()
         self.trajectory.clear()
         self.commands.clear()
+        self.last_act_commanded = False
 
     def act(self, privileged: dict) -> np.ndarray:
         image = self.sim.render_camera()
@@ -38,7 +40,13 @@ class VlaRolloutPolicy(Policy):
         x, y, _ = self.sim.base_position()
         self.trajectory.append((self.sim.time_s, float(x), float(y)))
         command = self.session.step(image)
+        self.last_act_commanded = command is not None
         if command is not None:  # once T = 1 ended the episode, vla_node publishes nothing more and
             self.last_command = command  # the gait controller keeps the last command
             self.commands.append(command)
         return self.last_command
+
+    def published_commands(self) -> list[np.ndarray]:
+        """The commands vla_node would have published in the episode just run: all but the answer
+        to run_episode's last frame, taken at the deciding tick, when the graph's episode is over."""
+        return self.commands[:-1] if self.last_act_commanded else list(self.commands)

@@ -231,7 +231,7 @@ class _DirectRunner:
         r = run_episode(self.sim, self.controller, self.policy, task, seed, np.random.default_rng(seed))
         return EpisodeOutcome(task, seed, r.instruction, r.success, r.reason, r.duration_s,
                               time.monotonic() - start, list(self.policy.frames), list(self.policy.trajectory),
-                              commands=list(self.policy.commands), locomotion=locomotion(self.sim))
+                              commands=self.policy.published_commands(), locomotion=locomotion(self.sim))
 
     def close(self) -> None:
         self.sim.close()
