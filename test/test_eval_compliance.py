@@ -1,4 +1,4 @@
-"""Gait and speed compliance, computed right on hand-built episodes."""
+"""Gait, speed and style compliance, computed right on hand-built episodes."""
 import numpy as np
 import pytest
 
@@ -43,4 +43,20 @@ def test_speed_compliance_judges_the_upright_walking_speed_against_the_speed_wor
 def test_summaries_skip_episodes_with_nothing_to_judge():
     rows = [{"gait_compliance": 1.0, "speed_compliance": True}, {"gait_compliance": 0.5, "speed_compliance": None},
             {"gait_compliance": None, "speed_compliance": False}]
-    assert compliance.summarise(rows) == {"gait_compliance": 0.75, "speed_compliance": 0.5, "speed_judged": 2}
+    assert compliance.summarise(rows) == {"gait_compliance": 0.75, "speed_compliance": 0.5, "style_compliance": None,
+                                          "speed_judged": 2, "style_judged": 0}
+    rows[0]["style_compliance"], rows[2]["style_compliance"] = 0.25, 0.75
+    assert compliance.summarise(rows)["style_compliance"] == 0.5 and compliance.summarise(rows)["style_judged"] == 2
+
+
+def test_style_compliance_is_the_share_of_commands_with_the_phrase_values():
+    high = cmd.STYLE_PHRASES["with high steps"]
+    commands = np.concatenate([episode("trot", 0.5, 3, **high), episode("trot", 0.5, 1)])
+    assert compliance.style_compliance(commands, high) == pytest.approx(0.75)
+    assert compliance.style_compliance(commands, {}) is None  # no style phrase: nothing to judge
+    wide_and_quick = {**cmd.STYLE_PHRASES["with a wide stance"], **cmd.STYLE_PHRASES["with quick steps"]}
+    both = episode("pace", 0.3, 2, **wide_and_quick)
+    only_wide = episode("pace", 0.3, 2, **cmd.STYLE_PHRASES["with a wide stance"])
+    assert compliance.style_compliance(np.concatenate([both, only_wide]), wide_and_quick) == pytest.approx(0.5)
+    row = compliance.episode_compliance(commands, "trot", 0.5, high)
+    assert row["style_compliance"] == pytest.approx(0.75) and row["gait_compliance"] == 1.0

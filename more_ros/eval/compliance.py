@@ -10,6 +10,10 @@
   goal, and one fast step is no compliance. Crouched commands (hz below half its range's low
   end: under the crawl bar, where the experts cap the speed at 0.5 m/s for a stable low trot)
   are not judged. None when fewer than ``MIN_WALKING`` commands are left (nothing to judge).
+* ``style_compliance``: for an instruction with a style phrase (more_ros.command.STYLE_PHRASES,
+  "with high steps"), the share of the episode's commands whose style dimensions are the
+  phrase's values, bin for bin; None without one. The experts let a task's own need win over a
+  phrase (the crouch under the crawl bar), so their own figure, not 1.0, is the reference there.
 
 The scripted experts on 120 scenes of suite_train_language.yaml: gait compliance 1.00, speed
 compliance 119 of 120 (a Go avoid episode that strafes most of the way).
@@ -42,6 +46,16 @@ def gait_compliance(commands: np.ndarray, gait_preset: str) -> float | None:
     return float(np.mean((cmd.encode(commands)[:, cmd.GAIT_INDICES] == want).all(axis=1)))
 
 
+def style_compliance(commands: np.ndarray, style_values: dict[str, float]) -> float | None:
+    """Share of ``commands`` (N, 12) whose dimensions named in ``style_values`` are those values."""
+    commands = np.asarray(commands, dtype=np.float64).reshape(-1, cmd.NUM_DIMS)
+    if not style_values or not len(commands):
+        return None
+    dims = [cmd.INDEX[name] for name in style_values]
+    want = cmd.encode(cmd.make_command(**style_values))[dims]
+    return float(np.mean((cmd.encode(commands)[:, dims] == want).all(axis=1)))
+
+
 def commanded_gait(commands: np.ndarray) -> tuple[str | None, float]:
     """The gait preset that most of ``commands`` are in, and the share of them; (None, 0.0) for none."""
     shares = {gait: gait_compliance(commands, gait) or 0.0 for gait in cmd.GAIT_PRESETS}
@@ -68,18 +82,18 @@ def speed_compliance(commands: np.ndarray, speed_scale: float) -> bool | None:
     return _speed_matches(walking_speed_mps(commands), speed_scale)
 
 
-def episode_compliance(commands, gait_preset: str, speed_scale: float) -> dict:
+def episode_compliance(commands, gait_preset: str, speed_scale: float, style_values: dict | None = None) -> dict:
     """The figures of one episode, for its eval row."""
     speed = walking_speed_mps(commands)
     return {"gait_compliance": gait_compliance(commands, gait_preset),
             "speed_compliance": _speed_matches(speed, speed_scale),
+            "style_compliance": style_compliance(commands, style_values or {}),
             "walking_speed_mps": None if speed is None else round(speed, 3)}
 
 
 def summarise(rows: list[dict]) -> dict:
-    """Mean gait compliance and the share of speed-compliant episodes over ``rows`` (None-free)."""
-    gait = [r["gait_compliance"] for r in rows if r.get("gait_compliance") is not None]
-    speed = [r["speed_compliance"] for r in rows if r.get("speed_compliance") is not None]
-    return {"gait_compliance": float(np.mean(gait)) if gait else None,
-            "speed_compliance": float(np.mean(speed)) if speed else None,
-            "speed_judged": len(speed)}
+    """Mean gait and style compliance and the share of speed-compliant episodes over ``rows`` (None-free)."""
+    judged = {key: [r[key] for r in rows if r.get(key) is not None]
+              for key in ("gait_compliance", "speed_compliance", "style_compliance")}
+    out = {key: float(np.mean(values)) if values else None for key, values in judged.items()}
+    return {**out, "speed_judged": len(judged["speed_compliance"]), "style_judged": len(judged["style_compliance"])}

@@ -91,10 +91,11 @@ class EpisodeMonitor(Node):
 
 
 def locomotion(sim) -> dict:
-    """The speed and gait the scene's instruction asks for (what compliance is measured against)."""
+    """The speed, gait and style the scene's instruction asks for (what compliance is measured against)."""
     priv = sim.privileged()
     return {"speed": priv["speed"], "gait": priv["gait"], "speed_scale": priv["speed_scale"],
-            "gait_preset": priv["gait_preset"]}
+            "gait_preset": priv["gait_preset"], "style": priv.get("style", ""),
+            "style_values": dict(priv.get("style_values", {}))}
 
 
 def run_graph_episode(context, policy, task: str, seed: int, *, suite: str = "", image_size: int = 120,

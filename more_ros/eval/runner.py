@@ -59,10 +59,11 @@ def _episode_row(outcome) -> dict:
     row = {"task": outcome.task, "seed": outcome.seed, "instruction": outcome.instruction,
            "success": outcome.success, "reason": outcome.reason,
            "time_s": round(outcome.time_s, 3), "wall_s": round(outcome.wall_s, 3),
-           "speed": loco.get("speed"), "gait": loco.get("gait"), "commands": len(outcome.commands)}
+           "speed": loco.get("speed"), "gait": loco.get("gait"), "style": loco.get("style") or None,
+           "commands": len(outcome.commands)}
     if loco:
         row.update(compliance.episode_compliance(np.array(outcome.commands), loco["gait_preset"],
-                                                 loco["speed_scale"]))
+                                                 loco["speed_scale"], loco.get("style_values")))
     return row
 
 
@@ -186,19 +187,21 @@ def _rates(mine: list[dict]) -> dict:
 
 
 def summarise(rows: list[dict], suite: str, checkpoint: str, mode: str, episodes_per_task: int) -> dict:
-    """Success and gait / speed compliance per task, per gait word, and on average."""
+    """Success and gait / speed / style compliance per task, per gait word, per style phrase, and on average."""
     tasks = {}
     for task in dict.fromkeys(r["task"] for r in rows):
         mine = [r for r in rows if r["task"] == task]
         tasks[task] = {**_rates(mine), "mean_time_s": float(np.mean([r["time_s"] for r in mine]))}
     gaits = {g: _rates([r for r in rows if r.get("gait") == g])
              for g in sorted({r["gait"] for r in rows if r.get("gait")})}
+    styles = {s: _rates([r for r in rows if r.get("style") == s])
+              for s in sorted({r["style"] for r in rows if r.get("style")})}
     average = float(np.mean([t["success_rate"] for t in tasks.values()])) if tasks else 0.0
     overall = compliance.summarise(rows)
     return {"suite": suite, "checkpoint": checkpoint, "mode": mode, "episodes_per_task": episodes_per_task,
-            "tasks": tasks, "gaits": gaits, "average": average,
+            "tasks": tasks, "gaits": gaits, "styles": styles, "average": average,
             "gait_compliance": overall["gait_compliance"], "speed_compliance": overall["speed_compliance"],
-            "episodes": rows}
+            "style_compliance": overall["style_compliance"], "episodes": rows}
 
 
 def markdown_table(result: dict) -> str:
@@ -208,6 +211,8 @@ def markdown_table(result: dict) -> str:
     rows = [("success", "success_rate", result["average"]),
             ("gait compliance", "gait_compliance", result.get("gait_compliance")),
             ("speed compliance", "speed_compliance", result.get("speed_compliance"))]
+    if result.get("style_compliance") is not None:  # a suite whose instructions carry style phrases
+        rows.append(("style compliance", "style_compliance", result["style_compliance"]))
     lines = ["| | " + " | ".join(names + ["average"]) + " |", "|---|" + "---|" * (len(names) + 1)]
     for label, key, overall in rows:
         lines.append(f"| {label} | " + " | ".join(fmt(result["tasks"][n].get(key)) for n in names)

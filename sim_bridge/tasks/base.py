@@ -169,7 +169,8 @@ class Task:
 
     def privileged(self, sim) -> dict:
         out = {"time_limit_s": self.config.time_limit_s, "speed_scale": self.speed_scale,
-               "gait_preset": self.gait, "style_values": dict(STYLE_PHRASES.get(self.style_phrase, {})),
+               "gait_preset": self.gait, "style": self.style_phrase,
+               "style_values": dict(STYLE_PHRASES.get(self.style_phrase, {})),
                "colour": self.colour_word, "object": self.object_word,
                "start_pose": list(self.start_pose)}
         out.update(self.facts(sim))
