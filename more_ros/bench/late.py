@@ -41,7 +41,7 @@ RUN_SPEEDS = (0.33, 0.67, 1.0)
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
-    parser.add_argument("--runs", type=int, default=16, help="runs per row (seeds 0 .. RUNS-1)")
+    parser.add_argument("--runs", type=int, default=32, help="runs per row (seeds 0 .. RUNS-1)")
     parser.add_argument("--seconds", type=float, default=6.0, help="sim seconds per run")
     parser.add_argument("--stall-chance", type=float, default=0.05,
                         help="chance per 10 ms batch that the controller then stalls")
