@@ -114,8 +114,8 @@ class TrainConfig:
     unseen_word_insert: float = 0.0
     # Gait-balanced sampling: a frame is drawn with weight n_g ** -gait_balance, n_g the number of
     # training frames whose gait phases (theta1..3 bins) are its own. 0: every frame alike; 1: every
-    # gait equally often. Data where most episodes trot teach "normally" to mean "trot" unless the
-    # other gaits are drawn up to it.
+    # gait equally often. For data where one gait dominates (91 % of the language stage's frames
+    # trot); docs/experiments.md, "Gait-balanced sampling", says what it did there.
     gait_balance: float = 0.0
     # Colour grounding (more_ros.model.colours): overrides the model config's colour_grounding
     # unless None. Fine-tuning an ungrounded checkpoint with it on fits the new colour map on
