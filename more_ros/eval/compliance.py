@@ -37,23 +37,24 @@ def expected_speed_mps(speed_scale: float) -> float:
     return max(MIN_SPEED_MPS, TOP_SPEED_MPS * float(speed_scale))
 
 
-def gait_compliance(commands: np.ndarray, gait_preset: str) -> float | None:
-    """Share of ``commands`` (N, 12) in ``gait_preset``'s phases; None for no commands."""
+def _share_in_bins(commands: np.ndarray, target: np.ndarray, dims: list[int]) -> float | None:
+    """Share of ``commands`` (N, 12) whose bins in ``dims`` are ``target``'s; None for no commands."""
     commands = np.asarray(commands, dtype=np.float64).reshape(-1, cmd.NUM_DIMS)
     if not len(commands):
         return None
-    want = cmd.encode(cmd.make_command(gait_preset))[cmd.GAIT_INDICES]
-    return float(np.mean((cmd.encode(commands)[:, cmd.GAIT_INDICES] == want).all(axis=1)))
+    return float(np.mean((cmd.encode(commands)[:, dims] == cmd.encode(target)[dims]).all(axis=1)))
+
+
+def gait_compliance(commands: np.ndarray, gait_preset: str) -> float | None:
+    """Share of ``commands`` (N, 12) in ``gait_preset``'s phases; None for no commands."""
+    return _share_in_bins(commands, cmd.make_command(gait_preset), cmd.GAIT_INDICES)
 
 
 def style_compliance(commands: np.ndarray, style_values: dict[str, float]) -> float | None:
     """Share of ``commands`` (N, 12) whose dimensions named in ``style_values`` are those values."""
-    commands = np.asarray(commands, dtype=np.float64).reshape(-1, cmd.NUM_DIMS)
-    if not style_values or not len(commands):
+    if not style_values:
         return None
-    dims = [cmd.INDEX[name] for name in style_values]
-    want = cmd.encode(cmd.make_command(**style_values))[dims]
-    return float(np.mean((cmd.encode(commands)[:, dims] == want).all(axis=1)))
+    return _share_in_bins(commands, cmd.make_command(**style_values), [cmd.INDEX[n] for n in style_values])
 
 
 def commanded_gait(commands: np.ndarray) -> tuple[str | None, float]:

@@ -186,16 +186,18 @@ def _rates(mine: list[dict]) -> dict:
             **compliance.summarise(mine)}
 
 
+def _rates_by(rows: list[dict], key: str) -> dict:
+    """_rates per value of ``key`` (a gait word, a style phrase), over the rows that have one."""
+    return {v: _rates([r for r in rows if r.get(key) == v]) for v in sorted({r[key] for r in rows if r.get(key)})}
+
+
 def summarise(rows: list[dict], suite: str, checkpoint: str, mode: str, episodes_per_task: int) -> dict:
     """Success and gait / speed / style compliance per task, per gait word, per style phrase, and on average."""
     tasks = {}
     for task in dict.fromkeys(r["task"] for r in rows):
         mine = [r for r in rows if r["task"] == task]
         tasks[task] = {**_rates(mine), "mean_time_s": float(np.mean([r["time_s"] for r in mine]))}
-    gaits = {g: _rates([r for r in rows if r.get("gait") == g])
-             for g in sorted({r["gait"] for r in rows if r.get("gait")})}
-    styles = {s: _rates([r for r in rows if r.get("style") == s])
-              for s in sorted({r["style"] for r in rows if r.get("style")})}
+    gaits, styles = _rates_by(rows, "gait"), _rates_by(rows, "style")
     average = float(np.mean([t["success_rate"] for t in tasks.values()])) if tasks else 0.0
     overall = compliance.summarise(rows)
     return {"suite": suite, "checkpoint": checkpoint, "mode": mode, "episodes_per_task": episodes_per_task,
