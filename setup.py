@@ -40,6 +40,11 @@ setup(
         "imageio>=2.30",
         "av>=12",
         "pillow>=10",
+        # the ONNX Runtime inference engine (more_ros.model.onnx_decoder): torch.onnx's exporter
+        # needs onnx and onnxscript; all three MIT / Apache-2.0
+        "onnxruntime==1.30.0",
+        "onnx>=1.18",
+        "onnxscript==0.7.2",
     ],
     extras_require={"dev": ["pytest>=8", "pytest-timeout>=2.3"]},
     zip_safe=True,

@@ -18,6 +18,16 @@ def pytest_collection_modifyitems(items):
             item.add_marker(pytest.mark.ros)
 
 
+@pytest.fixture(scope="session", autouse=True)
+def onnx_graph_of_the_shipped_policy():
+    """The nodes and the CLI run the ONNX engine, which exports a checkpoint's graph on its first
+    use (about 30 s, then cached): done here once, so that no node's start in a test waits on it."""
+    from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
+
+    if DEFAULT_CHECKPOINT.is_file():
+        MorePolicy.from_checkpoint(DEFAULT_CHECKPOINT, engine="onnx")
+
+
 @pytest.fixture
 def ros_context():
     """A fresh rclpy context, shut down after the test."""

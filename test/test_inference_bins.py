@@ -1,8 +1,8 @@
 """The shipped policy decodes the same bins as when its golden file was written, on 2,016 dataset frames.
 
-Speed work on inference (fused adapters, the one-token decode step, the glyph features) must not
-change a single chosen bin. The golden file holds, for the 504 frames of the sample dataset
-(bags/sample) each with four instructions (its episode's own and three others, with and without
+Speed work on inference (fused adapters, the one-token decode step, the glyph features, the
+ONNX Runtime engine) must not change a single chosen bin. The golden file holds, for the 504
+frames of the sample dataset (bags/sample) each with four instructions (its episode's own and three others, with and without
 the speed and gait clause), the 12 bins the shipped checkpoint chose, one frame at a time, as
 vla_node does. After retraining the shipped checkpoint, write it again from the code before
 the change under test:
@@ -43,8 +43,8 @@ def frames_and_instructions(workdir: Path) -> tuple[list[np.ndarray], list[str]]
     return images, texts
 
 
-def decode_one_at_a_time(images, texts) -> np.ndarray:
-    policy = MorePolicy.from_checkpoint(DEFAULT_CHECKPOINT)
+def decode_one_at_a_time(images, texts, engine: str = "torch") -> np.ndarray:
+    policy = MorePolicy.from_checkpoint(DEFAULT_CHECKPOINT, engine=engine)
     return np.stack([policy.act_bins(image[None], [text])[0] for image, text in zip(images, texts)]).astype(np.uint8)
 
 
@@ -52,14 +52,15 @@ def checkpoint_sha() -> str:
     return hashlib.sha256(DEFAULT_CHECKPOINT.read_bytes()).hexdigest()
 
 
-def test_the_shipped_policy_chooses_the_golden_bins(tmp_path):
+@pytest.mark.parametrize("engine", ["torch", "onnx"])
+def test_the_shipped_policy_chooses_the_golden_bins(tmp_path, engine):
     golden = np.load(GOLDEN)
     if str(golden["checkpoint_sha256"]) != checkpoint_sha():
         pytest.fail(f"{GOLDEN.name} was written for another checkpoint: write it again from the code before "
                     "the change (python test/test_inference_bins.py --write)")
     images, texts = frames_and_instructions(tmp_path)
     assert len(images) == len(golden["bins"]) == 2016
-    bins = decode_one_at_a_time(images, texts)
+    bins = decode_one_at_a_time(images, texts, engine)
     differ = np.flatnonzero((bins != golden["bins"]).any(1))
     assert differ.size == 0, f"{differ.size} of {len(bins)} frames decode other bins, e.g. frame {differ[:5]}"
 

@@ -14,8 +14,11 @@ def test_bench_vla_prints_one_json_object(capsys):
     assert rc == 0
     result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     for key in ("ms_per_action", "action_hz", "kv_cache_speedup", "moe_overhead_ratio", "fusion_speedup",
-                "train_samples_per_s", "train_samples_per_s_inline", "compute_bound_ms", "roofline_ratio"):
+                "train_samples_per_s", "train_samples_per_s_inline", "compute_bound_ms", "roofline_ratio",
+                "ms_per_action_torch", "engine_speedup", "onnx_decoder_ms"):
         assert result[key] > 0, key
+    assert result["engine"] == "onnx"  # vla_node's engine, eager torch timed beside it
+    assert result["engine_speedup"] == pytest.approx(result["ms_per_action_torch"] / result["ms_per_action"], rel=0.02)
     roof = result["roofline"]
     assert result["roofline_ratio"] == pytest.approx(result["ms_per_action"] / result["compute_bound_ms"], rel=0.02)
     assert roof["mflops_per_action"] == pytest.approx(sum(roof["mflops"].values()), abs=0.2)

@@ -111,11 +111,11 @@ class Killed(Exception):
     pass
 
 
-@pytest.mark.parametrize("word_noise", [0.0, 0.3])
-def test_killed_run_resumes_from_its_checkpoint(tmp_path, word_noise):
+@pytest.mark.parametrize("word_noise, rephrase", [(0.0, 0.0), (0.3, 0.5)])
+def test_killed_run_resumes_from_its_checkpoint(tmp_path, word_noise, rephrase):
     data = SyntheticDataset(100, seed=2)
     cfg = _config(steps=6, checkpoint_every=3, log_every=1, batch_size=4,
-                  unseen_word_replace=word_noise, unseen_word_insert=word_noise)
+                  unseen_word_replace=word_noise, unseen_word_insert=word_noise, rephrase=rephrase)
     model_cfg = ModelConfig(**TINY)
     straight = Trainer(cfg, data, tmp_path / "straight", model_cfg, progress=False).fit()
 
@@ -177,6 +177,8 @@ def test_unseen_word_noise_probabilities_are_checked():
         TrainConfig(unseen_word_replace=1.0)
     with pytest.raises(ValueError, match="unseen_word_insert"):
         TrainConfig(unseen_word_insert=-0.1)
+    with pytest.raises(ValueError, match="rephrase"):
+        TrainConfig(rephrase=1.5)
 
 
 def test_ablation_configs():

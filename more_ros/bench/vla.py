@@ -5,10 +5,11 @@
 
 ms_per_action / action_hz: the default model (DEFAULT_CHECKPOINT if present,
 else the default config with fresh adapters: same compute), one 120x120 image
-and a suite instruction -> the full 12-D command through MorePolicy.act, on
-``--threads`` CPU threads. ``roofline`` (more_ros.bench.roofline): FLOPs per action,
-this machine's matmul GFLOP/s at the model's shapes in the same run, ``compute_bound_ms``,
-``roofline_ratio`` = ms_per_action / compute_bound_ms, and where the time goes.
+and a suite instruction -> the full 12-D command through MorePolicy.act with ``--engine``
+(onnx, as vla_node runs it; eager torch beside it: engine_speedup), on ``--threads`` CPU
+threads. ``roofline`` (more_ros.bench.roofline): FLOPs per action, this machine's matmul
+GFLOP/s at the model's shapes in the same run, ``compute_bound_ms``, ``roofline_ratio`` =
+ms_per_action / compute_bound_ms, and where the time goes (phases as eager torch runs them).
 kv_cache_speedup: decode without the KV cache over with it. moe_overhead_ratio: "more"
 over "dense" (single LoRA), same backbone, timed interleaved, both with their adapters fused
 for inference (lora.py); fusion_speedup: the same MoRE policy unfused over fused. Every figure
@@ -90,15 +91,24 @@ def train_samples_per_s(steps: int, batch_size: int, model_cfg: ModelConfig) -> 
 
 
 def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, train_steps: int = 10,
-            train_batch: int = 16) -> dict:
+            train_batch: int = 16, engine: str = "onnx") -> dict:
     torch.set_num_threads(threads)
     load_before = os.getloadavg()[0]
     path = checkpoint or (DEFAULT_CHECKPOINT if DEFAULT_CHECKPOINT.exists() else None)
-    policy = MorePolicy.from_checkpoint(path) if path else MorePolicy.from_config(ModelConfig())
+    eager = MorePolicy.from_checkpoint(path) if path else MorePolicy.from_config(ModelConfig())
+    policy = eager if engine == "torch" else MorePolicy(eager.model, eager.metadata, engine)
     image = np.random.default_rng(0).integers(0, 256, (120, 120, 3), dtype=np.uint8)
     for _ in range(3):
         policy.act(image, INSTRUCTION)
-    ms = 1000.0 * median_seconds(lambda: policy.act(image, INSTRUCTION), repeats)
+    # the deploy engine against eager torch, interleaved in this process
+    engines = interleaved_ms({engine: lambda: policy.act(image, INSTRUCTION),
+                              "torch": lambda: eager.act(image, INSTRUCTION)}, repeats)
+    ms = engines[engine]
+    decoder_ms = None
+    if policy.onnx_decoder is not None:
+        with torch.inference_mode():
+            embeds = policy.model.embed(*policy._inputs(image[None], [INSTRUCTION]))
+        decoder_ms = 1000.0 * median_seconds(lambda: policy.onnx_decoder(embeds), repeats)
 
     model = policy.model
     patches = patchify(torch.from_numpy(image)[None], model.cfg.patch_size)
@@ -108,18 +118,22 @@ def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, 
 
     cfg = model.cfg
     same_base = {k: v for k, v in vars(cfg).items() if k != "variant"}
-    more = policy if cfg.variant == "more" else MorePolicy.from_config(ModelConfig(**{**same_base, "variant": "more"}))
+    more = eager if cfg.variant == "more" else MorePolicy.from_config(ModelConfig(**{**same_base, "variant": "more"}))
     dense = MorePolicy.from_config(ModelConfig(**{**same_base, "variant": "dense"}))
     unfused = copy.deepcopy(more)
     unfused.model.fuse_adapters(False)  # the training weights as they are: the fusion's baseline
     variants = interleaved_ms({"more": lambda: more.act(image, INSTRUCTION),
                                "dense": lambda: dense.act(image, INSTRUCTION),
                                "more_unfused": lambda: unfused.act(image, INSTRUCTION)}, repeats)
-    roof = roofline.measure(policy, image, INSTRUCTION, repeats)
+    roof = roofline.measure(eager, image, INSTRUCTION, repeats)  # the phases as eager torch runs them
     train = train_samples_per_s(train_steps, train_batch, model.cfg)
     result = {
+        "engine": engine,
         "ms_per_action": round(ms, 2),
         "action_hz": round(1000.0 / ms, 1),
+        "ms_per_action_torch": round(engines["torch"], 2),
+        "engine_speedup": round(engines["torch"] / ms, 2),  # eager torch over the engine, same run
+        "onnx_decoder_ms": None if decoder_ms is None else round(decoder_ms, 2),  # prefix + decode steps in ORT
         "compute_bound_ms": roof["compute_bound_ms"],
         "roofline_ratio": round(ms / roof["compute_bound_ms"], 2),
         "bound_ratio": round(ms / roof["bound_ms"], 2),  # against compute and the decode steps' weight reads
@@ -175,6 +189,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--domain-id", type=int, default=None, metavar="N",
                         help="--graph: ROS_DOMAIN_ID of the run (default: $ROS_DOMAIN_ID, else one from the pid)")
     parser.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    parser.add_argument("--engine", choices=["onnx", "torch"], default="onnx",
+                        help="inference engine timed as ms_per_action (eager torch is timed beside it)")
     parser.add_argument("--repeats", type=int, default=30, help="timed repeats per figure (median)")
     parser.add_argument("--checkpoint", help="a MoRE checkpoint (default: DEFAULT_CHECKPOINT if it exists)")
     parser.add_argument("--train-steps", type=int, default=10, help="training steps timed for train_samples_per_s")
@@ -186,5 +202,5 @@ def run(args) -> int:
         if result is not None:
             report(result, args.json)
         return code
-    result = measure(args.threads, args.repeats, args.checkpoint, args.train_steps)
+    result = measure(args.threads, args.repeats, args.checkpoint, args.train_steps, engine=args.engine)
     return report(result, args.json)

@@ -47,6 +47,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed-base", type=int, default=100_000, help="first scene seed of each task")
     parser.add_argument("--image-size", type=int, default=120, help="camera resolution fed to the policy")
     parser.add_argument("--threads", type=int, default=2, help="torch threads for inference (per worker)")
+    parser.add_argument("--engine", choices=["torch", "onnx"], default="torch",
+                        help="inference engine (the same bins; onnx exports a checkpoint's graph on first use, "
+                             "about 30 s, which an evaluation of a new checkpoint does not win back)")
     parser.add_argument("--workers", type=int, default=1,
                         help="parallel episode processes (each gets its own ROS_DOMAIN_ID); about one per core")
     parser.add_argument("--terminal-confirmations", type=int, default=TERMINAL_CONFIRMATIONS,
@@ -81,7 +84,7 @@ def run(args) -> int:
         print(f"more-ros eval: tasks {unknown} are not in suite {args.suite}", file=sys.stderr)
         return 2
     checkpoint = args.checkpoint or str(DEFAULT_CHECKPOINT)
-    policy = MorePolicy.from_checkpoint(checkpoint)
+    policy = MorePolicy.from_checkpoint(checkpoint, engine=args.engine)
     mode = "direct" if args.direct else "graph"
     out = Path(args.out or f"runs/eval/{suite.name}-{mode}")
     out.mkdir(parents=True, exist_ok=True)
@@ -96,6 +99,7 @@ def run(args) -> int:
 
     result = summarise(rows, suite.name, checkpoint, mode, args.episodes)
     result["terminal_confirmations"] = args.terminal_confirmations
+    result["engine"] = args.engine
     tmp = out / "eval.json.tmp"  # whole or absent: the recipe's eval stages take eval.json as done
     tmp.write_text(json.dumps(result, indent=2))
     os.replace(tmp, out / "eval.json")
@@ -149,8 +153,8 @@ def _run_workers(args, total: int, out: Path) -> list[dict]:
     base_domain = int(os.environ.get("ROS_DOMAIN_ID", "0"))
     shards = out / "shards"
     argv = ["eval", "--suite", args.suite, "--episodes", str(args.episodes), "--seed-base", str(args.seed_base),
-            "--image-size", str(args.image_size), "--threads", str(args.threads), "--out", str(out),
-            "--terminal-confirmations", str(args.terminal_confirmations)]
+            "--image-size", str(args.image_size), "--threads", str(args.threads), "--engine", args.engine,
+            "--out", str(out), "--terminal-confirmations", str(args.terminal_confirmations)]
     argv += ["--checkpoint", args.checkpoint] if args.checkpoint else []
     argv += ["--tasks", *args.tasks] if args.tasks else []
     argv += ["--direct"] if args.direct else []

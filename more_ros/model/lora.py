@@ -227,7 +227,7 @@ class MixLoRAFFN(nn.Module):
         gates = F.softmax(top, dim=-1)
         if self.last_router_probs is not None:
             self.last_router_probs = None
-        if x.shape[0] == 1:
+        if x.shape[0] == 1 and not torch.compiler.is_exporting():  # its cache of gathers is Python, not graph
             return self._one_token(fw, base, z, gates, experts)
         # Slot-major (K, T, .) dense in rank: the base add and gate products are contiguous broadcasts.
         (inner, n_r, _), k, t = fw.split, fw.top_k, x.shape[0]

@@ -477,16 +477,19 @@ class MoreModel(nn.Module):
         KV cache. use_cache=False: the whole sequence is recomputed for every
         token (the baseline of the kv_cache_speedup benchmark).
         """
-        b = prefix_ids.shape[0]
-        bins = torch.empty(b, command.NUM_DIMS, dtype=torch.long, device=prefix_ids.device)
-        embeds = self.embed(patches, prefix_ids)
-        attended = self.layout.attended(prefix_ids)
+        return self.decode_embeds(self.embed(patches, prefix_ids), self.layout.attended(prefix_ids), use_cache)
+
+    def decode_embeds(self, embeds: torch.Tensor, attended: torch.Tensor | None = None,
+                      use_cache: bool = True) -> torch.Tensor:
+        """``decode`` from the prefix's embeddings (B, P, d) on: the part that onnx_decoder exports."""
+        b = embeds.shape[0]
+        bins = torch.empty(b, command.NUM_DIMS, dtype=torch.long, device=embeds.device)
         if attended is not None:  # room for the action tokens, which are always read
             attended = F.pad(attended, (0, command.NUM_DIMS), value=True)
         cache = None
         if use_cache:
-            p = next(self.parameters())
-            cache = KVCache(len(self.layers), b, self.num_heads, self.max_len, self.head_dim, p.dtype, p.device)
+            cache = KVCache(len(self.layers), b, self.num_heads, self.max_len, self.head_dim, embeds.dtype,
+                            embeds.device)
         h = self.decoder(embeds, 0, cache, attended)[:, -1]
         pos = embeds.shape[1]
         embed_tokens = self.backbone.model.language_model.embed_tokens

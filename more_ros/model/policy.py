@@ -3,12 +3,15 @@
     policy = MorePolicy.from_checkpoint(DEFAULT_CHECKPOINT)
     command12 = policy.act(image_uint8_hxwx3, "go to the red cube")
 
-Images of another size are resized (PIL, bilinear) to the model's input;
+``engine="onnx"`` runs the decode in ONNX Runtime (more_ros.model.onnx_decoder: the same bins,
+fewer microseconds per op); "torch" runs it eagerly. Images of another size are resized (PIL,
+bilinear) to the model's input;
 anything but uint8 RGB is refused with a ValueError. An empty instruction is
 allowed; an overlong one is truncated with a warning.
 """
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -22,23 +25,36 @@ from more_ros.model.tokens import patchify, prepare_images
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent.parent / "assets" / "more_default.safetensors"
 # (NUM_BINS, 12): the command value of every bin of every dimension
 _BIN_VALUES = command.decode(np.repeat(np.arange(command.NUM_BINS)[:, None], command.NUM_DIMS, axis=1))
+ENGINES = ("torch", "onnx")
 
 
 class MorePolicy:
-    def __init__(self, model: MoreModel, metadata: dict | None = None):
+    def __init__(self, model: MoreModel, metadata: dict | None = None, engine: str = "torch"):
+        if engine not in ENGINES:
+            raise ValueError(f"engine {engine!r} is not one of {', '.join(ENGINES)}")
         self.model = model.eval()
         self.model.fuse_adapters()  # the policy never changes weights: merged copies are safe
         self.metadata = metadata or {}
+        self.engine = engine
+        self.onnx_decoder = None
+        if engine == "onnx":
+            from more_ros.model.onnx_decoder import OnnxDecoder  # onnxruntime loads only for this engine
+            try:
+                self.onnx_decoder = OnnxDecoder(self.model)
+            except Exception as exc:  # an export this torch cannot do must not stop the robot: eager instead
+                warnings.warn(f"ONNX engine unavailable ({type(exc).__name__}: {exc}); running eager torch")
+                self.engine = "torch"
 
     @classmethod
-    def from_checkpoint(cls, path: str | Path = DEFAULT_CHECKPOINT, backbone_dir: str | None = None) -> "MorePolicy":
+    def from_checkpoint(cls, path: str | Path = DEFAULT_CHECKPOINT, backbone_dir: str | None = None,
+                        engine: str = "torch") -> "MorePolicy":
         path = Path(path)
         if not path.is_file():
             hint = " (the default checkpoint is not built yet: train one with `more-ros train`)" \
                 if path == DEFAULT_CHECKPOINT else ""
             raise CheckpointError(f"checkpoint {path} does not exist{hint}")
         model, meta = load_model(path, backbone_dir)
-        return cls(model, meta)
+        return cls(model, meta, engine)
 
     @classmethod
     def from_config(cls, cfg: ModelConfig | None = None) -> "MorePolicy":
@@ -57,7 +73,10 @@ class MorePolicy:
     @torch.inference_mode()
     def act_bins(self, images, instructions: list[str]) -> np.ndarray:
         """uint8 images (B, H, W, 3) + B instructions -> bins (B, 12)."""
-        return self.model.decode(*self._inputs(images, instructions)).cpu().numpy()
+        patches, ids = self._inputs(images, instructions)
+        if self.onnx_decoder is None:
+            return self.model.decode(patches, ids).cpu().numpy()
+        return self.onnx_decoder(self.model.embed(patches, ids)).numpy()
 
     @torch.inference_mode()
     def expected_commands(self, images, instructions: list[str]) -> np.ndarray:

@@ -40,6 +40,7 @@ PARAMETERS = {
     "cmd_vel_topic": topics.CMD_VEL,
     "command_age_topic": topics.COMMAND_AGE,
     "num_threads": 1,  # config/vla.yaml says why
+    "inference_engine": "onnx",  # "onnx" | "torch" (more_ros.model.policy.ENGINES): the same bins
     "terminal_confirmations": TERMINAL_CONFIRMATIONS,  # consecutive T = 1 steps that end an episode
 }
 # An image is due when its stamp is this share of a period or less before the next due time:
@@ -51,14 +52,14 @@ WARM_UP_INSTRUCTION = "go to the box with the letter a"
 LATEST_IMAGE = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
-def load_policy(checkpoint: str, num_threads: int):
+def load_policy(checkpoint: str, num_threads: int, engine: str = "onnx"):
     # torch and the model: only a node that loads its own policy needs them (an in-process graph passes one)
     import torch
 
     from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
 
     torch.set_num_threads(max(1, num_threads))
-    policy = MorePolicy.from_checkpoint(checkpoint or DEFAULT_CHECKPOINT)
+    policy = MorePolicy.from_checkpoint(checkpoint or DEFAULT_CHECKPOINT, engine=engine)
     # The first calls build the kernels of every shape (about 0.7 s measured): before the node is
     # ready, not in the first command of the first episode. The instruction names a letter, so
     # the glyph features' kernels are built too.
@@ -74,7 +75,7 @@ class VlaNode(Node):
         p = {name: self.declare_parameter(name, default).value for name, default in PARAMETERS.items()}
         if not float(p["rate_hz"]) > 0:
             raise ValueError(f"parameter rate_hz must be positive, got {p['rate_hz']}")
-        policy = policy or load_policy(p["checkpoint"], int(p["num_threads"]))
+        policy = policy or load_policy(p["checkpoint"], int(p["num_threads"]), str(p["inference_engine"]))
         self.session = VlaSession(policy, int(p["terminal_confirmations"]))
         self.faults = FaultLog(self.get_logger())  # refused messages, per kind
         self.latest_image = None
