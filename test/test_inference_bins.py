@@ -2,10 +2,10 @@
 
 Speed work on inference (fused adapters, the one-token decode step, the glyph features, the
 ONNX Runtime engine) must not change a single chosen bin. The golden file holds, for the 504
-frames of the sample dataset (bags/sample) each with four instructions (its episode's own and three others, with and without
-the speed and gait clause), the 12 bins the shipped checkpoint chose, one frame at a time, as
-vla_node does. After retraining the shipped checkpoint, write it again from the code before
-the change under test:
+frames of the sample dataset (bags/sample) each with four instructions (its episode's own and
+three others, with and without the speed and gait clause), the 12 bins the shipped checkpoint
+chose, one frame at a time, as vla_node does. After retraining the shipped checkpoint, write it
+again from the code before the change under test:
 
     python test/test_inference_bins.py --write
 """
