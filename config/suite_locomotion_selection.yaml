@@ -1,9 +1,8 @@
 # Selection locomotion suite: the held-out gait and speed pairs of suite_heldout_locomotion.yaml in
 # other phrasings that no training or evaluation suite uses (nor more_ros.model.rephrase's forms),
 # for choosing between language methods on selection seeds (more-ros eval --direct --seed-base 200000).
-suite: the gait and speed pairs the language training suite
-# (suite_train_language.yaml) leaves out, in phrasings no training suite uses, on the scenes of
-# suite_heldout.yaml's seeds (disjoint from training). Gait and speed compliance are its figures.
+# The scenes are suite_heldout.yaml's kinds (disjoint from training); gait and speed compliance
+# are its figures.
 suite:
   ros__parameters:
     name: locomotion_selection

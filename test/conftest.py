@@ -20,7 +20,7 @@ def pytest_collection_modifyitems(items):
 
 @pytest.fixture(scope="session", autouse=True)
 def onnx_graph_of_the_shipped_policy():
-    """The nodes and the CLI run the ONNX engine, which exports a checkpoint's graph on its first
+    """vla_node and bench vla run the ONNX engine, which exports a checkpoint's graph on its first
     use (about 30 s, then cached): done here once, so that no node's start in a test waits on it."""
     from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
 

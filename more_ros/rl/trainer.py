@@ -352,18 +352,22 @@ class Trainer:
                                num_workers=self.cfg.data_workers, prefetch_factor=self.cfg.prefetch_batches,
                                worker_init_fn=_one_thread_per_worker))
 
+    def _step_seed(self) -> int:
+        """The seed of this step's text augmentation draws: a function of (seed, step, rank)."""
+        return (self.cfg.seed * 1_000_003 + self.step) * 64 + self.rank + 1
+
     def noisy_prefix(self, instructions: list[str]) -> tuple[torch.Tensor, tuple | None]:
         """The batch's prefix ids (instructions rephrased with chance ``rephrase``) and, with unseen-word
         noise on, its (mask, random embeddings): drawn from generators seeded by (seed, step, rank), so
         a resumed run draws the same."""
         layout, cfg = self.model.layout, self.cfg
         if cfg.rephrase:
-            rng = random.Random((cfg.seed * 1_000_003 + self.step) * 64 + self.rank + 1)
+            rng = random.Random(self._step_seed())
             instructions = [rephrase(t, rng) if rng.random() < cfg.rephrase else t for t in instructions]
         prefix = layout.prefix_ids(instructions)
         if not (cfg.unseen_word_replace or cfg.unseen_word_insert):
             return prefix.to(self.device), None
-        gen = torch.Generator().manual_seed((cfg.seed * 1_000_003 + self.step) * 64 + self.rank + 1)
+        gen = torch.Generator().manual_seed(self._step_seed())
         prefix, mask = layout.unseen_word_noise(prefix, gen, cfg.unseen_word_replace, cfg.unseen_word_insert,
                                                 self.model.grounded_token_ids)
         embed = self.model.backbone.model.language_model.embed_tokens.weight
