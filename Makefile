@@ -17,7 +17,7 @@ $(STAMP): setup.py setup.cfg
 	# The CPU build of torch first: an unpinned torch would pull a multi-GB CUDA build.
 	$(PY) -m pip install --quiet torch==2.13.0
 	$(PY) -m pip install --quiet -e ".[dev]"
-	# vla_node's ONNX graph of the shipped checkpoint (about 30 s once; cached in ~/.cache/more_ros)
+	# vla_node's ONNX graphs of the shipped checkpoint (about 15 s once; cached in ~/.cache/more_ros)
 	$(PY) -c "from more_ros.model.policy import MorePolicy; MorePolicy.from_checkpoint(engine='onnx')"
 	touch $(STAMP)
 

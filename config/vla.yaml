@@ -9,7 +9,8 @@ vla_node:
     # 1: in the graph the sim and the gait controller take the other cores' time, and a second
     # torch thread then waits on them (soak, 2 cores: command age p99 171 ms with 1, 820 ms with 2)
     num_threads: 1
-    # onnx: the decode as one ONNX Runtime graph (exported on the first start of a checkpoint, about
-    # 30 s, then cached in ~/.cache/more_ros/onnx); torch: eager. The same bins either way.
+    # onnx: the decode's guess and recheck passes as ONNX Runtime graphs (exported on the first start
+    # of a checkpoint, about 15 s, then cached in ~/.cache/more_ros/onnx); torch: eager. The same
+    # bins either way (the last action is the guess each decode checks).
     inference_engine: onnx
     terminal_confirmations: 3  # consecutive T = 1 steps that end an episode (1: the first one)

@@ -12,7 +12,7 @@ from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
 
 SUITE = str(config_path("suite_train.yaml"))
 # Scenes (eval seeds) on which the two paths are compared.
-AGREEMENT_EPISODES = [("go_to", 100_001), ("distinguish", 100_010)]  # a success and a failure (wrong letter)
+AGREEMENT_EPISODES = [("go_to", 100_001), ("distinguish", 100_004)]  # a success and a failure (wrong letter)
 
 
 @pytest.fixture(scope="module")

@@ -92,10 +92,12 @@ def test_probe_asks_only_about_props_in_the_cameras_view(sim_and_suite):
 
 def test_the_shipped_policy_turns_towards_the_named_letter(sim_and_suite):
     # Glyph affinity is what makes the shipped policy's turn follow the named letter: on these
-    # scenes its probe is far above the 0.5 of a policy blind to the instruction (0.82 measured).
+    # scenes its probe is far above the 0.5 of a policy blind to the instruction (measured 0.739;
+    # the previous default 0.716). 24 scenes, 134 pairs: on 6 (33 pairs) the two scored 0.697 and
+    # 0.727 and a blind policy's standard error is 0.09; here it is 0.04.
     sim, suite = sim_and_suite
-    result = probe_task(MorePolicy.from_checkpoint(), sim, suite, "distinguish", range(6), at_s=(0.0, 1.0))
-    assert result["frames"] == 12 and result["pairs"] >= 20
+    result = probe_task(MorePolicy.from_checkpoint(), sim, suite, "distinguish", range(24), at_s=(0.0, 1.0))
+    assert result["frames"] == 48 and result["pairs"] >= 100
     assert result["score"] > 0.7
 
 

@@ -1,50 +1,43 @@
 """The shipped policy decodes the same bins as when its golden file was written, on 2,016 dataset frames.
 
 Speed work on inference (fused adapters, the one-token decode step, the glyph features, the
-ONNX Runtime engine) must not change a single chosen bin. The golden file holds, for the 504
-frames of the sample dataset (bags/sample) each with four instructions (its episode's own and
-three others, with and without the speed and gait clause), the 12 bins the shipped checkpoint
-chose, one frame at a time, as vla_node does. After retraining the shipped checkpoint, write it
-again from the code before the change under test:
+ONNX Runtime engine, guess-and-check decoding) must not change a single chosen bin. The golden
+file holds, for the 504 frames of the sample dataset (bags/sample) each with four instructions
+(its episode's own and three others, with and without the speed and gait clause), the 12 bins
+the shipped checkpoint chose step by step, one frame at a time, as vla_node does. Each engine
+decodes them in that order with the last call's bins as its guess, so the guesses are often
+wrong (another instruction's gait and speed). After retraining the shipped checkpoint, write
+the file again from the code before the change under test:
 
     python test/test_inference_bins.py --write
 """
 import hashlib
-import io
 import sys
 from pathlib import Path
 
 import numpy as np
-import pyarrow.parquet as pq
 import pytest
-from PIL import Image
 
-from more_ros.data.convert import convert
-from more_ros.data.lerobot import task_texts
+from more_ros.bench.vla import recorded_frames
 from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
 
-ROOT = Path(__file__).resolve().parent.parent
 GOLDEN = Path(__file__).resolve().parent / "data" / "shipped_bins.npz"
 OTHER_INSTRUCTIONS = ("walk over to the red ball", "go to the box with the letter b fast with a trotting gait",
                       "get low and crawl beneath the bar")
 
 
 def frames_and_instructions(workdir: Path) -> tuple[list[np.ndarray], list[str]]:
-    root = workdir / "sample"
-    convert([ROOT / "bags" / "sample"], root, progress=False)
-    data = pq.read_table(root / "data/chunk-000/file-000.parquet").to_pydict()
-    task_text = task_texts(pq.read_table(root / "meta/tasks.parquet"))
     images, texts = [], []
-    for cell, task in zip(data["observation.images.front"], data["task_index"]):
-        image = np.asarray(Image.open(io.BytesIO(cell["bytes"])).convert("RGB"))
-        for text in (task_text[int(task)], *OTHER_INSTRUCTIONS):
+    for image, own in zip(*recorded_frames(workdir)):
+        for text in (own, *OTHER_INSTRUCTIONS):
             images.append(image)
             texts.append(text)
     return images, texts
 
 
-def decode_one_at_a_time(images, texts, engine: str = "torch") -> np.ndarray:
+def decode_one_at_a_time(images, texts, engine: str = "torch", speculative: bool = True) -> np.ndarray:
     policy = MorePolicy.from_checkpoint(DEFAULT_CHECKPOINT, engine=engine)
+    policy.speculative = speculative
     return np.stack([policy.act_bins(image[None], [text])[0] for image, text in zip(images, texts)]).astype(np.uint8)
 
 
@@ -71,7 +64,7 @@ if __name__ == "__main__":
     if sys.argv[1:] != ["--write"]:
         sys.exit(__doc__)
     with tempfile.TemporaryDirectory() as tmp:
-        bins = decode_one_at_a_time(*frames_and_instructions(Path(tmp)))
+        bins = decode_one_at_a_time(*frames_and_instructions(Path(tmp)), speculative=False)
     GOLDEN.parent.mkdir(exist_ok=True)
     np.savez_compressed(GOLDEN, bins=bins, checkpoint_sha256=np.array(checkpoint_sha()))
     print(f"wrote {GOLDEN}: {len(bins)} frames")

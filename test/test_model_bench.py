@@ -15,10 +15,14 @@ def test_bench_vla_prints_one_json_object(capsys):
     result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     for key in ("ms_per_action", "action_hz", "kv_cache_speedup", "moe_overhead_ratio", "fusion_speedup",
                 "train_samples_per_s", "train_samples_per_s_inline", "compute_bound_ms", "roofline_ratio",
-                "ms_per_action_torch", "engine_speedup", "onnx_decoder_ms"):
+                "ms_per_action_torch", "engine_speedup", "onnx_decoder_ms_unguessed", "ms_per_action_stepwise",
+                "speculative_speedup"):
         assert result[key] > 0, key
+    assert 1 <= result["decode_passes_mean"] <= 12
     assert result["engine"] == "onnx"  # vla_node's engine, eager torch timed beside it
     assert result["engine_speedup"] == pytest.approx(result["ms_per_action_torch"] / result["ms_per_action"], rel=0.02)
+    assert result["speculative_speedup"] == pytest.approx(
+        result["ms_per_action_stepwise"] / result["ms_per_action_torch"], rel=0.02)
     roof = result["roofline"]
     assert result["roofline_ratio"] == pytest.approx(result["ms_per_action"] / result["compute_bound_ms"], rel=0.02)
     assert roof["mflops_per_action"] == pytest.approx(sum(roof["mflops"].values()), abs=0.2)

@@ -93,7 +93,7 @@ def test_a_local_fuyu_acts_as_fuyu_itself_computes(fuyu_dir):
 
 def test_a_padded_prefix_is_masked_as_fuyu_masks_the_processors_padding(fuyu_dir):
     """Two instructions of different lengths in one batch: each row as FuyuForCausalLM computes it with the
-    attention mask, and the cached decode equals the uncached one."""
+    attention mask, and the cached decode equals the uncached one and the guess-and-check one."""
     model = MoreModel(ModelConfig(backbone_dir=str(fuyu_dir), max_text_tokens=8, **TINY)).eval()
     patches = patchify(torch.from_numpy(np.stack([image(0), image(1)])), PATCH)
     prefix = model.layout.prefix_ids(["go to the red cube", "crawl under"])
@@ -109,7 +109,10 @@ def test_a_padded_prefix_is_masked_as_fuyu_masks_the_processors_padding(fuyu_dir
         unmasked = model.backbone(input_ids=full, pixel_values=patches, use_cache=False).logits[:, -12:]
     assert torch.allclose(ours, theirs, atol=1e-4), (ours - theirs).abs().max()
     assert not torch.allclose(ours, unmasked, atol=1e-4)  # the padding would have changed the answer
-    assert torch.equal(model.decode(patches, prefix), model.decode(patches, prefix, use_cache=False))
+    decoded = model.decode(patches, prefix)
+    assert torch.equal(decoded, model.decode(patches, prefix, use_cache=False))
+    for draft in (bins, decoded):  # a wrong guess and the right one
+        assert torch.equal(model.decode(patches, prefix, draft=draft), decoded)
 
 
 def test_refusals_name_the_directory_and_the_missing_part(fuyu_dir, tmp_path):

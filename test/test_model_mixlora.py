@@ -172,6 +172,26 @@ def test_decoding_emits_only_valid_bins_and_cache_matches_no_cache():
     assert command.decode(bins.numpy()).shape == (3, 12)
 
 
+@pytest.mark.parametrize("variant", ["more", "dense"])
+def test_guess_and_check_decodes_the_greedy_bins_whatever_the_guess(variant):
+    model = MoreModel(ModelConfig(variant=variant, **TINY)).eval()
+    _randomise_lora_b(model)
+    model.fuse_adapters()
+    patches, prefix, random_bins = _inputs(model, batch=3)
+    greedy = model.decode(patches, prefix)
+    one_wrong = greedy.clone()
+    one_wrong[:, 2] = (one_wrong[:, 2] + 1) % command.NUM_BINS
+    with torch.inference_mode():
+        embeds = model.embed(patches, prefix)
+        for draft, most_passes in ((greedy, 1), (one_wrong, 2), (random_bins, 12), (None, 12)):
+            bins, passes = model.decode_speculative(embeds, draft)
+            assert torch.equal(bins, greedy) and 1 <= passes <= most_passes
+        assert model.decode_speculative(embeds, greedy)[1] == 1  # a right guess: one pass
+        # the untrained model's later bins follow every earlier token: a wrong guess takes passes
+        assert model.decode_speculative(embeds, random_bins)[1] > 2
+    assert torch.equal(model.decode(patches, prefix, draft=one_wrong), greedy)
+
+
 def test_fuyu_8b_shape_on_meta_device_has_expected_parameter_count():
     from transformers import FuyuConfig, FuyuForCausalLM
 

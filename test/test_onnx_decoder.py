@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from more_ros.model import onnx_decoder
+from more_ros.model.onnx_decoder import GRAPHS
 from more_ros.model.more import ModelConfig, MoreModel
 from more_ros.model.policy import MorePolicy
 
@@ -39,19 +40,26 @@ def test_onnx_engine_decodes_the_same_bins_as_eager_torch(cache):
     model = tiny_model(0)
     eager, onnx = MorePolicy(model), MorePolicy(model, engine="onnx")
     images = np.random.default_rng(0).integers(0, 256, (3, 120, 120, 3), dtype=np.uint8)
-    for image, text in zip(images, INSTRUCTIONS):  # one at a time, as vla_node acts (one graph: batch 1)
+    for image, text in zip(images, INSTRUCTIONS):  # one at a time, as vla_node acts (batch 1)
         np.testing.assert_array_equal(onnx.act(image, text), eager.act(image, text))
-    assert [p.name for p in cache.iterdir()] == [onnx.onnx_decoder.path(1).name]
+    eager.speculative = False
+    for image, text in zip(images[::-1], INSTRUCTIONS):  # guesses from other images and instructions
+        np.testing.assert_array_equal(onnx.act(image, text), eager.act(image, text))
+        assert 1 <= onnx.last_passes <= 12
+    np.testing.assert_array_equal(onnx.act(image, text), eager.act(image, text))
+    assert onnx.last_passes == 1  # the same frame again: the guess is right
+    assert sorted(p.name for p in cache.iterdir()) == sorted(onnx.onnx_decoder.path(g, 1).name for g in GRAPHS)
 
 
 def test_a_graph_is_exported_once_per_model_and_a_failed_export_leaves_nothing(cache, monkeypatch):
-    exported = sorted(cache.iterdir())  # the first test's graph of tiny_model(0)
+    exported = sorted(cache.iterdir())  # the first test's graphs of tiny_model(0)
 
     def no_export(*args, **kwargs):
         raise AssertionError("exported again")
     with monkeypatch.context() as m:
         m.setattr(onnx_decoder, "export", no_export)
-        assert [MorePolicy(tiny_model(0), engine="onnx").onnx_decoder.path(1)] == exported
+        decoder = MorePolicy(tiny_model(0), engine="onnx").onnx_decoder
+        assert sorted(decoder.path(graph, 1) for graph in GRAPHS) == exported
 
     def killed(program, path, *args, **kwargs):  # the process dies while the file is being written
         (Path(path).parent / Path(path).name).write_bytes(b"\0" * 100)

@@ -4,12 +4,18 @@
     more-ros bench vla --graph --json    # through real DDS: the command age in the running graph
 
 ms_per_action / action_hz: the default model (DEFAULT_CHECKPOINT if present,
-else the default config with fresh adapters: same compute), one 120x120 image
-and a suite instruction -> the full 12-D command through MorePolicy.act with ``--engine``
-(onnx, as vla_node runs it; eager torch beside it: engine_speedup), on ``--threads`` CPU
-threads. ``roofline`` (more_ros.bench.roofline): FLOPs per action, this machine's matmul
-GFLOP/s at the model's shapes in the same run, ``compute_bound_ms``, ``roofline_ratio`` =
-ms_per_action / compute_bound_ms, and where the time goes (phases as eager torch runs them).
+else the default config with fresh adapters: same compute) -> the full 12-D command through
+MorePolicy.act with ``--engine`` (onnx, as vla_node runs it), on ``--threads`` CPU threads,
+over the sample recording's camera frames in their order with its episode's instruction
+(``recorded_frames``): the decode checks the last action as its guess (more.speculative_decode),
+so a benchmark of one image repeated would time right guesses only. Beside it, interleaved in
+the same run: eager torch (engine_speedup) and eager torch decoding step by step
+(ms_per_action_stepwise, speculative_speedup); decode_passes_mean is the engine's mean decoder
+passes per action (1 when the guess is right, 12 at most). ``roofline``
+(more_ros.bench.roofline): FLOPs per action (of the step-by-step decode, the least an action
+needs; a recheck pass adds about the decode steps' FLOPs), this machine's matmul GFLOP/s at the
+model's shapes in the same run, ``compute_bound_ms``, ``roofline_ratio`` = ms_per_action /
+compute_bound_ms, and where the time goes (phases as eager torch runs them step by step).
 kv_cache_speedup: decode without the KV cache over with it. moe_overhead_ratio: "more"
 over "dense" (single LoRA), same backbone, timed interleaved, both with their adapters fused
 for inference (lora.py); fusion_speedup: the same MoRE policy unfused over fused. Every figure
@@ -25,6 +31,8 @@ from __future__ import annotations
 
 import argparse
 import copy
+import io
+import itertools
 import os
 import tempfile
 import time
@@ -32,12 +40,15 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pyarrow.parquet as pq
 import torch
+from PIL import Image
 from transformers import FuyuConfig, FuyuForCausalLM
 
 from more_ros.bench import interleaved_seconds, median_seconds, report, roofline
 from more_ros.data.convert import convert
 from more_ros.data.dataset import MoreDataset
+from more_ros.data.lerobot import task_texts
 from more_ros.model.more import ModelConfig, add_adapters
 from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
 from more_ros.model.tokens import patchify
@@ -45,6 +56,24 @@ from more_ros.rl.trainer import TrainConfig, Trainer
 
 # a suite instruction: its "a" names a letter, so the glyph features are computed (the costly case)
 INSTRUCTION = "go to the red cube and avoid the obstacle normally with a trotting gait"
+SAMPLE_BAG = Path(__file__).resolve().parents[2] / "bags" / "sample"
+
+
+def recorded_frames(workdir: Path) -> tuple[list[np.ndarray], list[str]]:
+    """The sample recording's camera frames (uint8 RGB) in order and each one's episode instruction."""
+    root = workdir / "sample"
+    convert([SAMPLE_BAG], root, progress=False)
+    data = pq.read_table(root / "data/chunk-000/file-000.parquet").to_pydict()
+    texts = task_texts(pq.read_table(root / "meta/tasks.parquet"))
+    images = [np.asarray(Image.open(io.BytesIO(cell["bytes"])).convert("RGB"))
+              for cell in data["observation.images.front"]]
+    return images, [texts[int(task)] for task in data["task_index"]]
+
+
+def in_turn(policy: MorePolicy, images: list[np.ndarray], texts: list[str]):
+    """A call that acts on the next recorded frame each time (cycling), as a policy acts in an episode."""
+    frames = itertools.cycle(zip(images, texts))
+    return lambda: policy.act(*next(frames))
 
 
 def interleaved_ms(fns: dict, repeats: int) -> dict[str, float]:
@@ -58,10 +87,8 @@ def fuyu8b_params() -> dict[str, int]:
         base = sum(p.numel() for p in model.parameters())
         add_adapters(model, ModelConfig(variant="more"))
     total = sum(p.numel() for p in model.parameters())
-    return {"backbone": base, "total": total, "trainable": sum(p.numel() for p in model.parameters() if p.requires_grad)}
-
-
-SAMPLE_BAG = Path(__file__).resolve().parents[2] / "bags" / "sample"
+    trainable = sum(p.numel() for p in model.parameters() if p.requires_grad)
+    return {"backbone": base, "total": total, "trainable": trainable}
 
 
 def train_samples_per_s(steps: int, batch_size: int, model_cfg: ModelConfig) -> dict[str, float]:
@@ -97,18 +124,29 @@ def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, 
     path = checkpoint or (DEFAULT_CHECKPOINT if DEFAULT_CHECKPOINT.exists() else None)
     eager = MorePolicy.from_checkpoint(path) if path else MorePolicy.from_config(ModelConfig())
     policy = eager if engine == "torch" else MorePolicy(eager.model, eager.metadata, engine)
+    stepwise = MorePolicy(eager.model, eager.metadata, speculative=False)
     image = np.random.default_rng(0).integers(0, 256, (120, 120, 3), dtype=np.uint8)
+    with tempfile.TemporaryDirectory() as tmp:
+        images, texts = recorded_frames(Path(tmp))
+    # the deploy engine against eager torch with and without the guess, interleaved in this process,
+    # each over the recording from its start (3 warm-up frames first)
+    calls = {"engine": in_turn(policy, images, texts), "torch": in_turn(eager, images, texts),
+             "stepwise": in_turn(stepwise, images, texts)}
+    if engine == "torch":
+        del calls["torch"]
     for _ in range(3):
-        policy.act(image, INSTRUCTION)
-    # the deploy engine against eager torch, interleaved in this process
-    engines = interleaved_ms({engine: lambda: policy.act(image, INSTRUCTION),
-                              "torch": lambda: eager.act(image, INSTRUCTION)}, repeats)
-    ms = engines[engine]
+        for call in calls.values():
+            call()
+    passes = []
+    calls["engine"] = (lambda act: lambda: (act(), passes.append(policy.last_passes)))(calls["engine"])
+    timed = interleaved_ms(calls, repeats)
+    ms = timed["engine"]
+    torch_ms = timed.get("torch", ms)
     decoder_ms = None
     if policy.onnx_decoder is not None:
         with torch.inference_mode():
             embeds = policy.model.embed(*policy._inputs(image[None], [INSTRUCTION]))
-        decoder_ms = 1000.0 * median_seconds(lambda: policy.onnx_decoder(embeds), repeats)
+        decoder_ms = 1000.0 * median_seconds(lambda: policy.onnx_decoder(embeds, None), repeats)
 
     model = policy.model
     patches = patchify(torch.from_numpy(image)[None], model.cfg.patch_size)
@@ -122,18 +160,24 @@ def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, 
     dense = MorePolicy.from_config(ModelConfig(**{**same_base, "variant": "dense"}))
     unfused = copy.deepcopy(more)
     unfused.model.fuse_adapters(False)  # the training weights as they are: the fusion's baseline
-    variants = interleaved_ms({"more": lambda: more.act(image, INSTRUCTION),
-                               "dense": lambda: dense.act(image, INSTRUCTION),
-                               "more_unfused": lambda: unfused.act(image, INSTRUCTION)}, repeats)
-    roof = roofline.measure(eager, image, INSTRUCTION, repeats)  # the phases as eager torch runs them
+    compared = {"more": copy.copy(more), "dense": dense, "more_unfused": unfused}
+    for each in compared.values():  # one image repeated: step by step, or a guess would always be right
+        each.speculative = False
+    variants = interleaved_ms({name: (lambda each: lambda: each.act(image, INSTRUCTION))(each)
+                               for name, each in compared.items()}, repeats)
+    roof = roofline.measure(stepwise, image, INSTRUCTION, repeats)  # the phases as eager torch runs them
     train = train_samples_per_s(train_steps, train_batch, model.cfg)
     result = {
         "engine": engine,
         "ms_per_action": round(ms, 2),
         "action_hz": round(1000.0 / ms, 1),
-        "ms_per_action_torch": round(engines["torch"], 2),
-        "engine_speedup": round(engines["torch"] / ms, 2),  # eager torch over the engine, same run
-        "onnx_decoder_ms": None if decoder_ms is None else round(decoder_ms, 2),  # prefix + decode steps in ORT
+        "ms_per_action_torch": round(torch_ms, 2),
+        "engine_speedup": round(torch_ms / ms, 2),  # eager torch over the engine, same run
+        "ms_per_action_stepwise": round(timed["stepwise"], 2),  # eager, no guess: 12 decoder passes
+        "speculative_speedup": round(timed["stepwise"] / torch_ms, 2),  # eager step by step over eager guessing
+        "decode_passes_mean": round(float(np.mean(passes)), 2),
+        # the engine's decode of one image with no guess (passes until its bins repeat themselves)
+        "onnx_decoder_ms_unguessed": None if decoder_ms is None else round(decoder_ms, 2),
         "compute_bound_ms": roof["compute_bound_ms"],
         "roofline_ratio": round(ms / roof["compute_bound_ms"], 2),
         "bound_ratio": round(ms / roof["bound_ms"], 2),  # against compute and the decode steps' weight reads

@@ -241,6 +241,39 @@ def _rotary_matrices(cos: torch.Tensor, sin: torch.Tensor, head_dim: int) -> tor
     return m
 
 
+def speculative_decode(first, again, draft: torch.Tensor | None = None, batch: int = 1,
+                       device: torch.device | str = "cpu") -> tuple[torch.Tensor, int]:
+    """Greedy decoding by guess and check (lossless speculative decoding with a given draft).
+
+    ``first(guess)``: the prefix and the guess's action tokens a^1..a^11 in one causal pass ->
+    each dimension's greedy bin given the guess before it (B, 12); ``again(guess)``: the same
+    for dimensions 2..12 against the prefix's cached keys (B, 11). A bin is the greedy one when
+    every guess before it is, so when a pass's bins equal the guess it was given they are all
+    greedy. Otherwise the guess takes the pass's bins up to its first wrong dimension (those are
+    right, and the one after them is right on the next pass: at most 12 passes, the step-by-step
+    decode's count) and keeps the draft after it, which is usually right again: the previous
+    frame's command mostly differs from this one's in a velocity or two and nowhere else
+    (docs/experiments.md, "Guess-and-check decoding"). ``draft`` None (``batch`` rows on
+    ``device``): every pass's bins are the next guess. Returns (bins, passes).
+    """
+    if draft is None:
+        guess = torch.zeros(batch, command.NUM_DIMS, dtype=torch.long, device=device)
+    else:
+        guess = draft = draft.to(device=device, dtype=torch.long)
+    bins = first(guess)
+    passes = 1
+    dims = torch.arange(command.NUM_DIMS, device=bins.device)
+    while passes < command.NUM_DIMS:
+        wrong = bins[:, :-1] != guess[:, :-1]
+        if not wrong.any():
+            break
+        first_wrong = torch.where(wrong.any(1), wrong.to(torch.int8).argmax(1), command.NUM_DIMS)
+        guess = bins if draft is None else torch.where(dims <= first_wrong[:, None], bins, draft)
+        bins = torch.cat([bins[:, :1], again(guess)], dim=1)
+        passes += 1
+    return bins, passes
+
+
 class KVCache:
     """Preallocated keys and values per layer: (B, heads, max_len, head_dim)."""
 
@@ -248,6 +281,13 @@ class KVCache:
         self.k = [torch.empty(batch, heads, max_len, head_dim, dtype=dtype, device=device) for _ in range(num_layers)]
         self.v = [torch.empty_like(k) for k in self.k]
         self.length = 0
+
+    @classmethod
+    def holding(cls, keys: list[torch.Tensor], values: list[torch.Tensor]) -> "KVCache":
+        """A cache of the given keys and values (B, heads, P, head_dim) per layer, to be read only."""
+        cache = cls.__new__(cls)
+        cache.k, cache.v, cache.length = list(keys), list(values), keys[0].shape[2]
+        return cache
 
 
 class MoreModel(nn.Module):
@@ -417,16 +457,24 @@ class MoreModel(nn.Module):
         """Hidden states (B, T, d) at positions [start, start+T) -> final-normed states.
 
         With ``cache``: keys/values are written at those positions and the
-        queries attend to everything cached before them (causal). Without:
+        queries attend to everything cached before them (causal); a chunk of several tokens
+        after position 0 reads the cache and writes nothing (the recheck pass, whose positions
+        are computed anew each time). Without:
         plain causal self-attention over the T positions (start must be 0).
         ``attended`` (B, start+T) bool: the keys that may be read (PromptLayout.attended);
         None: all of them.
         """
         b, t, d = h.shape
-        if t > 1 and start > 0:
-            raise ValueError("multi-token steps after a cached prefix are not supported")
+        if t > 1 and start > 0 and cache is None:
+            raise ValueError("a multi-token chunk after position 0 needs the cache of the positions before it")
         mask = None
-        if attended is not None:
+        if t > 1 and start > 0:  # a chunk against the cache: query i reads keys up to start + i
+            query = torch.arange(start, start + t, device=h.device)[:, None]
+            keys = torch.arange(start + t, device=h.device)[None]
+            mask = keys <= query
+            if attended is not None:  # and itself always, so that a padding row is not empty
+                mask = (attended[:, None, None, :start + t] & mask) | (keys == query)
+        elif attended is not None:
             mask = attended[:, None, None, :start + t]
             if t > 1:  # causal, and each position itself, so that a padding row is not empty
                 causal = torch.ones(t, t, dtype=torch.bool, device=h.device).tril()
@@ -438,7 +486,10 @@ class MoreModel(nn.Module):
             k = attn.k_layernorm(qkv[..., 1, :]).transpose(1, 2)
             v = qkv[..., 2, :].transpose(1, 2)
             q, k = self._rotate(q, start), self._rotate(k, start)
-            if cache is not None:
+            if cache is not None and t > 1 and start > 0:  # read the cache, leave it as it was
+                k = torch.cat([cache.k[i][:, :, :start], k], dim=2)
+                v = torch.cat([cache.v[i][:, :, :start], v], dim=2)
+            elif cache is not None:
                 cache.k[i][:, :, start:start + t] = k
                 cache.v[i][:, :, start:start + t] = v
                 k, v = cache.k[i][:, :, :start + t], cache.v[i][:, :, :start + t]
@@ -470,34 +521,35 @@ class MoreModel(nn.Module):
 
     # -- decoding -------------------------------------------------------------------
     @torch.inference_mode()  # no autograd bookkeeping at all: measured faster than no_grad per op
-    def decode(self, patches: torch.Tensor, prefix_ids: torch.Tensor, use_cache: bool = True) -> torch.Tensor:
+    def decode(self, patches: torch.Tensor, prefix_ids: torch.Tensor, use_cache: bool = True,
+               draft: torch.Tensor | None = None) -> torch.Tensor:
         """Greedy autoregressive decode of the 12 bins (B, 12), argmax over each dimension's valid bins.
 
         use_cache=True: the prefix runs once, then one token per step against the
         KV cache. use_cache=False: the whole sequence is recomputed for every
-        token (the baseline of the kv_cache_speedup benchmark).
+        token (the baseline of the kv_cache_speedup benchmark). ``draft`` (B, 12): a guess
+        of the bins (the previous frame's, say), checked as ``speculative_decode`` does: the
+        same greedy bins, in fewer passes when the guess is right.
         """
-        return self.decode_embeds(self.embed(patches, prefix_ids), self.layout.attended(prefix_ids), use_cache)
+        embeds, attended = self.embed(patches, prefix_ids), self.layout.attended(prefix_ids)
+        if draft is not None:
+            return self.decode_speculative(embeds, draft, attended)[0]
+        return self.decode_embeds(embeds, attended, use_cache)
 
     def decode_embeds(self, embeds: torch.Tensor, attended: torch.Tensor | None = None,
                       use_cache: bool = True) -> torch.Tensor:
-        """``decode`` from the prefix's embeddings (B, P, d) on: the part that onnx_decoder exports."""
+        """``decode`` from the prefix's embeddings (B, P, d) on, one token per step."""
         b = embeds.shape[0]
         bins = torch.empty(b, command.NUM_DIMS, dtype=torch.long, device=embeds.device)
-        if attended is not None:  # room for the action tokens, which are always read
-            attended = F.pad(attended, (0, command.NUM_DIMS), value=True)
-        cache = None
-        if use_cache:
-            cache = KVCache(len(self.layers), b, self.num_heads, self.max_len, self.head_dim, embeds.dtype,
-                            embeds.device)
+        attended = self._with_actions(attended)
+        cache = self._cache(embeds) if use_cache else None
         h = self.decoder(embeds, 0, cache, attended)[:, -1]
         pos = embeds.shape[1]
-        embed_tokens = self.backbone.model.language_model.embed_tokens
         for dim in range(command.NUM_DIMS):
             bins[:, dim] = self.lm_head(h, self.layout.dim_slice(dim)).argmax(-1)
             if dim == command.NUM_DIMS - 1:
                 break
-            token = embed_tokens(self.layout.action_offset + dim * command.NUM_BINS + bins[:, dim:dim + 1])
+            token = self.action_embeds(bins[:, dim:dim + 1], dim)
             if use_cache:
                 h = self.decoder(token, pos, cache, attended)[:, -1]
                 pos += 1
@@ -505,6 +557,48 @@ class MoreModel(nn.Module):
                 embeds = torch.cat([embeds, token], dim=1)
                 h = self.decoder(embeds, attended=attended)[:, -1]
         return bins
+
+    def decode_speculative(self, embeds: torch.Tensor, draft: torch.Tensor | None,
+                           attended: torch.Tensor | None = None) -> tuple[torch.Tensor, int]:
+        """``decode_embeds``'s bins by guess and check (speculative_decode): (bins, passes)."""
+        attended = self._with_actions(attended)
+        cache = self._cache(embeds)
+        return speculative_decode(lambda guess: self.guess_pass(embeds, guess, cache, attended),
+                                  lambda guess: self.recheck_pass(guess, cache, embeds.shape[1], attended),
+                                  draft, embeds.shape[0], embeds.device)
+
+    def guess_pass(self, embeds: torch.Tensor, guess: torch.Tensor, cache: KVCache,
+                   attended: torch.Tensor | None = None) -> torch.Tensor:
+        """The prefix (B, P, d) and the guess's action tokens a^1..a^11 in one causal pass, the keys
+        written to ``cache`` -> every dimension's greedy bin given the guess before it (B, 12)."""
+        h = self.decoder(torch.cat([embeds, self.action_embeds(guess[:, :-1])], dim=1), 0, cache, attended)
+        return self.greedy_bins(h[:, embeds.shape[1] - 1:])
+
+    def recheck_pass(self, guess: torch.Tensor, cache: KVCache, prefix_len: int,
+                     attended: torch.Tensor | None = None) -> torch.Tensor:
+        """``guess_pass`` again for a new guess, the prefix's keys read from ``cache``: the bins of
+        dimensions 2..12 (B, 11); the first dimension's depends on the prefix alone."""
+        return self.greedy_bins(self.decoder(self.action_embeds(guess[:, :-1]), prefix_len, cache, attended), 1)
+
+    def action_embeds(self, bins: torch.Tensor, first_dim: int = 0) -> torch.Tensor:
+        """Bins (B, n) of dimensions first_dim.. -> their action tokens' embeddings (B, n, d)."""
+        dims = torch.arange(first_dim, first_dim + bins.shape[1], device=bins.device)
+        ids = self.layout.action_offset + dims * command.NUM_BINS + bins
+        return self.backbone.model.language_model.embed_tokens(ids)
+
+    def greedy_bins(self, h: torch.Tensor, first_dim: int = 0) -> torch.Tensor:
+        """Final states (B, n, d), position i predicting dimension first_dim + i -> greedy bins (B, n)."""
+        return torch.stack([self.lm_head(h[:, i], self.layout.dim_slice(first_dim + i)).argmax(-1)
+                            for i in range(h.shape[1])], dim=1)
+
+    def _cache(self, embeds: torch.Tensor) -> KVCache:
+        return KVCache(len(self.layers), embeds.shape[0], self.num_heads, self.max_len, self.head_dim,
+                       embeds.dtype, embeds.device)
+
+    @staticmethod
+    def _with_actions(attended: torch.Tensor | None) -> torch.Tensor | None:
+        """Room in ``attended`` for the action tokens, which are always read."""
+        return None if attended is None else F.pad(attended, (0, command.NUM_DIMS), value=True)
 
     # -- bookkeeping ---------------------------------------------------------------
     def fuse_adapters(self, on: bool = True) -> None:

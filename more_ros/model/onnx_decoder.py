@@ -1,5 +1,7 @@
-"""MoreModel.decode_embeds as one ONNX Runtime graph: the prefix pass, the 11 one-token steps
-and each dimension's argmax in a single call (MorePolicy(engine="onnx")).
+"""MoRE's guess-and-check decode (more.speculative_decode) in ONNX Runtime: two graphs, the
+guess pass (the prefix and a guess of the action tokens, each dimension's argmax, the prefix's
+keys and values) and the recheck pass (the action tokens again against those keys), so that a
+right guess costs one call (MorePolicy(engine="onnx")).
 
 Why: at the small model's size a decode step is about 130 small ops, and torch's eager
 dispatch costs several microseconds per op whatever its work; ONNX Runtime runs the same graph
@@ -7,10 +9,10 @@ with far less per op (docs/experiments.md, "VLA inference in ONNX Runtime"). The
 in torch: whether the glyph features run depends on the instruction, which a static graph cannot
 branch on.
 
-The graph is exported (torch.onnx, dynamo) on first use of a model and cached under
+The graphs are exported (torch.onnx, dynamo) on first use of a model and cached under
 ``cache_dir()`` by a key of its weights, configuration and the library versions, so a later
-start loads it in well under a second; the file appears by an atomic rename, so a killed export
-leaves nothing half-written. Only the small model's layout (attention over every position) is
+start loads them in well under a second; each file appears by an atomic rename, so a killed
+export leaves nothing half-written. Only the small model's layout (attention over every position) is
 exported; a Fuyu backbone keeps the torch engine.
 """
 from __future__ import annotations
@@ -27,9 +29,10 @@ import numpy as np
 import onnxruntime as ort
 import torch
 
-from more_ros.model.more import MoreModel, weights_fingerprint
+from more_ros import command
+from more_ros.model.more import KVCache, MoreModel, speculative_decode, weights_fingerprint
 
-GRAPH_VERSION = 1  # bump when the exported computation changes
+GRAPH_VERSION = 2  # bump when the exported computation changes
 
 
 def cache_dir() -> Path:
@@ -39,13 +42,34 @@ def cache_dir() -> Path:
     return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "more_ros" / "onnx"
 
 
-class _GreedyDecode(torch.nn.Module):
+class _GuessPass(torch.nn.Module):
+    """embeds (B, P, d), guess (B, 12) -> bins (B, 12), then the prefix's keys and values per layer."""
+
     def __init__(self, model: MoreModel):
         super().__init__()
         self.model = model
 
-    def forward(self, embeds: torch.Tensor) -> torch.Tensor:
-        return self.model.decode_embeds(embeds)
+    def forward(self, embeds: torch.Tensor, guess: torch.Tensor):
+        cache = self.model._cache(embeds)
+        bins = self.model.guess_pass(embeds, guess, cache)
+        p = embeds.shape[1]
+        return bins, *[k[:, :, :p] for k in cache.k], *[v[:, :, :p] for v in cache.v]
+
+
+class _RecheckPass(torch.nn.Module):
+    """guess (B, 12), the prefix's keys and values per layer -> bins of dimensions 2..12 (B, 11)."""
+
+    def __init__(self, model: MoreModel):
+        super().__init__()
+        self.model = model
+
+    def forward(self, guess: torch.Tensor, *keys_values: torch.Tensor):
+        n = len(self.model.layers)
+        cache = KVCache.holding(list(keys_values[:n]), list(keys_values[n:]))
+        return self.model.recheck_pass(guess, cache, keys_values[0].shape[2])
+
+
+GRAPHS = ("guess", "recheck")
 
 
 def graph_key(model: MoreModel) -> str:
@@ -56,11 +80,23 @@ def graph_key(model: MoreModel) -> str:
     return h.hexdigest()[:20]
 
 
-def export(model: MoreModel, path: Path, batch: int, prefix_len: int) -> None:
-    """Write the greedy decode of ``model`` (fused adapters, eval mode) for ``batch`` rows, weights
+def kv_names(model: MoreModel) -> list[str]:
+    return [f"{kind}{i}" for kind in ("key", "value") for i in range(len(model.layers))]
+
+
+def export(model: MoreModel, path: Path, graph: str, batch: int, prefix_len: int) -> None:
+    """Write ``graph`` (GRAPHS) of ``model`` (fused adapters, eval mode) for ``batch`` rows, weights
     inline, to ``path``. Static shapes: a dynamic batch made the export take 3x as long."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    example = torch.zeros(batch, prefix_len, model.cfg.hidden_size)
+    guess = torch.zeros(batch, command.NUM_DIMS, dtype=torch.long)
+    if graph == "guess":
+        module, inputs = _GuessPass(model), (torch.zeros(batch, prefix_len, model.cfg.hidden_size), guess)
+        input_names, output_names = ["embeds", "guess"], ["bins", *kv_names(model)]
+    else:
+        # one tensor each: inputs that are one object are traced as one input
+        kv = [torch.zeros(batch, model.num_heads, prefix_len, model.head_dim) for _ in range(2 * len(model.layers))]
+        module, inputs = _RecheckPass(model), (guess, *kv)
+        input_names, output_names = ["guess", *kv_names(model)], ["bins"]
     exporter_log = logging.getLogger("torch.onnx")
     level = exporter_log.level
     exporter_log.setLevel(logging.ERROR)  # it warns of every torchvision op it cannot register
@@ -68,8 +104,8 @@ def export(model: MoreModel, path: Path, batch: int, prefix_len: int) -> None:
         with tempfile.TemporaryDirectory(dir=path.parent) as tmp, torch.no_grad(), warnings.catch_warnings():
             warnings.simplefilter("ignore")
             staged = Path(tmp) / path.name
-            program = torch.onnx.export(_GreedyDecode(model), (example,), dynamo=True, input_names=["embeds"],
-                                        output_names=["bins"], verbose=False)
+            program = torch.onnx.export(module, inputs, dynamo=True, input_names=input_names,
+                                        output_names=output_names, verbose=False)
             program.save(str(staged), external_data=False)
             os.replace(staged, path)
     finally:
@@ -77,9 +113,10 @@ def export(model: MoreModel, path: Path, batch: int, prefix_len: int) -> None:
 
 
 class OnnxDecoder:
-    """embeds (B, P, d) float32 -> bins (B, 12) int64, as MoreModel.decode_embeds gives them.
+    """embeds (B, P, d) float32 and a draft (B, 12) or None -> (bins (B, 12) int64, passes), the
+    bins MoreModel.decode_embeds gives.
 
-    One graph per batch size, exported when a batch of that size first comes (vla_node: 1)."""
+    Two graphs per batch size, exported when a batch of that size first comes (vla_node: 1)."""
 
     def __init__(self, model: MoreModel, threads: int | None = None, directory: Path | None = None):
         if model.cfg.backbone_dir:  # its prefix has a padding mask (PromptLayout.attended), not exported
@@ -87,6 +124,7 @@ class OnnxDecoder:
         self.model = model
         self.directory = directory or cache_dir()
         self.key = graph_key(model)
+        self.kv_names = kv_names(model)
         self.options = ort.SessionOptions()
         # One thread unless told: ORT's idle workers spin, and two of them on two cores starve
         # torch's threads, which run the embedding between calls (bench vla: eager torch 60 ms
@@ -95,22 +133,36 @@ class OnnxDecoder:
         self.options.inter_op_num_threads = 1
         self.options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
         self.options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-        self.sessions: dict[int, ort.InferenceSession] = {}
-        self.session(1)
+        self.sessions: dict[int, dict[str, ort.InferenceSession]] = {}
+        self.graphs(1)
 
-    def path(self, batch: int) -> Path:
-        return self.directory / f"decode-{self.key}-b{batch}.onnx"
+    def path(self, graph: str, batch: int) -> Path:
+        return self.directory / f"{graph}-{self.key}-b{batch}.onnx"
 
-    def session(self, batch: int) -> ort.InferenceSession:
+    def graphs(self, batch: int) -> dict[str, ort.InferenceSession]:
         if batch not in self.sessions:
-            path = self.path(batch)
-            if not path.is_file():
-                print(f"more_ros: exporting this model's decoder to ONNX (first use here, about 30 s): {path}",
-                      file=sys.stderr, flush=True)
-                export(self.model, path, batch, self.model.layout.prefix_len)
-            self.sessions[batch] = ort.InferenceSession(str(path), self.options, providers=["CPUExecutionProvider"])
+            sessions = {}
+            for graph in GRAPHS:
+                path = self.path(graph, batch)
+                if not path.is_file():
+                    print(f"more_ros: exporting this model's {graph} pass to ONNX (first use here, about 20 s): "
+                          f"{path}", file=sys.stderr, flush=True)
+                    export(self.model, path, graph, batch, self.model.layout.prefix_len)
+                sessions[graph] = ort.InferenceSession(str(path), self.options, providers=["CPUExecutionProvider"])
+            self.sessions[batch] = sessions
         return self.sessions[batch]
 
-    def __call__(self, embeds: torch.Tensor) -> torch.Tensor:
+    def __call__(self, embeds: torch.Tensor, draft: torch.Tensor | None = None) -> tuple[torch.Tensor, int]:
         x = np.ascontiguousarray(embeds.detach().float().cpu().numpy())
-        return torch.from_numpy(self.session(x.shape[0]).run(None, {"embeds": x})[0])
+        sessions = self.graphs(x.shape[0])
+        keys_values: dict[str, np.ndarray] = {}
+
+        def guess_pass(guess: torch.Tensor) -> torch.Tensor:
+            bins, *kv = sessions["guess"].run(None, {"embeds": x, "guess": guess.numpy()})
+            keys_values.update(zip(self.kv_names, kv))
+            return torch.from_numpy(bins)
+
+        def recheck_pass(guess: torch.Tensor) -> torch.Tensor:
+            return torch.from_numpy(sessions["recheck"].run(None, {"guess": guess.numpy(), **keys_values})[0])
+
+        return speculative_decode(guess_pass, recheck_pass, draft, x.shape[0])

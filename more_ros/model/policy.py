@@ -4,7 +4,9 @@
     command12 = policy.act(image_uint8_hxwx3, "go to the red cube")
 
 ``engine="onnx"`` runs the decode in ONNX Runtime (more_ros.model.onnx_decoder: the same bins,
-fewer microseconds per op); "torch" runs it eagerly. Images of another size are resized (PIL,
+fewer microseconds per op); "torch" runs it eagerly. Either way the last action's bins are the
+guess that this action's decode checks (more.speculative_decode, ``speculative=True``): the
+greedy bins whatever the guess, in one pass over the prefix when it is right. Images of another size are resized (PIL,
 bilinear) to the model's input;
 anything but uint8 RGB is refused with a ValueError. An empty instruction is
 allowed; an overlong one is truncated with a warning.
@@ -29,13 +31,17 @@ ENGINES = ("torch", "onnx")
 
 
 class MorePolicy:
-    def __init__(self, model: MoreModel, metadata: dict | None = None, engine: str = "torch"):
+    def __init__(self, model: MoreModel, metadata: dict | None = None, engine: str = "torch",
+                 speculative: bool = True):
         if engine not in ENGINES:
             raise ValueError(f"engine {engine!r} is not one of {', '.join(ENGINES)}")
         self.model = model.eval()
         self.model.fuse_adapters()  # the policy never changes weights: merged copies are safe
         self.metadata = metadata or {}
         self.engine = engine
+        self.speculative = speculative
+        self.draft: torch.Tensor | None = None  # the last bins: the next decode's guess (a hint, never a result)
+        self.last_passes = command.NUM_DIMS     # decoder passes of the last action (12: step by step)
         self.onnx_decoder = None
         if engine == "onnx":
             from more_ros.model.onnx_decoder import OnnxDecoder  # onnxruntime loads only for this engine
@@ -74,9 +80,16 @@ class MorePolicy:
     def act_bins(self, images, instructions: list[str]) -> np.ndarray:
         """uint8 images (B, H, W, 3) + B instructions -> bins (B, 12)."""
         patches, ids = self._inputs(images, instructions)
-        if self.onnx_decoder is None:
-            return self.model.decode(patches, ids).cpu().numpy()
-        return self.onnx_decoder(self.model.embed(patches, ids)).numpy()
+        embeds = self.model.embed(patches, ids)
+        draft = self.draft if self.draft is not None and self.draft.shape[0] == embeds.shape[0] else None
+        if self.onnx_decoder is not None:  # without a draft every pass's bins are the next guess
+            bins, self.last_passes = self.onnx_decoder(embeds, draft if self.speculative else None)
+        elif self.speculative and draft is not None:
+            bins, self.last_passes = self.model.decode_speculative(embeds, draft, self.model.layout.attended(ids))
+        else:  # no guess yet, or asked for: step by step
+            bins, self.last_passes = self.model.decode_embeds(embeds, self.model.layout.attended(ids)), command.NUM_DIMS
+        self.draft = bins
+        return bins.cpu().numpy()
 
     @torch.inference_mode()
     def expected_commands(self, images, instructions: list[str]) -> np.ndarray:
