@@ -18,6 +18,21 @@ NODES = {
 # stderr and the process exits with status 1, instead of hanging until `up` kills it (its
 # SIGINT grace period is 5 s).
 TEARDOWN_DEADLINE_S = 3.0
+# rclpy carries out a stop request (SIGINT, SIGTERM) by shutting its context down on a thread of
+# its own, and for that moment callbacks and teardown can fail on handles being torn down (in a
+# soak the gait controller, stopped by SIGINT, exited 1 on a pybind11 "Unable to convert call
+# argument"). An error counts as the node's own only if the context is still up this long after it.
+SHUTDOWN_RACE_S = 1.0
+
+
+def _stopping(rclpy) -> bool:
+    """Whether the context is down, or goes down within SHUTDOWN_RACE_S."""
+    import time  # here, not at the top: see the module's docstring
+
+    deadline = time.monotonic() + SHUTDOWN_RACE_S
+    while rclpy.ok() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    return not rclpy.ok()
 
 
 def spin(node_class, args=None) -> None:
@@ -36,7 +51,7 @@ def spin(node_class, args=None) -> None:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
-        if rclpy.ok():  # a real error, not a publish racing the shutdown
+        if not _stopping(rclpy):  # a real error, not a callback racing the shutdown
             raise
     finally:
         faulthandler.dump_traceback_later(TEARDOWN_DEADLINE_S, exit=True)  # C thread: fires even if the GIL is held
@@ -44,7 +59,7 @@ def spin(node_class, args=None) -> None:
             if node is not None:
                 node.destroy_node()
         except Exception:
-            if rclpy.ok():  # as above: tearing down while the signal's shutdown runs is no error
+            if not _stopping(rclpy):  # as above: tearing down while the signal's shutdown runs is no error
                 raise
         finally:
             rclpy.try_shutdown()

@@ -12,7 +12,8 @@ from more_ros.node_main import TEARDOWN_DEADLINE_S
 
 pytestmark = pytest.mark.ros
 
-# A node that says when it spins, and whose destroy_node sleeps for ``HANG_S`` (0: no hang).
+# A node that says when it spins, whose destroy_node sleeps for ``HANG_S`` (0: no hang) and whose
+# timer raises on its fifth call when ``FAIL`` is set.
 NODE = textwrap.dedent("""
     import os, sys, time
     from rclpy.node import Node
@@ -21,7 +22,14 @@ NODE = textwrap.dedent("""
     class Sleepy(Node):
         def __init__(self):
             super().__init__("sleepy")
-            self.create_timer(0.05, lambda: print("spinning", flush=True))
+            self.calls = 0
+            self.create_timer(0.05, self.tick)
+
+        def tick(self):
+            self.calls += 1
+            print("spinning", flush=True)
+            if os.environ.get("FAIL") and self.calls == 5:
+                raise RuntimeError("the node's own error")
 
         def destroy_node(self):
             time.sleep(float(os.environ["HANG_S"]))
@@ -33,7 +41,7 @@ NODE = textwrap.dedent("""
 
 def run_and_interrupt(hang_s: float) -> tuple[int, float, str]:
     """Start the node, SIGINT it once it spins: (exit status, seconds to exit, stderr)."""
-    env = dict(os.environ, HANG_S=str(hang_s), ROS_DOMAIN_ID=str(150 + os.getpid() % 50))
+    env = dict(os.environ, HANG_S=str(hang_s), FAIL="", ROS_DOMAIN_ID=str(150 + os.getpid() % 50))
     proc = subprocess.Popen([sys.executable, "-c", NODE], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env=env)
     try:
@@ -58,3 +66,9 @@ def test_a_teardown_that_hangs_ends_at_the_deadline_with_every_stack_printed():
     assert code == 1
     assert TEARDOWN_DEADLINE_S - 0.5 < seconds < TEARDOWN_DEADLINE_S + 3.0
     assert "Timeout" in err and "destroy_node" in err, err  # faulthandler's dump names the hung frame
+
+
+def test_a_callbacks_own_error_still_ends_the_node_with_status_1_and_its_traceback():
+    env = dict(os.environ, HANG_S="0", FAIL="1", ROS_DOMAIN_ID=str(150 + os.getpid() % 50))
+    proc = subprocess.run([sys.executable, "-c", NODE], capture_output=True, text=True, env=env, timeout=30)
+    assert proc.returncode == 1 and "RuntimeError: the node's own error" in proc.stderr, proc.stderr
