@@ -145,7 +145,7 @@ class OnnxDecoder:
             for graph in GRAPHS:
                 path = self.path(graph, batch)
                 if not path.is_file():
-                    print(f"more_ros: exporting this model's {graph} pass to ONNX (first use here, about 20 s): "
+                    print(f"more_ros: exporting this model's {graph} pass to ONNX (first use here, about 10 s): "
                           f"{path}", file=sys.stderr, flush=True)
                     export(self.model, path, graph, batch, self.model.layout.prefix_len)
                 sessions[graph] = ort.InferenceSession(str(path), self.options, providers=["CPUExecutionProvider"])

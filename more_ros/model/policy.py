@@ -6,10 +6,9 @@
 ``engine="onnx"`` runs the decode in ONNX Runtime (more_ros.model.onnx_decoder: the same bins,
 fewer microseconds per op); "torch" runs it eagerly. Either way the last action's bins are the
 guess that this action's decode checks (more.speculative_decode, ``speculative=True``): the
-greedy bins whatever the guess, in one pass over the prefix when it is right. Images of another size are resized (PIL,
-bilinear) to the model's input;
-anything but uint8 RGB is refused with a ValueError. An empty instruction is
-allowed; an overlong one is truncated with a warning.
+greedy bins whatever the guess, in one pass over the prefix when it is right. Images of another
+size are resized (PIL, bilinear) to the model's input; anything but uint8 RGB is refused with a
+ValueError. An empty instruction is allowed; an overlong one is truncated with a warning.
 """
 from __future__ import annotations
 
@@ -39,6 +38,7 @@ class MorePolicy:
         self.model.fuse_adapters()  # the policy never changes weights: merged copies are safe
         self.metadata = metadata or {}
         self.engine = engine
+        # False: eager torch decodes step by step; ONNX (no step-by-step graph) checks no draft
         self.speculative = speculative
         self.draft: torch.Tensor | None = None  # the last bins: the next decode's guess (a hint, never a result)
         self.last_passes = command.NUM_DIMS     # decoder passes of the last action (12: step by step)
