@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -34,6 +35,11 @@ SCENE_SEED = 100_000
 SCENE_SEARCH = 200  # scenes tried for one whose target the instruction names
 
 
+def _words(text: str) -> set[str]:
+    """The lower-case words of ``text``, without the punctuation around them ("ball," is "ball")."""
+    return set(re.findall(r"[a-z]+", text.lower()))
+
+
 def scene_for(task: str, instruction: str | None, suite_path: str) -> tuple[int, str]:
     """The first scene seed from SCENE_SEED whose own instruction names the colour and object words that
     ``instruction`` names (success is judged on the scene's target), and why it was chosen."""
@@ -45,14 +51,14 @@ def scene_for(task: str, instruction: str | None, suite_path: str) -> tuple[int,
 
     suite = Suite.load(suite_path)
     spec = suite.task(task)
-    words = set(instruction.lower().split())
+    words = _words(instruction)
     wanted = [w for w in (*spec.colours, *spec.objects) if w in words]
     if not wanted:
         return SCENE_SEED, "the default scene (the instruction names none of the task's colours and objects)"
     sim = Go2Sim(64, 64, suite=suite)
     try:
         for seed in range(SCENE_SEED, SCENE_SEED + SCENE_SEARCH):
-            if set(wanted) <= set(sim.reset(task, seed).instruction.lower().split()):
+            if set(wanted) <= _words(sim.reset(task, seed).instruction):
                 return seed, f"the first scene whose target is the {' '.join(wanted)}"
     finally:
         sim.close()

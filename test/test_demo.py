@@ -14,6 +14,7 @@ SUITE = str(config_path("suite_train.yaml"))
 def test_an_instruction_gets_the_first_scene_whose_target_it_names():
     seed, why = scene_for("go_to", "walk over to the red ball with a bounding gait", SUITE)
     assert seed == 100_023 and "red ball" in why  # seeds 100000-100022 have other targets
+    assert scene_for("go_to", "please walk over to the red ball, pacing", SUITE)[0] == 100_023  # "ball," too
     assert scene_for("go_to", None, SUITE)[0] == SCENE_SEED  # the scene's own instruction
     seed, why = scene_for("go_to", "walk forward", SUITE)  # names no colour or object
     assert seed == SCENE_SEED and "names none" in why
