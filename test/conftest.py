@@ -20,8 +20,8 @@ def pytest_collection_modifyitems(items):
 
 @pytest.fixture(scope="session", autouse=True)
 def onnx_graph_of_the_shipped_policy():
-    """vla_node and bench vla run the ONNX engine, which exports a checkpoint's graph on its first
-    use (about 30 s, then cached): done here once, so that no node's start in a test waits on it."""
+    """vla_node and bench vla run the ONNX engine, which exports a checkpoint's graphs on their first
+    use (about 15 s, then cached): done here once, so that no node's start in a test waits on it."""
     from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
 
     if DEFAULT_CHECKPOINT.is_file():

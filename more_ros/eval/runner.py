@@ -48,8 +48,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--image-size", type=int, default=120, help="camera resolution fed to the policy")
     parser.add_argument("--threads", type=int, default=2, help="torch threads for inference (per worker)")
     parser.add_argument("--engine", choices=["torch", "onnx"], default="torch",
-                        help="inference engine (the same bins; onnx exports a checkpoint's graph on first use, "
-                             "about 30 s, which an evaluation of a new checkpoint does not win back)")
+                        help="inference engine (the same bins; onnx exports a checkpoint's graphs on first use, "
+                             "about 15 s, and per action the two are level)")
     parser.add_argument("--workers", type=int, default=1,
                         help="parallel episode processes (each gets its own ROS_DOMAIN_ID); about one per core")
     parser.add_argument("--terminal-confirmations", type=int, default=TERMINAL_CONFIRMATIONS,

@@ -465,10 +465,11 @@ class MoreModel(nn.Module):
         None: all of them.
         """
         b, t, d = h.shape
-        if t > 1 and start > 0 and cache is None:
+        chunk = t > 1 and start > 0  # several tokens after cached positions (the recheck pass)
+        if chunk and cache is None:
             raise ValueError("a multi-token chunk after position 0 needs the cache of the positions before it")
         mask = None
-        if t > 1 and start > 0:  # a chunk against the cache: query i reads keys up to start + i
+        if chunk:  # query i reads keys up to start + i
             query = torch.arange(start, start + t, device=h.device)[:, None]
             keys = torch.arange(start + t, device=h.device)[None]
             mask = keys <= query
@@ -486,7 +487,7 @@ class MoreModel(nn.Module):
             k = attn.k_layernorm(qkv[..., 1, :]).transpose(1, 2)
             v = qkv[..., 2, :].transpose(1, 2)
             q, k = self._rotate(q, start), self._rotate(k, start)
-            if cache is not None and t > 1 and start > 0:  # read the cache, leave it as it was
+            if chunk:  # read the cache, leave it as it was
                 k = torch.cat([cache.k[i][:, :, :start], k], dim=2)
                 v = torch.cat([cache.v[i][:, :, :start], v], dim=2)
             elif cache is not None:
