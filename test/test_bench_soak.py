@@ -45,6 +45,8 @@ def test_a_one_minute_soak_sends_instructions_and_crashes_nothing():
                           capture_output=True, text=True, timeout=200, cwd=ROOT)
     elapsed = time.monotonic() - t0
     log = proc.stderr[-6000:]
+    # whole in the report of a failure (pytest shortens an assertion's message in the middle)
+    print(proc.stderr[-20000:], file=sys.stderr)
     assert proc.returncode == 0, log
     lines = proc.stdout.strip().splitlines()
     assert len(lines) == 1, proc.stdout  # ONE JSON object, progress on stderr
