@@ -19,6 +19,9 @@ def test_bench_vla_prints_one_json_object(capsys):
                 "speculative_speedup"):
         assert result[key] > 0, key
     assert 1 <= result["decode_passes_mean"] <= 12
+    if result["train_samples_per_s_bf16"] is not None:  # a CPU with bf16 instructions
+        assert result["train_bf16_speedup"] == pytest.approx(
+            result["train_samples_per_s_bf16"] / result["train_samples_per_s_inline"], rel=0.02)
     assert result["engine"] == "onnx"  # vla_node's engine, eager torch timed beside it
     assert result["engine_speedup"] == pytest.approx(result["ms_per_action_torch"] / result["ms_per_action"], rel=0.02)
     assert result["speculative_speedup"] == pytest.approx(

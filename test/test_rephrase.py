@@ -1,10 +1,14 @@
 """Rephrased locomotion clauses keep what the instruction asks for, in wordings the held-out suites do not use."""
 import random
 import re
+import string
 
 import pytest
 
-from more_ros.model.rephrase import GAIT_NOUNS, SPEED_WORDS, rephrase, split_clause
+from more_ros.command import STYLE_PHRASES
+from more_ros.model.colours import COLOUR_SRGB
+from more_ros.model.rephrase import FILLER_WORDS, GAIT_NOUNS, SPEED_WORDS, insert_fillers, rephrase, split_clause
+from more_ros.model.tokens import read_vocabulary
 from sim_bridge.suite import Suite
 from sim_bridge.tasks import make as make_task
 
@@ -59,3 +63,23 @@ def test_an_instruction_without_the_clause_keeps_its_words(instruction):
 def test_the_same_generator_state_gives_the_same_wording():
     text = "please go through the red triangle tunnel quickly with a bounding gait"
     assert [rephrase(text, random.Random(7)) for _ in range(3)] == [rephrase(text, random.Random(7))] * 3
+
+
+def test_filler_words_are_vocabulary_words_that_carry_no_label():
+    vocabulary = set(read_vocabulary())
+    assert set(FILLER_WORDS) <= vocabulary
+    labelled = set(SPEED_WORDS) | set(GAIT_NOUNS) | set(GAIT_NOUNS.values()) | set(COLOUR_SRGB)
+    labelled |= {w for phrase in STYLE_PHRASES for w in phrase.split()} - {"with", "a"}
+    labelled |= set(string.ascii_lowercase) | set(string.digits)
+    assert not labelled & set(FILLER_WORDS)
+
+
+def test_fillers_go_between_the_words_and_respect_the_room():
+    text = "go through the red rectangle tunnel quickly with a pacing gait"
+    n = len(text.split())
+    every = insert_fillers(text, random.Random(0), 1.0, 30).split()  # one before every word
+    assert every[1::2] == text.split() and set(every[0::2]) <= set(FILLER_WORDS)
+    assert insert_fillers(text, random.Random(0), 1.0, 3).split()[3 * 2:] == text.split()[3:]  # room for 3
+    for room in (0, 2, 30):
+        assert len(insert_fillers(text, random.Random(room), 0.5, room).split()) - n <= room
+    assert insert_fillers(text, random.Random(0), 0.0, 30) == text

@@ -114,8 +114,8 @@ class Killed(Exception):
 @pytest.mark.parametrize("word_noise, rephrase", [(0.0, 0.0), (0.3, 0.5)])
 def test_killed_run_resumes_from_its_checkpoint(tmp_path, word_noise, rephrase):
     data = SyntheticDataset(100, seed=2)
-    cfg = _config(steps=6, checkpoint_every=3, log_every=1, batch_size=4,
-                  unseen_word_replace=word_noise, unseen_word_insert=word_noise, rephrase=rephrase)
+    cfg = _config(steps=6, checkpoint_every=3, log_every=1, batch_size=4, unseen_word_replace=word_noise,
+                  unseen_word_insert=word_noise, rephrase=rephrase, filler_words=word_noise)
     model_cfg = ModelConfig(**TINY)
     straight = Trainer(cfg, data, tmp_path / "straight", model_cfg, progress=False).fit()
 

@@ -91,11 +91,17 @@ def fuyu8b_params() -> dict[str, int]:
     return {"backbone": base, "total": total, "trainable": trainable}
 
 
+def bf16_is_fast() -> bool:
+    """Whether this CPU has bf16 matmul instructions (AVX512-BF16 or AMX), which oneDNN uses under autocast."""
+    return torch.backends.mkldnn.is_available() and torch.ops.mkldnn._is_mkldnn_bf16_supported()
+
+
 def train_samples_per_s(steps: int, batch_size: int, model_cfg: ModelConfig) -> dict[str, float]:
     """Imitation training on the sample recording's PNG frames, as the default is trained:
     batches built on the training thread with every next frame decoded (the old path) against
-    one DataLoader worker building them ahead and imitation decoding no next frame. Timed
-    interleaved, a step of each in turn, after one warm-up step each."""
+    one DataLoader worker building them ahead and imitation decoding no next frame, and on a CPU
+    with bf16 instructions the loader's path under bf16 autocast (``mixed_precision: bf16``, not
+    the recipe's setting). Timed interleaved, a step of each in turn, after one warm-up step each."""
     with tempfile.TemporaryDirectory() as tmp:
         convert([SAMPLE_BAG], Path(tmp) / "ds", progress=False)
         cfg = TrainConfig(objective="il", steps=steps + 1, batch_size=batch_size, checkpoint_every=10 ** 9,
@@ -103,6 +109,8 @@ def train_samples_per_s(steps: int, batch_size: int, model_cfg: ModelConfig) -> 
         runs = {"inline": (MoreDataset(Path(tmp) / "ds", model_cfg.image_size), cfg),
                 "loader": (MoreDataset(Path(tmp) / "ds", model_cfg.image_size, next_image=False),
                            replace(cfg, data_workers=1))}
+        if bf16_is_fast():
+            runs["bf16"] = (runs["loader"][0], replace(cfg, data_workers=1, mixed_precision="bf16"))
         trainers = {name: Trainer(c, data, Path(tmp) / name, model_cfg, progress=False)
                     for name, (data, c) in runs.items()}
         batches = {name: t.batches() for name, t in trainers.items()}
@@ -188,6 +196,9 @@ def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, 
         "train_samples_per_s": round(train["loader"], 2),
         "train_samples_per_s_inline": round(train["inline"], 2),  # the old path, same run
         "train_speedup": round(train["loader"] / train["inline"], 2),
+        # opt-in bf16 autocast on a CPU with bf16 instructions (None without them), same run
+        "train_samples_per_s_bf16": round(train["bf16"], 2) if "bf16" in train else None,
+        "train_bf16_speedup": round(train["bf16"] / train["inline"], 2) if "bf16" in train else None,
         "params": model.param_counts(),
         "params_fuyu8b_more": fuyu8b_params(),
         "detail_ms": {"decode_cache": round(cache["cache"], 2), "decode_no_cache": round(cache["no_cache"], 2),

@@ -143,6 +143,23 @@ def _relu_squared_(h: torch.Tensor) -> torch.Tensor:
     return h.mul_(h)
 
 
+class _ReLUSquared(torch.autograd.Function):
+    """Persimmon's relu^2 for training: the same values and gradients as transformers'
+    ReLUSquaredActivation, whose autograd (relu, pow, and their backwards: six passes over the
+    (T, K, 4d) activations) took twice as long per MixLoRA layer on the CPU as these three."""
+
+    @staticmethod
+    def forward(ctx, h: torch.Tensor) -> torch.Tensor:
+        r = h.relu()
+        ctx.save_for_backward(r)
+        return r * r
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> torch.Tensor:
+        (r,) = ctx.saved_tensors
+        return grad * (r + r)
+
+
 class MixLoRAFFN(nn.Module):
     """y = sum_k G(x)_k E_k(x),  E_k(x) = (W_down + dW_down^k) f((W_up + dW_up^k) x)   (eqs. 2, 6).
 
@@ -170,6 +187,7 @@ class MixLoRAFFN(nn.Module):
                  rank: int, alpha: float, router_init_std: float):
         super().__init__()
         self.up_base, self.down_base, self.act = mlp.dense_h_to_4h, mlp.dense_4h_to_h, mlp.act
+        self.train_act = _ReLUSquared.apply if isinstance(mlp.act, ReLUSquaredActivation) else mlp.act
         self.router = TopKRouter(hidden_size, num_experts, top_k, router_init_std)
         self.num_experts, self.rank, self.scale = num_experts, rank, alpha / rank
         inner = self.up_base.out_features
@@ -270,14 +288,14 @@ class MixLoRAFFN(nn.Module):
         g = base.new_zeros(t, n).scatter_(1, experts, gates)                          # G(x): (T, N), K non-zero
         h = torch.baddbmm(base.unsqueeze(0), z.view(t, n, r).transpose(0, 1), self.up_b.view(n, r, -1),
                           alpha=self.scale)                                            # h_k: (N, T, 4d)
-        weighted = self.act(h) * g.T.unsqueeze(-1)                                     # G_k f(h_k)
+        weighted = self.train_act(h) * g.T.unsqueeze(-1)                               # G_k f(h_k)
         za = weighted @ self.down_a.view(n, r, -1).transpose(1, 2)                    # A_k G_k f(h_k): (N, T, r)
         return weighted.sum(0), za.transpose(0, 1).reshape(t, n * r)
 
     def _dense_in_rank(self, base, z, gates, experts):
         pick = (experts.unsqueeze(-1) == self.row_expert).to(base.dtype)             # (T, K, N*r)
         up = (z.unsqueeze(1) * pick) @ self.up_b                                     # B_k A_k x per slot
-        a = self.act(torch.add(base.unsqueeze(1), up, alpha=self.scale))             # f(h_k): (T, K, 4d)
-        mixed = (gates.unsqueeze(1) @ a).squeeze(1)                                  # sum_k G_k f(h_k)
+        a = self.train_act(torch.add(base.unsqueeze(1), up, alpha=self.scale))       # f(h_k): (T, K, 4d)
+        mixed = (a * gates.unsqueeze(-1)).sum(1)  # sum_k G_k f(h_k); a (1 x K) @ (K x 4d) bmm per token was 2x slower
         za = ((a @ self.down_a.T) * pick * gates.unsqueeze(-1)).sum(1)               # sum_k G_k A_k f(h_k)
         return mixed, za

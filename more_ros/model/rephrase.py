@@ -1,4 +1,5 @@
-"""Rephrasing of an instruction's locomotion clause, for training (TrainConfig.rephrase).
+"""Training-time rewording of instructions: the locomotion clause said another way
+(TrainConfig.rephrase) and label-neutral words put in (TrainConfig.filler_words).
 
 The suites phrase gait and speed one way ("... slowly with a pacing gait"), so a model trained on
 them reads the gait from that frame of words and misses it in others ("..., pacing"). The
@@ -13,6 +14,14 @@ the end or the start, "please" added or dropped, and the everyday walk ("normall
 gait") left unsaid, which is what it means. The forms avoid those of the held-out suites
 ("using a", "in a ... gait", "{speed}, {gait}"), so those stay unseen. An instruction without
 the clause is returned as it is, but for "please".
+
+Filler words: a person's instruction carries words that change nothing the robot should do ("go
+into and through the tunnel", "walk over to the ball"). A model trained on a few templates reads
+such a word as a cue: the shipped default walked at 0.1 m/s, and timed out, on "go into and
+through the yellow rectangle tunnel" (the word "into" is in the Unload templates) where it went
+through at 0.6 m/s when told "go through the yellow rectangle tunnel". ``insert_fillers`` puts
+vocabulary words no label depends on into training instructions at random places, so that the
+task comes from the scene and the words that do carry labels.
 """
 from __future__ import annotations
 
@@ -24,6 +33,16 @@ GAIT_NOUNS = {"trotting": "trot", "pacing": "pace", "bounding": "bound", "pronki
 SPEED_WORDS = ("slowly", "normally", "quickly")
 DEFAULT_SPEED, DEFAULT_GAIT = "normally", "trotting"  # what a phrasing without them means (the suites' defaults)
 GAIT_FORMS = ("with a {gait} gait", "while {gait}", "by {gait}", "with a {noun}", "at a {noun}")
+
+# Vocabulary words (more_ros/model/vocab.txt) that no expert's command depends on: function words,
+# prepositions, motion and task verbs. Not the words that do: speed, gait and style words,
+# colours, object and shape names, letters and digits (a one-letter word names the letter to find).
+FILLER_WORDS = (
+    ",", "the", "to", "of", "in", "into", "onto", "on", "under", "over", "through", "toward", "towards",
+    "at", "by", "and", "or", "then", "from", "near", "next", "beside", "around", "past", "along", "across",
+    "it", "that", "this", "there", "here", "please", "you", "go", "walk", "move", "head", "reach",
+    "approach", "pass", "get", "come", "keep", "find", "look", "see", "stay", "use",
+)
 
 _GAIT = "|".join(GAIT_NOUNS)
 _SPEED = "|".join(SPEED_WORDS)
@@ -59,3 +78,18 @@ def rephrase(instruction: str, rng: random.Random) -> str:
     if clause and rng.random() < 0.25:
         return f"{clause}, {task}"
     return f"{task} {clause}".strip()
+
+
+def insert_fillers(instruction: str, rng: random.Random, chance: float, room: int) -> str:
+    """``instruction`` with a filler word (FILLER_WORDS) put before each of its words with
+    probability ``chance``, at most ``room`` of them (each is one token of the small model's
+    vocabulary, so ``room`` is what the text slots have left). Draws nothing when ``chance`` is 0."""
+    if chance <= 0.0:
+        return instruction
+    out = []
+    for word in instruction.split():
+        if room > 0 and rng.random() < chance:
+            out.append(rng.choice(FILLER_WORDS))
+            room -= 1
+        out.append(word)
+    return " ".join(out)

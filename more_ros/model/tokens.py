@@ -147,6 +147,10 @@ class PromptLayout:
             ids = ids[:self.max_text_tokens]
         return [self.pad_id] * (self.max_text_tokens - len(ids)) + ids
 
+    def text_room(self, instruction: str) -> int:
+        """How many more tokens the text slots hold after ``instruction`` (negative: it is truncated)."""
+        return self.max_text_tokens - len(self.tokenizer.encode(instruction))
+
     def prefix_ids(self, instructions: list[str]) -> torch.Tensor:
         """(B, prefix_len) ids: image placeholders, bos, padded text, BOA."""
         rows = [[self.image_id] * self.num_patches + [self.bos_id] + self.text_ids(t) + [self.boa_id]
@@ -218,6 +222,9 @@ class FuyuPromptLayout(PromptLayout):
                           f"{instruction!r}", stacklevel=3)
             text = text[:self.max_text_tokens] + [self.boa_id]
         return image + [self.bos_id] + text
+
+    def text_room(self, instruction: str) -> int:
+        return self.max_text_tokens - len(self.tokenizer(instruction, add_special_tokens=False)["input_ids"])
 
     def attended(self, prefix_ids: torch.Tensor) -> torch.Tensor:
         """Everything but the left padding (FuyuProcessor's attention mask)."""
