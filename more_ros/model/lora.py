@@ -145,8 +145,9 @@ def _relu_squared_(h: torch.Tensor) -> torch.Tensor:
 
 class _ReLUSquared(torch.autograd.Function):
     """Persimmon's relu^2 for training: the same values and gradients as transformers'
-    ReLUSquaredActivation, whose autograd (relu, pow, and their backwards: six passes over the
-    (T, K, 4d) activations) took twice as long per MixLoRA layer on the CPU as these three."""
+    ReLUSquaredActivation, with one tensor saved and two passes each way. Its autograd (relu, pow
+    and their backwards) and the per-token bmm of the gated sum took 25.5 ms per MixLoRA layer and
+    batch of 16 on one CPU thread; this and the broadcast sum of ``_dense_in_rank`` 12.9 ms."""
 
     @staticmethod
     def forward(ctx, h: torch.Tensor) -> torch.Tensor:

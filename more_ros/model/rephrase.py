@@ -17,9 +17,9 @@ the clause is returned as it is, but for "please".
 
 Filler words: a person's instruction carries words that change nothing the robot should do ("go
 into and through the tunnel", "walk over to the ball"). A model trained on a few templates reads
-such a word as a cue: the shipped default walked at 0.1 m/s, and timed out, on "go into and
-through the yellow rectangle tunnel" (the word "into" is in the Unload templates) where it went
-through at 0.6 m/s when told "go through the yellow rectangle tunnel". ``insert_fillers`` puts
+such a word as a cue: told "go into and through the {colour} {object} tunnel" ("into" is a word
+of the Unload templates) the 2026-12-18 default commanded 0.1-0.2 m/s on average and timed out in
+7 of 10 scenes, where told "go through the ..." it went through 8 of 10 at 0.6 m/s. ``insert_fillers`` puts
 vocabulary words no label depends on into training instructions at random places, so that the
 task comes from the scene and the words that do carry labels.
 """
