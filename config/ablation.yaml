@@ -8,7 +8,9 @@
 # evaluated 25 episodes per task on both suites, in-process (--direct: tick for tick the graph).
 # The rows differ only in what the paper's rows differ in: objective, experts (MixLoRA / one LoRA /
 # full fine-tuning) and data filter. The RL rows' settings are train_more.yaml's ("MoRE + BC": see
-# there); the last row, MoRE (pure RL), is the MoRE row without the cross-entropy term. Every row:
+# there); MoRE (pure RL) is the MoRE row without the cross-entropy term, and the two rows after it
+# the MoRE row with that term weighted 0.3 and 0.1 instead of 1 (a sweep, not a row of the paper's:
+# `more-ros table2 --update` adds rows run later to a finished table). Every row:
 # 4,000 steps of batch 16, lr warm-up 200 steps then cosine to 1e-5 (QUART-like peaks at 1e-4).
 # Measured on 2 CPU cores: collection 14 min, imitation about 300 steps per min, the RL
 # objective about 160 (three forward passes a step), an evaluation about 2.5 min per suite.
@@ -18,9 +20,11 @@ recipe:
            eval_tasks: [go_through]}
     table:
       rows: {more: table2_more, wo_rl: table2_wo_rl, wo_moe: table2_wo_moe, wo_suboptimal: table2_wo_suboptimal,
-             quart_like: table2_quart_like, more_pure: table2_more_pure}
+             quart_like: table2_quart_like, more_pure: table2_more_pure, more_bc03: table2_more_bc03,
+             more_bc01: table2_more_bc01}
       labels: {more: MoRE + BC, wo_rl: w/o RL, wo_moe: w/o MoE, wo_suboptimal: w/o sub-optimal,
-               quart_like: QUART-like, more_pure: MoRE (pure RL)}
+               quart_like: QUART-like, more_pure: MoRE (pure RL), more_bc03: MoRE + BC (bc_weight 0.3),
+               more_bc01: MoRE + BC (bc_weight 0.1)}
     stages:
       # the same collection as config/recipe.yaml's finetune_bags: one DATA dir serves both
       - {name: finetune_bags, collect: {suite: suite_train.yaml, episodes: 1440, suboptimal_fraction: 0.3}}
@@ -50,3 +54,12 @@ recipe:
       - {name: table2_more_pure, train: {config: train_more_pure.yaml, data: table2_ds, steps: 4000, set: *budget}}
       - {name: table2_more_pure_train, eval: {checkpoint: table2_more_pure, suite: suite_train.yaml}}
       - {name: table2_more_pure_heldout, eval: {checkpoint: table2_more_pure, suite: suite_heldout.yaml}}
+      # the cross-entropy's weight between the two: does a smaller one let the RL terms rank the bins?
+      - {name: table2_more_bc03, train: {config: train_more.yaml, data: table2_ds, steps: 4000,
+                                         set: {<<: *budget, bc_weight: 0.3}}}
+      - {name: table2_more_bc03_train, eval: {checkpoint: table2_more_bc03, suite: suite_train.yaml}}
+      - {name: table2_more_bc03_heldout, eval: {checkpoint: table2_more_bc03, suite: suite_heldout.yaml}}
+      - {name: table2_more_bc01, train: {config: train_more.yaml, data: table2_ds, steps: 4000,
+                                         set: {<<: *budget, bc_weight: 0.1}}}
+      - {name: table2_more_bc01_train, eval: {checkpoint: table2_more_bc01, suite: suite_train.yaml}}
+      - {name: table2_more_bc01_heldout, eval: {checkpoint: table2_more_bc01, suite: suite_heldout.yaml}}

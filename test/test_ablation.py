@@ -13,18 +13,21 @@ from more_ros.recipe import Recipe, Runner
 from more_ros.rl.trainer import TrainConfig, parse_sets
 
 ROOT = Path(__file__).resolve().parents[1]
-ROWS = ("more", "wo_rl", "wo_moe", "wo_suboptimal", "quart_like", "more_pure")
+ROWS = ("more", "wo_rl", "wo_moe", "wo_suboptimal", "quart_like", "more_pure", "more_bc03", "more_bc01")
 
 
 def test_the_rows_differ_only_where_the_papers_rows_differ():
     recipe = Recipe.load("ablation.yaml")
     runner = Runner(recipe, Path("d"), Path("r"))
     trains = {s.name: s for s in recipe.stages if s.kind == "train"}
-    assert len(trains) == 6
-    # the same data, steps and held-out episodes for every row
+    assert len(trains) == 8
+    # the same data, steps, schedule and held-out episodes for every row (the bc_weight sweep's
+    # rows set their cross-entropy weight on top)
     assert {s.spec["data"] for s in trains.values()} == {"table2_ds"}
     assert len({s.spec["steps"] for s in trains.values()}) == 1
-    assert len({json.dumps(s.spec["set"], sort_keys=True) for s in trains.values()}) == 1
+    budgets = {json.dumps({k: v for k, v in s.spec["set"].items() if k != "bc_weight"}, sort_keys=True)
+               for s in trains.values()}
+    assert len(budgets) == 1
     configs = {}
     for name, stage in trains.items():  # the config as the stage's command line makes it
         argv = runner.argv(stage)
@@ -33,7 +36,8 @@ def test_the_rows_differ_only_where_the_papers_rows_differ():
         assert cfg.lr_schedule == "cosine" and 0 < cfg.lr_at(cfg.steps - 1) < cfg.lr_at(cfg.warmup_steps), name
     expected = {"table2_more": ("more", "rl", "all"), "table2_wo_rl": ("more", "il", "expert"),
                 "table2_wo_moe": ("dense", "rl", "all"), "table2_wo_suboptimal": ("more", "rl", "expert"),
-                "table2_quart_like": ("full", "il", "expert"), "table2_more_pure": ("more", "rl", "all")}
+                "table2_quart_like": ("full", "il", "expert"), "table2_more_pure": ("more", "rl", "all"),
+                "table2_more_bc03": ("more", "rl", "all"), "table2_more_bc01": ("more", "rl", "all")}
     for name, (variant, objective, data_filter) in expected.items():
         c = configs[name]
         assert (c.variant, c.objective, c.data_filter) == (variant, objective, data_filter), name
@@ -41,8 +45,10 @@ def test_the_rows_differ_only_where_the_papers_rows_differ():
     rl = [configs[n] for n in ("table2_more", "table2_wo_moe", "table2_wo_suboptimal")]
     fields = ("alpha", "gamma", "target_tau", "truncation_bootstrap", "bc_weight", "monte_carlo_bound", "lr")
     assert len({tuple(getattr(c, f) for f in fields) for c in rl}) == 1  # one RL method in every RL row
-    pure = configs["table2_more_pure"]
-    assert pure.bc_weight == 0.0 and all(getattr(pure, f) == getattr(rl[0], f) for f in fields if f != "bc_weight")
+    assert rl[0].bc_weight == 1.0
+    for name, weight in (("table2_more_pure", 0.0), ("table2_more_bc03", 0.3), ("table2_more_bc01", 0.1)):
+        c = configs[name]  # the MoRE row but for the cross-entropy's weight
+        assert c.bc_weight == weight and all(getattr(c, f) == getattr(rl[0], f) for f in fields if f != "bc_weight")
     # every row is evaluated on both suites, 25 episodes per task
     for name in trains:
         evals = [s for s in recipe.stages if s.kind == "eval" and s.spec["checkpoint"] == name]
@@ -79,6 +85,25 @@ def test_a_table_row_that_names_no_train_stage_is_refused(tmp_path):
                        " {name: d, convert: [b]}, {name: t, train: {config: train_more.yaml, data: d}},"
                        " {name: e, eval: {checkpoint: t}}]\n")
         Recipe.load(bad)
+
+
+def test_update_keeps_the_rows_not_run_here_from_the_last_table(tmp_path):
+    from more_ros.eval.table2 import keep_unrun_rows
+
+    previous = tmp_path / "table2.json"
+    previous.write_text(json.dumps({"rows": {"wo_rl": {"label": "w/o RL", "steps": 4000, "train": {"average": 0.5}},
+                                             "more": {"label": "old", "steps": 10}}}))
+    rows = {"more": {"label": "MoRE + BC", "steps": 4000, "train": {"average": 0.6}},  # run here: stays
+            "wo_rl": {"label": "w/o RL", "stage": "table2_wo_rl"},                    # not run here: kept
+            "new": {"label": "new row"}}                                               # in neither
+    assert keep_unrun_rows(rows, previous) == ["wo_rl"]
+    assert rows["more"]["train"]["average"] == 0.6 and rows["wo_rl"]["train"]["average"] == 0.5
+    assert rows["new"] == {"label": "new row"}
+    (tmp_path / "broken.json").write_text("{")
+    with pytest.raises(ConfigError, match="broken.json is not a table2.json"):
+        keep_unrun_rows(rows, tmp_path / "broken.json")
+    with pytest.raises(ConfigError, match="does not exist"):
+        keep_unrun_rows(rows, tmp_path / "absent.json")
 
 
 @pytest.mark.slow

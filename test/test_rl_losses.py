@@ -34,10 +34,10 @@ def test_bellman_targets_on_a_two_step_episode():
     next_first[0, LAYOUT.dim_slice(0).start + 42] = 0.5   # Q'(s_1, best a^1) = sigmoid(0.5)
     next_first[1, LAYOUT.dim_slice(0).start + 1] = 4.0
     next_first[:, 11] = 30.0                               # invalid at the next state: ignored
-    reward, done = torch.tensor([0.0, 1.0]), torch.tensor([False, True])
+    reward = torch.tensor([0.0, 1.0])  # the last frame's reward (frame 1's own)
     success, steps_to_end = torch.tensor([True, True]), torch.tensor([1, 0])
 
-    got = bellman_targets(target, next_first, LAYOUT, reward, done, success, steps_to_end, gamma,
+    got = bellman_targets(target, next_first, LAYOUT, reward, success, steps_to_end, gamma,
                           monte_carlo_bound=False)
     for b in range(2):
         for i in range(11):
@@ -45,13 +45,39 @@ def test_bellman_targets_on_a_two_step_episode():
     assert got[0, 11].item() == pytest.approx(0.0 + gamma * sig(0.5), abs=1e-6)
     assert got[1, 11].item() == pytest.approx(1.0, abs=1e-6)   # r + gamma * 0 (done)
 
-    bounded = bellman_targets(target, next_first, LAYOUT, reward, done, success, steps_to_end, gamma)
+    bounded = bellman_targets(target, next_first, LAYOUT, reward, success, steps_to_end, gamma)
     mc = torch.tensor([[gamma ** 1], [gamma ** 0]])
     assert torch.allclose(bounded, torch.maximum(got, mc))
     assert bounded[0, 11].item() == pytest.approx(0.9)          # MC return 0.9 > 0.9 * sigmoid(0.5)
-    failed = bellman_targets(target, next_first, LAYOUT, reward, done, torch.tensor([False, False]),
+    failed = bellman_targets(target, next_first, LAYOUT, reward, torch.tensor([False, False]),
                              steps_to_end, gamma)
     assert torch.allclose(failed, got)                          # failures: the bound is 0
+
+
+def test_n_step_targets_back_up_n_frames_or_to_the_episodes_end():
+    """n = 3, gamma 0.9. Frame A: 5 frames before a success's end (bootstraps from 3 frames on);
+    B: 2 before it (the window holds the end: gamma^2 r, nothing after a terminal state);
+    C: 1 before a time-limit end (bootstraps from the last frame itself, 2 frames on);
+    D: 1 before a failure's end (0)."""
+    gamma, q = 0.9, sig(1.5)
+    target = torch.full((4, 12, V), -10.0)
+    next_first = torch.full((4, V), -10.0)
+    next_first[:, LAYOUT.dim_slice(0).start + 9] = 1.5
+    last_reward = torch.tensor([1.0, 1.0, 0.0, 0.0])
+    success = torch.tensor([True, True, False, False])
+    steps_to_end = torch.tensor([5, 2, 1, 1])
+    truncated = torch.tensor([False, False, True, False])
+    got = bellman_targets(target, next_first, LAYOUT, last_reward, success, steps_to_end, gamma,
+                          monte_carlo_bound=False, truncated=truncated, n_step=3)[:, 11]
+    expected = [gamma ** 3 * q, gamma ** 2 * 1.0, gamma ** 2 * q, 0.0]
+    assert got.tolist() == pytest.approx(expected, abs=1e-6)
+    bounded = bellman_targets(target, next_first, LAYOUT, last_reward, success, steps_to_end, gamma,
+                              truncated=truncated, n_step=3)[:, 11]
+    assert bounded[0].item() == pytest.approx(max(gamma ** 3 * q, gamma ** 5), abs=1e-6)
+    # n = 1 is the one-step backup whatever the frame
+    one = bellman_targets(target, next_first, LAYOUT, last_reward, success, steps_to_end, gamma,
+                          monte_carlo_bound=False, truncated=truncated)[:, 11]
+    assert one.tolist() == pytest.approx([gamma * q] * 4, abs=1e-6)
 
 
 def test_conservative_terms_by_hand():
@@ -104,12 +130,12 @@ def test_a_time_limit_end_bootstraps_and_a_terminal_one_does_not():
     target = torch.full((2, 12, V), -10.0)
     next_first = torch.full((2, V), -10.0)
     next_first[:, LAYOUT.dim_slice(0).start + 5] = 2.0
-    reward, done = torch.tensor([0.0, 0.0]), torch.tensor([True, True])
+    reward = torch.tensor([0.0, 0.0])
     success, steps_to_end = torch.tensor([False, False]), torch.tensor([0, 0])
     truncated = torch.tensor([True, False])
-    got = bellman_targets(target, next_first, LAYOUT, reward, done, success, steps_to_end, gamma,
+    got = bellman_targets(target, next_first, LAYOUT, reward, success, steps_to_end, gamma,
                           truncated=truncated)
     assert got[0, 11].item() == pytest.approx(gamma * sig(2.0), abs=1e-6)
     assert got[1, 11].item() == pytest.approx(0.0, abs=1e-6)
-    plain = bellman_targets(target, next_first, LAYOUT, reward, done, success, steps_to_end, gamma)
+    plain = bellman_targets(target, next_first, LAYOUT, reward, success, steps_to_end, gamma)
     assert plain[0, 11].item() == pytest.approx(0.0, abs=1e-6)  # without it every end is terminal

@@ -320,6 +320,30 @@ def test_time_limit_ends_are_marked_truncated(tmp_path):
     assert [bool(it["success"]) for it in items] == [True] * 3 + [False] * 3
 
 
+def test_n_step_items_look_n_frames_ahead_within_their_episode(tmp_path):
+    data = MoreDataset(converted(tmp_path, episodes=2, frames=5), n_step=3)  # a success, then a time limit
+    ahead = [min(3, 4 - f) for f in range(5)] * 2
+    for i, a in enumerate(ahead):
+        item = data[i]
+        assert torch.equal(item["next_image"], torch.from_numpy(data.image(i + a).copy())), i
+        assert float(item["last_reward"]) == (1.0 if i < 5 else 0.0)
+        assert bool(item["episode_truncated"]) == (i >= 5)
+    assert [bool(data[i]["truncated"]) for i in range(10)] == [False] * 9 + [True]
+    one_step = MoreDataset(data.root)
+    following = [min(i + 1, 4 if i < 5 else 9) for i in range(10)]  # the next frame, or the last itself
+    assert all(torch.equal(one_step[i]["next_image"], torch.from_numpy(data.image(j).copy()))
+               for i, j in enumerate(following))
+    with pytest.raises(ValueError, match="n_step must be at least 1"):
+        MoreDataset(data.root, n_step=0)
+
+
+def test_n_step_rl_training_steps(tmp_path):
+    data = SyntheticDataset(100, seed=1, n_step=4)
+    cfg = _config(steps=3, objective="rl", truncation_bootstrap=True, n_step=4)
+    history = Trainer(cfg, data, tmp_path / "run", ModelConfig(**TINY), progress=False).fit()
+    assert len(history) == 3 and all(np.isfinite(h["loss"]) for h in history)
+
+
 def test_held_out_episodes_are_never_trained_and_feed_the_q_diagnostics(tmp_path):
     data = SyntheticDataset(400, seed=3)  # 80 episodes of 5 frames
     cfg = _config(steps=4, objective="rl", holdout_every=8, diagnostic_every=2, diagnostic_frames=20,

@@ -111,7 +111,7 @@ def measure(policy, image, instruction: str, repeats: int) -> dict:
     throughput and bounds of ``policy.act(image, instruction)``."""
     model: MoreModel = policy.model
     with torch.inference_mode():
-        patches, ids = policy._inputs(image[None], [instruction])
+        patches, ids = policy.model_inputs(image[None], [instruction])
         text_ids = ids[:, patches.shape[1]:]
         embeds = model.embed(patches, ids)
         p = next(model.parameters())
@@ -137,7 +137,7 @@ def measure(policy, image, instruction: str, repeats: int) -> dict:
             return median_seconds(fn, repeats, warmup=3)
 
         seconds = {"act": timed(lambda: policy.act(image, instruction)),
-                   "preprocess": timed(lambda: policy._inputs(image[None], [instruction])),
+                   "preprocess": timed(lambda: policy.model_inputs(image[None], [instruction])),
                    "embed_all": timed(lambda: model.embed(patches, ids)), "glyph": timed(glyph),
                    "prefix": timed(prefix), "decode": timed(lambda: model.decode(patches, ids))}
     ms = {"preprocess": seconds["preprocess"], "embed": seconds["embed_all"] - seconds["glyph"],

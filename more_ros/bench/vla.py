@@ -153,7 +153,7 @@ def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, 
     decoder_ms = None
     if policy.onnx_decoder is not None:
         with torch.inference_mode():
-            embeds = policy.model.embed(*policy._inputs(image[None], [INSTRUCTION]))
+            embeds = policy.model.embed(*policy.model_inputs(image[None], [INSTRUCTION]))
         decoder_ms = 1000.0 * median_seconds(lambda: policy.onnx_decoder(embeds, None), repeats)
 
     model = policy.model

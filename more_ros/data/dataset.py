@@ -134,8 +134,9 @@ class VideoFrames:
 class MoreDataset(_TorchDataset):
     """Frames of a converted dataset. Each item is a dict:
 
-    - ``image``: uint8 tensor (H, W, 3); ``next_image``: the following frame of the
-      episode (the same frame on the last one)
+    - ``image``: uint8 tensor (H, W, 3); ``next_image``: the frame ``n_step`` frames on in the
+      episode (the following one by default), or its last frame if that comes sooner (the same
+      frame on the last one)
     - ``instruction``: str
     - ``action``: float32 (12,) continuous command (more_ros.command.NAMES order)
     - ``action_tokens``: int64 (12,) bins of ``action`` (more_ros.command.encode)
@@ -147,6 +148,8 @@ class MoreDataset(_TorchDataset):
     - ``truncated``: bool scalar, the last frame of an episode that ended by its time limit or
       was cut off (the bag ended): not a terminal state of the task, only the end of the record
     - ``steps_to_end``: int64 scalar, frames until the episode's last frame
+    - ``last_reward``: float32 scalar, the reward of the episode's last frame;
+      ``episode_truncated``: bool scalar, whether the episode ended as ``truncated`` says
     - ``episode_index``, ``frame_index``: int64 scalars
     - ``quality``: "expert" | "suboptimal" | "relabelled" (learner-driven, expert-labelled),
       or "unknown" for an episode that LeRobot's own tools appended (no such column)
@@ -154,12 +157,17 @@ class MoreDataset(_TorchDataset):
 
     ``image_size`` (int or (H, W)) resizes images on load (bilinear); None keeps them.
     ``next_image=False``: the frame itself stands in for the following one, which is then never
-    decoded (for objectives that do not read it: imitation).
+    decoded (for objectives that do not read it: imitation). ``n_step`` > 1 (n-step backups,
+    rl.losses.bellman_targets) needs the rewards on episodes' last frames only, as
+    more-ros bag2dataset writes them; a dataset with others is refused.
     """
 
-    def __init__(self, root: str | Path, image_size=None, next_image: bool = True):
+    def __init__(self, root: str | Path, image_size=None, next_image: bool = True, n_step: int = 1):
         self.root = Path(root)
         self.next_image = bool(next_image)
+        if int(n_step) < 1:
+            raise ValueError(f"n_step must be at least 1, got {n_step}")
+        self.n_step = int(n_step)
         self.info = read_info(self.root)
         if "command_spec_id" not in self.info:
             raise DatasetError(f"{self.root}: meta/info.json has no command_spec_id (LeRobot's dataset_tools and "
@@ -225,7 +233,12 @@ class MoreDataset(_TorchDataset):
             known = {e: row.get("quality") != "relabelled" for e, row in by_episode.items()}
         self.executed_known = np.array([known[int(e)] for e in self.episode_index], dtype=bool)
         cut = {e: episode_truncated(row) for e, row in by_episode.items()}
-        self.truncated = self.dones & np.array([cut[int(e)] for e in self.episode_index], dtype=bool)
+        self.episode_truncated = np.array([cut[int(e)] for e in self.episode_index], dtype=bool)
+        self.truncated = self.dones & self.episode_truncated
+        self.last_rewards = self.rewards[np.arange(len(table)) + self.steps_to_end]
+        if self.n_step > 1 and (self.rewards[~self.dones] != 0).any():
+            raise DatasetError(f"{self.root}: rewards before an episode's last frame; n_step {self.n_step} "
+                               "backups read the last frame's only")
         if isinstance(image_size, int):
             image_size = (image_size, image_size)
         self.image_size = tuple(image_size) if image_size is not None else None
@@ -252,7 +265,8 @@ class MoreDataset(_TorchDataset):
         if not 0 <= index < len(self):
             raise IndexError(f"frame {index} outside [0, {len(self)})")
         image = self.image(index)
-        nxt = image if self.dones[index] or not self.next_image else self.image(index + 1)
+        ahead = min(self.n_step, int(self.steps_to_end[index])) if self.next_image else 0
+        nxt = self.image(index + ahead) if ahead else image
         return {
             "image": torch.from_numpy(np.array(image, dtype=np.uint8)),
             "next_image": torch.from_numpy(np.array(nxt, dtype=np.uint8)),
@@ -266,6 +280,8 @@ class MoreDataset(_TorchDataset):
             "success": torch.tensor(bool(self.successes[index])),
             "truncated": torch.tensor(bool(self.truncated[index])),
             "steps_to_end": torch.tensor(int(self.steps_to_end[index]), dtype=torch.int64),
+            "last_reward": torch.tensor(self.last_rewards[index], dtype=torch.float32),
+            "episode_truncated": torch.tensor(bool(self.episode_truncated[index])),
             "episode_index": torch.tensor(int(self.episode_index[index]), dtype=torch.int64),
             "frame_index": torch.tensor(int(self.frame_index[index]), dtype=torch.int64),
             "quality": self.qualities[index],

@@ -50,6 +50,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--engine", choices=["torch", "onnx"], default="torch",
                         help="inference engine (the same bins; onnx exports a checkpoint's graphs on first use, "
                              "about 15 s, and per action the two are level)")
+    parser.add_argument("--batch", type=int, default=1,
+                        help="--direct: episodes run at once in each process (threads), their decisions "
+                             "decoded as one batch (bins equal to one at a time on the 2,016 golden frames; "
+                             "with --engine onnx each batch size exports its graphs once)")
     parser.add_argument("--workers", type=int, default=1,
                         help="parallel episode processes (each gets its own ROS_DOMAIN_ID); about one per core")
     parser.add_argument("--terminal-confirmations", type=int, default=TERMINAL_CONFIRMATIONS,
@@ -83,6 +87,10 @@ def run(args) -> int:
     if unknown:
         print(f"more-ros eval: tasks {unknown} are not in suite {args.suite}", file=sys.stderr)
         return 2
+    if args.batch < 1 or (args.batch > 1 and not args.direct):
+        print(f"more-ros eval: --batch {args.batch}: needs --direct and at least 1 (the node graph runs one "
+              "episode at a time)", file=sys.stderr)
+        return 2
     checkpoint = args.checkpoint or str(DEFAULT_CHECKPOINT)
     policy = MorePolicy.from_checkpoint(checkpoint, engine=args.engine)
     mode = "direct" if args.direct else "graph"
@@ -114,21 +122,77 @@ def run(args) -> int:
 
 
 def _run_episodes(args, policy, episodes, out: Path, progress: bool, log=None) -> list[dict]:
+    if args.direct and args.batch > 1:
+        return _run_batched(args, policy, episodes, out, progress, log)
     runner = _DirectRunner(policy, args) if args.direct else _GraphRunner(policy, args)
     rows = []
     try:
         for task, seed in tqdm(episodes, desc=f"eval ({'direct' if args.direct else 'graph'})", unit="ep",
                                file=sys.stderr, disable=not progress):
-            outcome = runner.run(task, seed)
-            rows.append(_episode_row(outcome))
-            if log is not None:
-                log.write(json.dumps(rows[-1]) + "\n")
-                log.flush()
-            if args.videos and outcome.frames:
-                episode_video(outcome, out / "videos" / f"{task}-{seed}.mp4")
+            rows.append(_finished(runner.run(task, seed), args, out, log))
     finally:
         runner.close()
     return rows
+
+
+def _finished(outcome, args, out: Path, log=None) -> dict:
+    """An episode's row, appended to ``log`` (a shard's episodes.jsonl), its video written if asked."""
+    row = _episode_row(outcome)
+    if log is not None:
+        log.write(json.dumps(row) + "\n")
+        log.flush()
+    if args.videos and outcome.frames:
+        episode_video(outcome, out / "videos" / f"{outcome.task}-{outcome.seed}.mp4")
+    return row
+
+
+def _run_batched(args, policy, episodes, out: Path, progress: bool, log=None) -> list[dict]:
+    """``--batch N``: N threads, each with its own sim and controller, take the episodes in turn;
+    their VLA decisions are decoded as one batch (eval.direct.DecisionBatcher). An episode runs
+    as it would alone (its own seed, session and timing), so its row is the same."""
+    import threading
+
+    from more_ros.eval.direct import DecisionBatcher
+
+    todo = list(enumerate(episodes))
+    lock = threading.Lock()
+    rows: dict[int, dict] = {}
+    errors: list[BaseException] = []
+    slots = min(args.batch, len(episodes))
+    batcher = DecisionBatcher(policy, slots)
+    bar = tqdm(total=len(episodes), desc=f"eval (direct, batch {slots})", unit="ep", file=sys.stderr,
+               disable=not progress)
+
+    def work(k: int) -> None:
+        try:
+            runner = _DirectRunner(batcher.slot(k), args)  # built in its thread: the GL context is the thread's
+            try:
+                while not errors:
+                    with lock:
+                        if not todo:
+                            return
+                        i, (task, seed) = todo.pop(0)
+                    outcome = runner.run(task, seed)
+                    with lock:
+                        rows[i] = _finished(outcome, args, out, log)
+                        bar.update(1)
+            finally:
+                runner.close()
+        except BaseException as exc:  # re-raised in the caller's thread below
+            with lock:
+                errors.append(exc)
+        finally:
+            batcher.leave(k)
+
+    threads = [threading.Thread(target=work, args=(k,), name=f"eval-slot-{k}") for k in range(slots)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    bar.close()
+    if errors:
+        raise errors[0]
+    return [rows[i] for i in range(len(episodes))]
 
 
 def _run_shard(args, policy, episodes, out: Path) -> int:
@@ -154,6 +218,7 @@ def _run_workers(args, total: int, out: Path) -> list[dict]:
     shards = out / "shards"
     argv = ["eval", "--suite", args.suite, "--episodes", str(args.episodes), "--seed-base", str(args.seed_base),
             "--image-size", str(args.image_size), "--threads", str(args.threads), "--engine", args.engine,
+            "--batch", str(args.batch),
             "--out", str(out), "--terminal-confirmations", str(args.terminal_confirmations)]
     argv += ["--checkpoint", args.checkpoint] if args.checkpoint else []
     argv += ["--tasks", *args.tasks] if args.tasks else []

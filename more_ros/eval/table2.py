@@ -87,6 +87,24 @@ def last_diagnostics(metrics_csv: Path) -> dict:
     return {"step": int(last["step"]), **{k.removeprefix("diag_"): float(last[k]) for k in DIAGNOSTICS if last.get(k)}}
 
 
+def keep_unrun_rows(rows: dict, previous_json: Path) -> list[str]:
+    """Rows trained and evaluated nowhere under this runs folder take their entry from an earlier
+    table2.json; returns their names. A row that has any run here is left as collected."""
+    if not previous_json.is_file():
+        raise ConfigError(f"--update: {previous_json} does not exist")
+    try:
+        previous = json.loads(previous_json.read_text())["rows"]
+    except (ValueError, KeyError, TypeError) as exc:
+        raise ConfigError(f"--update: {previous_json} is not a table2.json ({exc})") from exc
+    kept = []
+    for name, entry in rows.items():
+        unrun = "steps" not in entry and not any(isinstance(v, dict) and "average" in v for v in entry.values())
+        if unrun and name in previous:
+            rows[name] = previous[name]
+            kept.append(name)
+    return kept
+
+
 def markdown(rows: dict, suites: list[str]) -> str:
     tasks = [t for t in TASK_ORDER if any(t in r.get(s, {}).get("tasks", {}) for r in rows.values() for s in suites)]
     head = "| row | suite | " + " | ".join(tasks) + " | average (SE) | steps | frames |"
@@ -168,6 +186,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--runs-dir", default="runs/train", help="as given to `more-ros recipe run`")
     parser.add_argument("--eval-dir", default="runs/eval", help="as given to `more-ros recipe run`")
     parser.add_argument("--out", default="docs/results", help="folder for table2.json, table2.png, table2.md")
+    parser.add_argument("--update", action="store_true",
+                        help="rows with no run under --runs-dir keep their figures from the existing "
+                             "<out>/table2.json (a row added to a finished ablation, run on another machine)")
 
 
 def run(args) -> int:
@@ -175,12 +196,15 @@ def run(args) -> int:
         recipe = Recipe.load(args.recipe)
         runner = Runner(recipe, args.data_dir, args.runs_dir, eval_dir=args.eval_dir)
         rows = collect_rows(args.recipe, runner)
+        out = Path(args.out)
+        if args.update:
+            kept = keep_unrun_rows(rows, out / "table2.json")
+            print(f"kept from {out / 'table2.json'}: {', '.join(kept) or 'no row'}", file=sys.stderr)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     suites = sorted({s for r in rows.values() for s, v in r.items() if isinstance(v, dict) and "average" in v},
                     key=lambda s: (s != "train", s))
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     per_task = sorted({r[s]["episodes"] // max(len(r[s]["tasks"]), 1) for r in rows.values() for s in suites
                        if s in r})

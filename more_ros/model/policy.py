@@ -67,7 +67,7 @@ class MorePolicy:
         """An untrained policy (random adapters on the configured backbone)."""
         return cls(MoreModel(cfg or ModelConfig()))
 
-    def _inputs(self, images, instructions: list[str]) -> tuple[torch.Tensor, torch.Tensor]:
+    def model_inputs(self, images, instructions: list[str]) -> tuple[torch.Tensor, torch.Tensor]:
         """uint8 images (B, H, W, 3) + B instructions -> (patches, prefix ids) on the model's device."""
         images = prepare_images(images, self.model.cfg.image_size)
         if len(instructions) != images.shape[0]:
@@ -79,7 +79,7 @@ class MorePolicy:
     @torch.inference_mode()
     def act_bins(self, images, instructions: list[str]) -> np.ndarray:
         """uint8 images (B, H, W, 3) + B instructions -> bins (B, 12)."""
-        patches, ids = self._inputs(images, instructions)
+        patches, ids = self.model_inputs(images, instructions)
         embeds = self.model.embed(patches, ids)
         draft = self.draft if self.draft is not None and self.draft.shape[0] == embeds.shape[0] else None
         if self.onnx_decoder is not None:  # without a draft every pass's bins are the next guess
@@ -99,7 +99,7 @@ class MorePolicy:
         The greedy command moves in whole bins and often ties between inputs; the mean varies
         smoothly with them, which is what a probe of the policy's sensitivity needs.
         """
-        patches, ids = self._inputs(images, instructions)
+        patches, ids = self.model_inputs(images, instructions)
         layout = self.model.layout
         bins = self.model.decode(patches, ids)
         probs = layout.action_logits(self.model(patches, ids, layout.action_ids(bins))).float().softmax(-1)

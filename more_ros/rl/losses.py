@@ -37,28 +37,38 @@ def imitation_loss(logits: torch.Tensor, action_ids: torch.Tensor) -> torch.Tens
 
 @torch.no_grad()
 def bellman_targets(target_logits: torch.Tensor, target_next_first: torch.Tensor, layout: PromptLayout,
-                    reward: torch.Tensor, done: torch.Tensor, success: torch.Tensor,
-                    steps_to_end: torch.Tensor, gamma: float, monte_carlo_bound: bool = True,
-                    truncated: torch.Tensor | None = None) -> torch.Tensor:
+                    last_reward: torch.Tensor, success: torch.Tensor, steps_to_end: torch.Tensor, gamma: float,
+                    monte_carlo_bound: bool = True, truncated: torch.Tensor | None = None,
+                    n_step: int = 1) -> torch.Tensor:
     """Targets (B, 12) of eq. 7 from the EMA target network's logits.
 
-      i < 12:  max_{a^{i+1}} Q'(s_t, a^{1:i}, a^{i+1})                 (next dimension, same state)
-      i = 12:  r_t + gamma * (1 - done_t) * max_{a^1} Q'(s_{t+1}, a^1)  (first dimension, next state)
+      i < 12:  max_{a^{i+1}} Q'(s_t, a^{1:i}, a^{i+1})                      (next dimension, same state)
+      i = 12:  R + gamma^k * (1 - terminal) * max_{a^1} Q'(s_{t+k}, a^1)   (first dimension, a later state)
 
-    Max runs over the valid bins of that dimension only. With the Monte Carlo
-    bound (Q-Transformer), every target is at least gamma^steps_to_end * success,
-    the return of the logged episode from this step. ``truncated`` (B,): last frames
-    that end the record but not the task (time limit, cut-off bag); they bootstrap
-    instead of counting as terminal (time is not observed, so a time-limit end is not
-    a property of the state). Their next frame is the frame itself.
+    Max runs over the valid bins of that dimension only. With ``n_step`` = n = 1 this is eq. 7's
+    one-step backup: k = 1, R = r_t. With n > 1 the last dimension backs up over n frames at once
+    (fewer chained backups from the reward to the episode's start): while the episode goes on
+    past frame t + n - 1, k = n and R = 0; when its last frame, ``steps_to_end`` = s frames on,
+    comes sooner, R = gamma^s * ``last_reward`` (the reward of that last frame; rewards come
+    only there) and the state backed up from is the last frame itself, k = s + 1. The caller
+    gives ``target_next_first`` at frame t + min(n, s) (MoreDataset's ``n_step``).
+    ``truncated`` (B,): the episode ended by its time limit or a cut-off bag, not in a state of
+    the task; its last frame then bootstraps instead of counting as terminal (time is not
+    observed, so a time-limit end is not a property of the state). None: every end is terminal.
+    With the Monte Carlo bound (Q-Transformer), every target is at least gamma^s * success, the
+    return of the logged episode from this step.
     """
     q_next_dim = torch.sigmoid(layout.action_logits(target_logits).float())[:, 1:].amax(-1)   # (B, 11)
     q_next_state = torch.sigmoid(target_next_first[..., layout.dim_slice(0)].float()).amax(-1)  # (B,)
-    terminal = done if truncated is None else done & ~truncated
-    last = reward.float() + gamma * (1.0 - terminal.float()) * q_next_state
+    s = steps_to_end.float()
+    ends = steps_to_end < n_step                     # the window reaches the episode's last frame
+    k = torch.where(ends, s + 1.0, float(n_step))
+    reward = torch.where(ends, last_reward.float() * gamma ** s, 0.0)
+    terminal = ends if truncated is None else ends & ~truncated
+    last = reward + gamma ** k * (1.0 - terminal.float()) * q_next_state
     targets = torch.cat([q_next_dim, last.unsqueeze(-1)], dim=-1)
     if monte_carlo_bound:
-        mc = success.float() * gamma ** steps_to_end.float()
+        mc = success.float() * gamma ** s
         targets = torch.maximum(targets, mc.unsqueeze(-1))
     return targets
 

@@ -26,8 +26,10 @@ GAIT_BY_SHAPE = {"cube": "trot", "ball": "bound"}
 
 
 class SyntheticDataset(Dataset):
-    def __init__(self, num_frames: int, seed: int = 0, image_size: int = 120, suboptimal_fraction: float = 0.3):
+    def __init__(self, num_frames: int, seed: int = 0, image_size: int = 120, suboptimal_fraction: float = 0.3,
+                 n_step: int = 1):
         self.num_episodes = max(1, num_frames // EPISODE_FRAMES)
+        self.n_step = int(n_step)  # next_image: n_step frames on, or the episode's last (MoreDataset's rule)
         self.seed, self.image_size = seed, image_size
         rng = np.random.default_rng(seed)
         self.colour = rng.choice(list(COLOURS), self.num_episodes)
@@ -74,7 +76,8 @@ class SyntheticDataset(Dataset):
         image = torch.from_numpy(self.render(episode, frame))
         return {
             "image": image,
-            "next_image": image if last else torch.from_numpy(self.render(episode, frame + 1)),
+            "next_image": image if last else torch.from_numpy(
+                self.render(episode, min(frame + self.n_step, EPISODE_FRAMES - 1))),
             "instruction": f"go to the {self.colour[episode]} {self.shape[episode]}",
             "action": torch.tensor(command.decode(bins), dtype=torch.float32),
             "action_tokens": torch.tensor(bins, dtype=torch.int64),
@@ -85,6 +88,8 @@ class SyntheticDataset(Dataset):
             "success": torch.tensor(success),
             "truncated": torch.tensor(False),
             "steps_to_end": torch.tensor(EPISODE_FRAMES - 1 - frame, dtype=torch.int64),
+            "last_reward": torch.tensor(1.0 if success else 0.0, dtype=torch.float32),
+            "episode_truncated": torch.tensor(False),
             "episode_index": torch.tensor(episode, dtype=torch.int64),
             "frame_index": torch.tensor(frame, dtype=torch.int64),
             "quality": "suboptimal" if self.suboptimal[episode] else "expert",

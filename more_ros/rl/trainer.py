@@ -90,6 +90,8 @@ class TrainConfig:
     # Time-limit ends and cut-off records bootstrap (r + gamma max Q') instead of counting as
     # terminal: the state does not show the clock, so "the time ran out" is not its value.
     truncation_bootstrap: bool = False
+    # the last dimension's backup spans this many frames (n-step return; 1: eq. 7's one-step backup)
+    n_step: int = 1
     # > 0: the objective "rl" adds bc_weight x the imitation cross-entropy of the expert-labelled
     # frames' tokens (never a sub-optimal policy's). A combined objective ("MoRE + BC"), not the
     # paper's pure form.
@@ -279,13 +281,12 @@ def collate(items: list[dict], image_size: int) -> dict:
         "next_image": prepare_images(stack("next_image"), image_size),
         "instruction": [it["instruction"] for it in items],
         "action_tokens": stack("action_tokens").long(),
-        "reward": stack("reward").float().reshape(-1),
-        "done": stack("done").bool().reshape(-1),
         "success": stack("success").bool().reshape(-1),
         "expert": torch.tensor([it["quality"] in EXPERT_LABELLED for it in items]),
         "executed_tokens": stack("executed_tokens").long(),
-        "truncated": stack("truncated").bool().reshape(-1),
         "steps_to_end": stack("steps_to_end").long().reshape(-1),
+        "last_reward": stack("last_reward").float().reshape(-1),
+        "episode_truncated": stack("episode_truncated").bool().reshape(-1),
     }
 
 
@@ -415,10 +416,10 @@ class Trainer:
             next_patches = patchify(batch["next_image"], p).to(dev)
             next_first = functional_call(self.model, self.target, (next_patches, prefix), {"unseen": unseen})[:, 0]
         w = self.weights
-        targets = bellman_targets(target_logits, next_first, layout, batch["reward"].to(dev), batch["done"].to(dev),
+        truncated = batch["episode_truncated"].to(dev) if self.cfg.truncation_bootstrap else None
+        targets = bellman_targets(target_logits, next_first, layout, batch["last_reward"].to(dev),
                                   batch["success"].to(dev), batch["steps_to_end"].to(dev), w.gamma,
-                                  w.monte_carlo_bound,
-                                  truncated=batch["truncated"].to(dev) if self.cfg.truncation_bootstrap else None)
+                                  w.monte_carlo_bound, truncated=truncated, n_step=self.cfg.n_step)
         out.update(conservative_q_loss(logits, bins, targets, layout))
         out["loss"] = (out["bellman"] + w.alpha * out["conservative"] + w.invalid_weight * out["invalid"]
                        + w.beta * out["moe"])
@@ -606,12 +607,13 @@ class Trainer:
         os.replace(tmp, rows["path"])
 
 
-def load_dataset(args, image_size: int, objective: str):
+def load_dataset(args, image_size: int, objective: str, n_step: int = 1):
     if args.synthetic:
-        return SyntheticDataset(args.synthetic, seed=args.seed or 0, image_size=image_size)
+        return SyntheticDataset(args.synthetic, seed=args.seed or 0, image_size=image_size, n_step=n_step)
     if not args.data:
         raise SystemExit("more-ros train: give --data DIR (a converted dataset) or --synthetic N")
-    return MoreDataset(args.data, image_size=image_size, next_image=objective != "il")  # imitation reads no next frame
+    # imitation reads no next frame
+    return MoreDataset(args.data, image_size=image_size, next_image=objective != "il", n_step=n_step)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -659,7 +661,7 @@ def run(args) -> int:
              "unseen_word_replace": args.unseen_word_replace, "unseen_word_insert": args.unseen_word_insert}
     cfg = TrainConfig.from_yaml(args.config, **{**parse_sets(args.set), **flags})  # a flag wins over --set
     model_cfg = cfg.model()
-    dataset = load_dataset(args, model_cfg.image_size, cfg.objective)
+    dataset = load_dataset(args, model_cfg.image_size, cfg.objective, cfg.n_step)
     trainer = Trainer(cfg, dataset, args.out, model_cfg, progress=not args.no_progress)
     history = trainer.fit()
     if trainer.rank == 0:
