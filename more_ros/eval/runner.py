@@ -163,26 +163,30 @@ def _run_batched(args, policy, episodes, out: Path, progress: bool, log=None) ->
     bar = tqdm(total=len(episodes), desc=f"eval (direct, batch {slots})", unit="ep", file=sys.stderr,
                disable=not progress)
 
+    def episodes_of(k: int) -> None:
+        runner = _DirectRunner(batcher.slot(k), args)  # built in its thread: the GL context is the thread's
+        try:
+            while not errors:
+                with lock:
+                    if not todo:
+                        return
+                    i, (task, seed) = todo.pop(0)
+                outcome = runner.run(task, seed)
+                with lock:
+                    rows[i] = _finished(outcome, args, out, log)
+                    bar.update(1)
+        finally:
+            runner.close()
+
     def work(k: int) -> None:
         try:
-            runner = _DirectRunner(batcher.slot(k), args)  # built in its thread: the GL context is the thread's
             try:
-                while not errors:
-                    with lock:
-                        if not todo:
-                            return
-                        i, (task, seed) = todo.pop(0)
-                    outcome = runner.run(task, seed)
-                    with lock:
-                        rows[i] = _finished(outcome, args, out, log)
-                        bar.update(1)
+                episodes_of(k)
             finally:
-                runner.close()
+                batcher.leave(k)  # may decode the others' round: inside the try, so its error is kept too
         except BaseException as exc:  # re-raised in the caller's thread below
             with lock:
                 errors.append(exc)
-        finally:
-            batcher.leave(k)
 
     threads = [threading.Thread(target=work, args=(k,), name=f"eval-slot-{k}") for k in range(slots)]
     for t in threads:

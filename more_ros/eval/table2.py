@@ -16,6 +16,7 @@ import json
 import math
 import os
 import sys
+import textwrap
 from pathlib import Path
 
 from more_ros.config import ConfigError, find, load_params
@@ -151,7 +152,7 @@ def plot(rows: dict, suites: list[str], path: Path) -> Path:
     import matplotlib.pyplot as plt  # after use("Agg"): no display needed
 
     names = list(rows)
-    fig, ax = plt.subplots(figsize=(8, 3.6))
+    fig, ax = plt.subplots(figsize=(max(8.0, 1.15 * len(names)), 3.6))
     width = 0.8 / max(len(suites), 1)
     colours = ("tab:blue", "tab:orange", "tab:green")
     for k, s in enumerate(suites):
@@ -165,7 +166,7 @@ def plot(rows: dict, suites: list[str], path: Path) -> Path:
         if n in PAPER_AVERAGE:
             ax.plot([i - 0.4, i + 0.4], [PAPER_AVERAGE[n]] * 2, "k--", lw=1,
                     label="the paper (its simulator)" if i == 0 else None)
-    ax.set_xticks(range(len(names)), [rows[n]["label"] for n in names], fontsize=8)
+    ax.set_xticks(range(len(names)), [textwrap.fill(rows[n]["label"], 14) for n in names], fontsize=8)
     ax.set_ylim(0, 1.1)
     ax.set_ylabel("success rate (25 episodes per task)")
     ax.legend(fontsize=7, loc="upper right")
