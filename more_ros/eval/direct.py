@@ -2,6 +2,8 @@
 as the node graph, called directly in one loop (more_ros.episode)."""
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 
 from more_ros import command as cmd
@@ -65,8 +67,6 @@ class DecisionBatcher:
     """
 
     def __init__(self, policy, slots: int):
-        import threading  # eval's batched mode only
-
         self.policy = policy
         self._cond = threading.Condition()
         self._held = set(range(slots))
@@ -99,7 +99,7 @@ class DecisionBatcher:
                 self._decode()
 
     def _decode(self) -> None:  # holding the lock; every held slot has asked
-        import torch
+        import torch  # heavy: `more-ros eval --help` imports this module without it
 
         slots = sorted(self._asked)
         images = np.stack([self._asked[k][0] for k in slots])

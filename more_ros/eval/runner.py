@@ -19,6 +19,7 @@ import os
 import shutil
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -29,7 +30,7 @@ from more_ros.config import config_path
 from more_ros.control.controller import GaitController
 from more_ros.episode import run_episode
 from more_ros.eval import TASK_ORDER, compliance
-from more_ros.eval.direct import VlaRolloutPolicy
+from more_ros.eval.direct import DecisionBatcher, VlaRolloutPolicy
 from more_ros.eval.media import episode_video, plot_success
 from more_ros.model.vla_session import TERMINAL_CONFIRMATIONS
 from sim_bridge.suite import Suite
@@ -150,10 +151,6 @@ def _run_batched(args, policy, episodes, out: Path, progress: bool, log=None) ->
     """``--batch N``: N threads, each with its own sim and controller, take the episodes in turn;
     their VLA decisions are decoded as one batch (eval.direct.DecisionBatcher). An episode runs
     as it would alone (its own seed, session and timing), so its row is the same."""
-    import threading
-
-    from more_ros.eval.direct import DecisionBatcher
-
     todo = list(enumerate(episodes))
     lock = threading.Lock()
     rows: dict[int, dict] = {}
