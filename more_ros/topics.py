@@ -15,6 +15,8 @@ CMD_VEL = "/cmd_vel"
 # DAgger collection only: the command the learner executed, beside /more/command's expert label.
 COMMAND_EXECUTED = "/more/command_executed"
 COMMAND_AGE = "/more/command_age_ms"  # std_msgs/Float32 per command: its image's age when it went out
+# std_msgs/Float32 per command: vla_node's own time on it, image arrival to publish (the age minus transport)
+DECISION_TIME = "/more/decision_ms"
 JOINT_TORQUES = "/joint_torques"
 TASK_STATUS = "/task/status"
 PRIVILEGED = "/sim/privileged"  # std_msgs/String JSON of the scene state scripted experts read (sim only)

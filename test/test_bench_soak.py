@@ -54,6 +54,7 @@ def test_a_one_minute_soak_sends_instructions_and_crashes_nothing():
     assert KEYS <= set(result), sorted(KEYS - set(result))
     assert set(GRAPH_FIGURES) <= set(result)  # what `bench vla --graph` reports of a soak
     assert result["vla_commands_aged"] > 0 and result["vla_command_age_ms_p50"] > 0  # vla_node ages its commands
+    assert 0 < result["vla_decision_ms_p50"] <= result["vla_command_age_ms_p99"]  # its own time: a part of the age
     assert set(result["rss_mb"]) == NODES and set(result["rss_growth_mb"]) == NODES
     assert result["crashes"] == 0, (result["exits"], log)
     assert result["instructions"] >= 2, log

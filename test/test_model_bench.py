@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from more_ros import cli
+from more_ros.bench import CPU_FLAGS
 
 
 def test_bench_vla_prints_one_json_object(capsys):
@@ -16,12 +17,14 @@ def test_bench_vla_prints_one_json_object(capsys):
     for key in ("ms_per_action", "action_hz", "kv_cache_speedup", "moe_overhead_ratio", "fusion_speedup",
                 "train_samples_per_s", "train_samples_per_s_inline", "compute_bound_ms", "roofline_ratio",
                 "ms_per_action_torch", "engine_speedup", "onnx_decoder_ms_unguessed", "ms_per_action_stepwise",
-                "speculative_speedup"):
+                "speculative_speedup", "ms_per_action_paced"):
         assert result[key] > 0, key
     assert 1 <= result["decode_passes_mean"] <= 12
+    assert result["paced_slowdown"] == pytest.approx(result["ms_per_action_paced"] / result["ms_per_action"], rel=0.02)
     if result["train_samples_per_s_bf16"] is not None:  # a CPU with bf16 instructions
         assert result["train_bf16_speedup"] == pytest.approx(
             result["train_samples_per_s_bf16"] / result["train_samples_per_s_inline"], rel=0.02)
+    assert result["machine"]["cpu_count"] >= 1 and set(result["machine"]["cpu_flags"]) <= set(CPU_FLAGS)
     assert result["engine"] == "onnx"  # vla_node's engine, eager torch timed beside it
     assert result["engine_speedup"] == pytest.approx(result["ms_per_action_torch"] / result["ms_per_action"], rel=0.02)
     assert result["speculative_speedup"] == pytest.approx(

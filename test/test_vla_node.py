@@ -19,16 +19,18 @@ from more_ros.nodes.vla_node import VlaNode
 class ScriptedPolicy:
     """Stands in for the network (the node's behaviour is under test here, not the model)."""
 
-    def __init__(self, terminate_after=None, fail=False):
+    def __init__(self, terminate_after=None, fail=False, delay_s=0.0):
         self.calls = 0
         self.terminate_after = terminate_after
         self.fail = fail
+        self.delay_s = delay_s  # a decision's time, as inference would take it
 
     def act(self, image, instruction):
         self.calls += 1
         if self.fail:
             raise RuntimeError("boom")
         assert image.dtype == np.uint8 and image.shape[2] == 3
+        time.sleep(self.delay_s)
         done = self.terminate_after is not None and self.calls >= self.terminate_after
         return cmd.make_command(vx=0.5, T=1.0 if done else 0.0)
 
@@ -45,10 +47,11 @@ def graph(ros_context):
         vla = VlaNode(policy=policy, context=ros_context,
                       parameter_overrides=[Parameter(k, value=v) for k, v in parameters.items()])
         user = Node("vla_test_user", context=ros_context)
-        got = {"command": [], "twist": [], "age": []}
+        got = {"command": [], "twist": [], "age": [], "decision": []}
         user.create_subscription(Float32MultiArray, topics.COMMAND, lambda m: got["command"].append(m), 10)
         user.create_subscription(Twist, topics.CMD_VEL, lambda m: got["twist"].append(m), 10)
         user.create_subscription(Float32, topics.COMMAND_AGE, lambda m: got["age"].append(m.data), 10)
+        user.create_subscription(Float32, topics.DECISION_TIME, lambda m: got["decision"].append(m.data), 10)
         pubs = {"image": user.create_publisher(Image, topics.CAMERA_IMAGE, 10),
                 "instruction": user.create_publisher(String, topics.INSTRUCTION, 10)}
         executor = SingleThreadedExecutor(context=ros_context)
@@ -183,10 +186,11 @@ def test_first_step_of_an_episode_does_not_wait_a_period(graph):
 
 
 def test_acts_at_rate_hz_by_the_image_stamps_and_ages_every_command(graph):
-    """20 Hz camera stamps, rate_hz 5: one command per 200 ms of stamps, each with its age."""
+    """20 Hz camera stamps, rate_hz 5: one command per 200 ms of stamps, each with its age and the
+    node's own time on it (a policy that takes 30 ms)."""
     from builtin_interfaces.msg import Time
 
-    executor, vla, pubs, got = graph(ScriptedPolicy(), rate_hz=5.0)
+    executor, vla, pubs, got = graph(ScriptedPolicy(delay_s=0.03), rate_hz=5.0)
     pubs["instruction"].publish(String(data="go to the red ball"))
     spin_for(executor, 0.2)
     start_ns = vla.get_clock().now().nanoseconds - 3_000_000_000  # stamps 3 s in the past
@@ -203,3 +207,7 @@ def test_acts_at_rate_hz_by_the_image_stamps_and_ages_every_command(graph):
     # arrival minus stamp: 3 s at first, less as the stamps (50 ms apart) outrun the sending (about 20 ms)
     assert all(1000.0 < a < 4000.0 for a in ages), ages
     assert ages == sorted(ages, reverse=True)
+    decisions = got["decision"]
+    assert len(decisions) == len(commands)
+    assert all(30.0 <= d < 500.0 for d in decisions), decisions  # the policy's 30 ms and a little more
+    assert all(d < a for d, a in zip(decisions, ages))  # a part of the age: the 3 s before arrival are not in it

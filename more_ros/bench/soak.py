@@ -55,6 +55,8 @@ The figures:
   ``command_interval_ms_*`` below shows such stretches. ``vla_command_age_ms_p50`` / ``p99``:
   vla_node's own measure of the same age, one /more/command_age_ms per command (exact where
   the figure above is a bound: the node knows which image it decided on).
+  ``vla_decision_ms_p50`` / ``p99``: the part of that age inside vla_node (image arrival to
+  publish, /more/decision_ms: inference, mostly); the rest is the image's transport.
   ``command_delivery_ms_p50`` / ``p99``: command publish to arrival at the driver
   (received_timestamp - source_timestamp), so arrival-based ages are the sum.
   Where the middleware gives no source timestamp, arrival times stand in for it (the
@@ -214,8 +216,10 @@ class Driver:
                                  QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE), raw=True)
         node.create_subscription(Odometry, topics.ODOM, self.on_odom,
                                  QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
-        node.create_subscription(Float32, topics.COMMAND_AGE, lambda m: self.node_ages_ms.append(float(m.data)),
-                                 QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
+        for topic, kept in ((topics.COMMAND_AGE, "node_ages_ms"), (topics.DECISION_TIME, "decision_ms")):
+            # by name: each period starts new lists
+            node.create_subscription(Float32, topic, lambda m, kept=kept: getattr(self, kept).append(float(m.data)),
+                                     QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
         self.clock, self.images = Timeline(), Timeline()
         self.resets: list[int] = []  # publish wall ns of each /clock that went back (a reset)
         self.clock_last = None  # (wall ns, sim ns) of the last /clock
@@ -224,6 +228,7 @@ class Driver:
         self.pending: deque = deque()  # commands not aged yet: (publish ns, arrival ns)
         self.ages_ms: list[float] = []
         self.node_ages_ms: list[float] = []  # vla_node's own measure, from /more/command_age_ms
+        self.decision_ms: list[float] = []  # the part of it inside vla_node, from /more/decision_ms
         self.delivery_ms: list[float] = []
         self.intervals_ms: list[float] = []  # between consecutive commands of one scene, in sim time
         self.last_command = None  # (scene start wall ns, sim ns) of the last aged command
@@ -302,10 +307,12 @@ class Driver:
         self.age_commands()
         self.emit("period", fell_odom=self.window_fell_odom, ages_ms=[round(a, 2) for a in self.ages_ms],
                   node_ages_ms=[round(a, 2) for a in self.node_ages_ms],
+                  decision_ms=[round(a, 2) for a in self.decision_ms],
                   delivery_ms=[round(d, 2) for d in self.delivery_ms],
                   intervals_ms=[round(d, 2) for d in self.intervals_ms], unpaired=self.unpaired,
                   sim_s=self.sim_ns / 1e9, wall_s=self.wall_ns / 1e9, wall_source=self.wall_source, **fields)
         self.ages_ms, self.node_ages_ms, self.delivery_ms, self.intervals_ms, self.unpaired = [], [], [], [], 0
+        self.decision_ms = []
         self.sim_ns = self.wall_ns = 0
 
     # -------------------------------------------------------- the run
@@ -648,6 +655,7 @@ class Soak:
         done = [e for e in periods if e["outcome"] in ("success", "failure")]
         ages = [a for e in periods for a in e.get("ages_ms", [])]
         node_ages = [a for e in periods for a in e.get("node_ages_ms", [])]
+        decisions = [a for e in periods for a in e.get("decision_ms", [])]
         delivery = [d for e in periods for d in e.get("delivery_ms", [])]
         intervals = [d for e in periods for d in e.get("intervals_ms", [])]
         sim_s, wall_s = sum(e.get("sim_s", 0.0) for e in periods), sum(e.get("wall_s", 0.0) for e in periods)
@@ -706,6 +714,9 @@ class Soak:
             "vla_command_age_ms_p99": _percentile(node_ages, 99),
             "vla_command_age_ms_max": round(max(node_ages), 2) if node_ages else None,
             "vla_commands_aged": len(node_ages),
+            # the part of the age inside vla_node (arrival to publish; the rest is the image's transport)
+            "vla_decision_ms_p50": _percentile(decisions, 50),
+            "vla_decision_ms_p99": _percentile(decisions, 99),
             "vla_command_age_method": ("vla_node's own measure (/more/command_age_ms): per command, its node clock "
                                        "at the image's arrival minus the image's header stamp, plus the steady "
                                        "time from arrival to publish"),

@@ -11,7 +11,9 @@ over the sample recording's camera frames in their order with its episode's inst
 so a benchmark of one image repeated would time right guesses only. Beside it, interleaved in
 the same run: eager torch (engine_speedup) and eager torch decoding step by step
 (ms_per_action_stepwise, speculative_speedup); decode_passes_mean is the engine's mean decoder
-passes per action (1 when the guess is right, 12 at most). ``roofline``
+passes per action (1 when the guess is right, 12 at most). ms_per_action_paced: the engine
+again, one action per period of vla_node's 5 Hz and idle in between, as deployed (each action
+starts with cold caches: paced_slowdown is its ratio to back to back). ``roofline``
 (more_ros.bench.roofline): FLOPs per action (of the step-by-step decode, the least an action
 needs; a recheck pass adds about the decode steps' FLOPs), this machine's matmul GFLOP/s at the
 model's shapes in the same run, ``compute_bound_ms``, ``roofline_ratio`` = ms_per_action /
@@ -45,7 +47,7 @@ import torch
 from PIL import Image
 from transformers import FuyuConfig, FuyuForCausalLM
 
-from more_ros.bench import interleaved_seconds, median_seconds, report, roofline
+from more_ros.bench import interleaved_seconds, machine, median_seconds, report, roofline
 from more_ros.data.convert import convert
 from more_ros.data.dataset import MoreDataset
 from more_ros.data.lerobot import task_texts
@@ -57,6 +59,7 @@ from more_ros.rl.trainer import TrainConfig, Trainer
 # a suite instruction: its "a" names a letter, so the glyph features are computed (the costly case)
 INSTRUCTION = "go to the red cube and avoid the obstacle normally with a trotting gait"
 SAMPLE_BAG = Path(__file__).resolve().parents[2] / "bags" / "sample"
+PACED_RATE_HZ = 5.0  # vla_node's rate_hz (config/vla.yaml)
 
 
 def recorded_frames(workdir: Path) -> tuple[list[np.ndarray], list[str]]:
@@ -78,6 +81,22 @@ def in_turn(policy: MorePolicy, images: list[np.ndarray], texts: list[str]):
 
 def interleaved_ms(fns: dict, repeats: int) -> dict[str, float]:
     return {name: 1000.0 * s for name, s in interleaved_seconds(fns, repeats).items()}
+
+
+def paced_ms(fn, repeats: int, rate_hz: float) -> float:
+    """Median ms of ``fn()`` called once per period of ``rate_hz``, idle in between, as vla_node acts.
+
+    Back to back, each call finds the weights, the interpreter's and ONNX Runtime's code and
+    their buffers where the call before left them; after a period asleep (or of other processes
+    on the core) part of that is gone and the call pays to bring it back."""
+    period, times = 1.0 / rate_hz, []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        elapsed = time.perf_counter() - start
+        times.append(elapsed)
+        time.sleep(max(0.0, period - elapsed))
+    return 1000.0 * float(np.median(times))
 
 
 def fuyu8b_params() -> dict[str, int]:
@@ -149,6 +168,7 @@ def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, 
     calls["engine"] = (lambda act: lambda: (act(), passes.append(policy.last_passes)))(calls["engine"])
     timed = interleaved_ms(calls, repeats)
     ms = timed["engine"]
+    paced = paced_ms(calls["engine"], repeats, PACED_RATE_HZ)
     torch_ms = timed.get("torch", ms)
     decoder_ms = None
     if policy.onnx_decoder is not None:
@@ -184,6 +204,10 @@ def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, 
         "ms_per_action_stepwise": round(timed["stepwise"], 2),  # eager, no guess: 12 decoder passes
         "speculative_speedup": round(timed["stepwise"] / torch_ms, 2),  # eager step by step over eager guessing
         "decode_passes_mean": round(float(np.mean(passes)), 2),
+        # the engine at vla_node's rate, idle between actions: what an action costs when deployed
+        "ms_per_action_paced": round(paced, 2),
+        "paced_rate_hz": PACED_RATE_HZ,
+        "paced_slowdown": round(paced / ms, 2),
         # the engine's decode of one image with no guess (passes until its bins repeat themselves)
         "onnx_decoder_ms_unguessed": None if decoder_ms is None else round(decoder_ms, 2),
         "compute_bound_ms": roof["compute_bound_ms"],
@@ -206,7 +230,7 @@ def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, 
                       "act_more_unfused": round(variants["more_unfused"], 2)},
         "model": {"checkpoint": str(path) if path else None, "variant": cfg.variant, "hidden_size": cfg.hidden_size,
                   "num_layers": cfg.num_layers, "prefix_tokens": model.layout.prefix_len},
-        "threads": threads, "repeats": repeats, "train_batch": train_batch,
+        "threads": threads, "repeats": repeats, "train_batch": train_batch, "machine": machine(),
         "load_average_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],
         "goals": {"action_hz": ">= 100", "roofline_ratio": "<= 3", "kv_cache_speedup": ">= 3",
                   "moe_overhead_ratio": "<= 1.3"},
@@ -215,10 +239,10 @@ def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, 
 
 
 GRAPH_FIGURES = ("vla_command_age_ms_p50", "vla_command_age_ms_p99", "vla_command_age_ms_max", "vla_commands_aged",
-                 "vla_command_age_method", "command_age_ms_p50", "command_age_ms_p99", "command_delivery_ms_p50",
-                 "command_delivery_ms_p99", "command_interval_ms_p50", "command_interval_ms_p99",
-                 "sim_realtime_factor", "instructions", "episodes", "successes", "crashes", "cpu_percent",
-                 "load_avg_1m_mean", "cpu_count", "minutes")
+                 "vla_command_age_method", "vla_decision_ms_p50", "vla_decision_ms_p99",
+                 "command_age_ms_p50", "command_age_ms_p99", "command_delivery_ms_p50", "command_delivery_ms_p99",
+                 "command_interval_ms_p50", "command_interval_ms_p99", "sim_realtime_factor", "instructions",
+                 "episodes", "successes", "crashes", "cpu_percent", "load_avg_1m_mean", "cpu_count", "minutes")
 
 
 def measure_graph(args) -> tuple[dict | None, int]:
@@ -232,7 +256,7 @@ def measure_graph(args) -> tuple[dict | None, int]:
     result, code = soak.Soak(options).run()
     if result is None:
         return None, code
-    return {"graph": {k: result[k] for k in GRAPH_FIGURES},
+    return {"graph": {k: result[k] for k in GRAPH_FIGURES}, "machine": machine(),
             "goals": {"vla_command_age_ms_p99": "<= 40"}}, code
 
 

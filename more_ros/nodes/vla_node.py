@@ -13,7 +13,9 @@ a whole period.
 Each command's age (its image's header stamp to the command's publish) goes out on
 /more/command_age_ms (std_msgs/Float32): the node clock at the image's arrival minus the stamp,
 plus the steady-clock time from arrival to publish. (Under use_sim_time the node clock is
-/clock, which this node's executor cannot read while inference runs, hence the two parts.)
+/clock, which this node's executor cannot read while inference runs, hence the two parts.) The
+second part alone, the node's own time on the command (inference, mostly), goes out on
+/more/decision_ms: the age minus it is the image's way from the camera to this node.
 """
 from __future__ import annotations
 
@@ -39,6 +41,7 @@ PARAMETERS = {
     "command_topic": topics.COMMAND,
     "cmd_vel_topic": topics.CMD_VEL,
     "command_age_topic": topics.COMMAND_AGE,
+    "decision_time_topic": topics.DECISION_TIME,
     "num_threads": 1,  # config/vla.yaml says why
     "inference_engine": "onnx",  # "onnx" | "torch" (more_ros.model.policy.ENGINES): the same bins
     "terminal_confirmations": TERMINAL_CONFIRMATIONS,  # consecutive T = 1 steps that end an episode
@@ -85,6 +88,7 @@ class VlaNode(Node):
         self.command_pub = self.create_publisher(Float32MultiArray, p["command_topic"], 10)
         self.cmd_vel_pub = self.create_publisher(Twist, p["cmd_vel_topic"], 10)
         self.age_pub = self.create_publisher(Float32, p["command_age_topic"], 10)
+        self.decision_pub = self.create_publisher(Float32, p["decision_time_topic"], 10)
         self.create_subscription(Image, p["image_topic"], self.on_image, LATEST_IMAGE)
         self.create_subscription(String, p["instruction_topic"], self.on_instruction, 10)
         self.faults.guard_subscriptions(self.subscriptions)
@@ -136,8 +140,9 @@ class VlaNode(Node):
             return
         self.command_pub.publish(msgs.command_to_multiarray(command))
         self.cmd_vel_pub.publish(msgs.command_to_twist(command))
-        age_ns = (arrived_ns - stamp_ns) + (time.monotonic_ns() - arrived_steady_ns)
-        self.age_pub.publish(Float32(data=age_ns / 1e6))
+        decision_ns = time.monotonic_ns() - arrived_steady_ns
+        self.age_pub.publish(Float32(data=(arrived_ns - stamp_ns + decision_ns) / 1e6))
+        self.decision_pub.publish(Float32(data=decision_ns / 1e6))
         if self.session.ended:
             self.get_logger().info(f"episode ended by the policy (T = 1) after {self.session.steps} steps")
 
