@@ -1,4 +1,5 @@
 """Trainer: learns on synthetic data, resumes after a kill, runs under torchrun (DDP, gloo)."""
+import argparse
 import json
 import os
 import subprocess
@@ -400,3 +401,15 @@ def test_set_overrides_any_parameter_as_yaml():
                                               "min_lr": 1e-05, "variant": "dense"}
     with pytest.raises(SystemExit, match="KEY=VALUE"):
         parse_sets(["alpha"])
+
+
+def test_set_reaches_parameters_that_also_have_a_flag_and_a_given_flag_wins():
+    """`--set steps=N` once lost to the absent --steps flag: the config's own steps ran instead."""
+    parser = argparse.ArgumentParser()
+    trainer_module.add_arguments(parser)
+    base = ["--config", "train_language_finetune.yaml", "--out", "unused"]
+    sets = ["--set", "steps=2000", "--set", "lr=1e-4", "--set", "filler_words=0.1"]
+    cfg = trainer_module.train_config(parser.parse_args(base + sets))
+    assert (cfg.steps, cfg.lr, cfg.filler_words) == (2000, 1e-4, 0.1)
+    assert trainer_module.train_config(parser.parse_args(base)).steps == 4000  # the file's
+    assert trainer_module.train_config(parser.parse_args(base + ["--steps", "7", "--set", "steps=2000"])).steps == 7

@@ -655,11 +655,17 @@ def parse_sets(items: list[str]) -> dict:
     return out
 
 
-def run(args) -> int:
+def train_config(args) -> TrainConfig:
+    """The run's settings: the config file, then ``--set``, then the flags that were given."""
     flags = {"steps": args.steps, "batch_size": args.batch_size, "seed": args.seed, "threads": args.threads,
              "init_from": args.init_from, "lr": args.lr, "data_workers": args.data_workers,
              "unseen_word_replace": args.unseen_word_replace, "unseen_word_insert": args.unseen_word_insert}
-    cfg = TrainConfig.from_yaml(args.config, **{**parse_sets(args.set), **flags})  # a flag wins over --set
+    given = {name: value for name, value in flags.items() if value is not None}  # an absent flag leaves --set be
+    return TrainConfig.from_yaml(args.config, **{**parse_sets(args.set), **given})
+
+
+def run(args) -> int:
+    cfg = train_config(args)
     model_cfg = cfg.model()
     dataset = load_dataset(args, model_cfg.image_size, cfg.objective, cfg.n_step)
     trainer = Trainer(cfg, dataset, args.out, model_cfg, progress=not args.no_progress)
