@@ -34,14 +34,15 @@ SPEED_WORDS = ("slowly", "normally", "quickly")
 DEFAULT_SPEED, DEFAULT_GAIT = "normally", "trotting"  # what a phrasing without them means (the suites' defaults)
 GAIT_FORMS = ("with a {gait} gait", "while {gait}", "by {gait}", "with a {noun}", "at a {noun}")
 
-# Vocabulary words (more_ros/model/vocab.txt) that no expert's command depends on: function words,
-# prepositions, motion and task verbs. Not the words that do: speed, gait and style words,
-# colours, object and shape names, letters and digits (a one-letter word names the letter to find).
+# Vocabulary words (more_ros/model/vocab.txt) that no expert's command depends on: function words
+# and motion verbs. Not the words that do: speed, gait and style words, colours, object and shape
+# names, letters and digits (a one-letter word names the letter to find); nor the prepositions and
+# verbs that are one task's cue ("into" for Unload, "through" and "pass" for Go through, "under" for
+# Crawl, "around" for Go avoid): a filler that says another task cost success on the selection
+# suites (docs/experiments.md, "Filler words: 4,000 steps, and a list without task words").
 FILLER_WORDS = (
-    ",", "the", "to", "of", "in", "into", "onto", "on", "under", "over", "through", "toward", "towards",
-    "at", "by", "and", "or", "then", "from", "near", "next", "beside", "around", "past", "along", "across",
-    "it", "that", "this", "there", "here", "please", "you", "go", "walk", "move", "head", "reach",
-    "approach", "pass", "get", "come", "keep", "find", "look", "see", "stay", "use",
+    ",", "the", "to", "of", "it", "that", "this", "there", "here", "please", "you", "and", "or", "then",
+    "go", "walk", "move", "head", "get", "come", "keep", "find", "look", "see", "use",
 )
 
 _GAIT = "|".join(GAIT_NOUNS)
