@@ -86,9 +86,9 @@ def interleaved_ms(fns: dict, repeats: int) -> dict[str, float]:
 def paced_ms(fn, repeats: int, rate_hz: float) -> float:
     """Median ms of ``fn()`` called once per period of ``rate_hz``, idle in between, as vla_node acts.
 
-    Back to back, each call finds the weights, the interpreter's and ONNX Runtime's code and
-    their buffers where the call before left them; after a period asleep (or of other processes
-    on the core) part of that is gone and the call pays to bring it back."""
+    After a period asleep a call is slower than back to back (1.15-1.5x on a 2-core machine:
+    what the last call left warm in the caches is gone); reading every weight just before does
+    not buy it back (docs/experiments.md, "Where a command's age goes through the graph")."""
     period, times = 1.0 / rate_hz, []
     for _ in range(repeats):
         start = time.perf_counter()
