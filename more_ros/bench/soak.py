@@ -216,10 +216,10 @@ class Driver:
                                  QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE), raw=True)
         node.create_subscription(Odometry, topics.ODOM, self.on_odom,
                                  QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
-        for topic, kept in ((topics.COMMAND_AGE, "node_ages_ms"), (topics.DECISION_TIME, "decision_ms")):
-            # by name: each period starts new lists
-            node.create_subscription(Float32, topic, lambda m, kept=kept: getattr(self, kept).append(float(m.data)),
-                                     QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
+        node.create_subscription(Float32, topics.COMMAND_AGE, lambda m: self.node_ages_ms.append(float(m.data)),
+                                 QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
+        node.create_subscription(Float32, topics.DECISION_TIME, lambda m: self.decision_ms.append(float(m.data)),
+                                 QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
         self.clock, self.images = Timeline(), Timeline()
         self.resets: list[int] = []  # publish wall ns of each /clock that went back (a reset)
         self.clock_last = None  # (wall ns, sim ns) of the last /clock
@@ -311,8 +311,8 @@ class Driver:
                   delivery_ms=[round(d, 2) for d in self.delivery_ms],
                   intervals_ms=[round(d, 2) for d in self.intervals_ms], unpaired=self.unpaired,
                   sim_s=self.sim_ns / 1e9, wall_s=self.wall_ns / 1e9, wall_source=self.wall_source, **fields)
-        self.ages_ms, self.node_ages_ms, self.delivery_ms, self.intervals_ms, self.unpaired = [], [], [], [], 0
-        self.decision_ms = []
+        self.ages_ms, self.node_ages_ms, self.decision_ms, self.delivery_ms, self.intervals_ms = [], [], [], [], []
+        self.unpaired = 0
         self.sim_ns = self.wall_ns = 0
 
     # -------------------------------------------------------- the run

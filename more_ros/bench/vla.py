@@ -12,8 +12,8 @@ so a benchmark of one image repeated would time right guesses only. Beside it, i
 the same run: eager torch (engine_speedup) and eager torch decoding step by step
 (ms_per_action_stepwise, speculative_speedup); decode_passes_mean is the engine's mean decoder
 passes per action (1 when the guess is right, 12 at most). ms_per_action_paced: the engine
-again, one action per period of vla_node's 5 Hz and idle in between, as deployed (each action
-starts with cold caches: paced_slowdown is its ratio to back to back). ``roofline``
+again, one action per period of vla_node's 5 Hz and idle in between, as deployed (an action
+after idle time is slower: paced_slowdown is its ratio to back to back). ``roofline``
 (more_ros.bench.roofline): FLOPs per action (of the step-by-step decode, the least an action
 needs; a recheck pass adds about the decode steps' FLOPs), this machine's matmul GFLOP/s at the
 model's shapes in the same run, ``compute_bound_ms``, ``roofline_ratio`` = ms_per_action /
