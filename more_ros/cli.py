@@ -33,7 +33,8 @@ BENCHES: dict[str, tuple[str, str]] = {
     "convert": ("more_ros.bench.convert", "bag-to-dataset conversion speed"),
     "late": ("more_ros.bench.late", "falls when the gait controller's torques arrive late (real-time timing)"),
     "soak": ("more_ros.bench.soak", "the deployed graph for minutes: falls, restarts, RSS growth, command age"),
-    "fuyu8b": ("more_ros.bench.fuyu8b", "the fuyu-8b-shaped MoRE on a CUDA GPU: a training step, ms per action, memory"),
+    "fuyu8b": ("more_ros.bench.fuyu8b",
+               "the fuyu-8b-shaped MoRE on a CUDA GPU: a training step, ms per action, memory"),
 }
 
 
@@ -46,7 +47,8 @@ def _dispatch(table: dict[str, tuple[str, str]], name: str, argv: list[str], pro
 
 def _usage(table: dict[str, tuple[str, str]], prog: str, what: str) -> str:
     rows = "\n".join(f"  {name:<12} {help_}" for name, (_, help_) in table.items())
-    return f"usage: {prog} {{{','.join(table)}}} ...\n\n{what}:\n{rows}\n\nRun '{prog} NAME --help' for the options of one."
+    return (f"usage: {prog} {{{','.join(table)}}} ...\n\n{what}:\n{rows}\n\n"
+            f"Run '{prog} NAME --help' for the options of one.")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -66,7 +66,8 @@ def test_layout_counts_rewards_and_tokens(bags, tmp_path):
     assert np.allclose(actions[:6, cmd.INDEX["vx"]], 0.3 + 0.01 * np.arange(6), atol=1e-6)
     assert actions[5, cmd.INDEX["T"]] == 1.0 and actions[4, cmd.INDEX["T"]] == 0.0
     assert [e["quality"] for e in episodes] == ["expert", "suboptimal", "expert"]
-    assert set(task_texts(read_parquet(root / "meta/tasks.parquet"))) == {"go to the red ball quickly", "go to the red ball slowly"}
+    assert set(task_texts(read_parquet(root / "meta/tasks.parquet"))) == {"go to the red ball quickly",
+                                                                          "go to the red ball slowly"}
 
 
 def test_bad_inputs_are_named_and_the_rest_converted(bags, tmp_path):
@@ -84,7 +85,8 @@ def test_bad_inputs_are_named_and_the_rest_converted(bags, tmp_path):
               root / "does_not_exist", bags["good2"]]
     info, errors = convert(inputs, tmp_path / "ds", progress=False)
     text = [str(e) for e in errors]
-    expect = {truncated / "truncated_1.mcap": "unreadable split", garbage: "unreadable", wrong_type: "unknown message type",
+    expect = {truncated / "truncated_1.mcap": "unreadable split", garbage: "unreadable",
+              wrong_type: "unknown message type",
               bags["missing_topic"]: "missing topic(s) /odom", bags["empty_episode"]: "empty episode",
               root / "does_not_exist": "no such file"}
     for path, problem in expect.items():

@@ -220,7 +220,8 @@ def imu_case(rng):
     _stamp(rng, msg.header)
     q = rng.choice([(1.0, 0.0, 0.0, 0.0), (0.7071, 0.0, 0.0, 0.7071), (0.0, 0.0, 0.0, 0.0), (1e200, 0, 0, 0),
                     (2.0, 0.0, 0.0, 0.0), (0.9, 0.1, 0.1, 0.1), (math.nan, 0, 0, 1), (1.0, math.inf, 0, 0)])
-    g = rng.choice([(0.0, 0.0, 0.0), (0.5, -0.2, 1.0), (1e38, 0, 0), (0, 0, -60.0), (math.nan, 0, 0), (0, -math.inf, 0)])
+    g = rng.choice([(0.0, 0.0, 0.0), (0.5, -0.2, 1.0), (1e38, 0, 0), (0, 0, -60.0), (math.nan, 0, 0),
+                    (0, -math.inf, 0)])
     o, w = msg.orientation, msg.angular_velocity
     o.w, o.x, o.y, o.z = q
     w.x, w.y, w.z = g
@@ -481,7 +482,8 @@ def test_sim_node_survives_fuzzed_torques_and_resets(ros_context, fuzz, capfd):
         drive.linked()
 
         def valid_reset(r):
-            return {"task": r.choice(list(TASKS) + [None, ""]), "seed": r.choice([0, 1, r.randrange(10 ** 6), 2 ** 63 - 1]),
+            return {"task": r.choice(list(TASKS) + [None, ""]),
+                    "seed": r.choice([0, 1, r.randrange(10 ** 6), 2 ** 63 - 1]),
                     **({"extra": [1, 2]} if r.random() < 0.3 else {})}
 
         def make_case():
@@ -525,7 +527,8 @@ def test_gait_controller_node_survives_fuzz_then_walks(ros_context, fuzz, capfd)
     n, seed = fuzz
     rng = random.Random(seed)
     graph = InProcessGraph(ros_context)
-    gait = graph.add(GaitControllerNode(context=ros_context, parameter_overrides=[Parameter("use_sim_time", value=True)]))
+    gait = graph.add(GaitControllerNode(context=ros_context,
+                                        parameter_overrides=[Parameter("use_sim_time", value=True)]))
     drive = Drive(gait, graph.executor, capfd)
     for msg_type, topic in ((Float32MultiArray, topics.COMMAND), (Imu, topics.IMU), (Odometry, topics.ODOM),
                             (JointState, topics.JOINT_STATES), (Clock, topics.CLOCK)):

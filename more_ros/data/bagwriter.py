@@ -38,8 +38,8 @@ class SplitBagWriter:
     """Append-only rosbag2 MCAP writer with crash-safe flushes.
 
     ``topics`` maps topic name -> rosbag2 type name (default: the recorded
-    schema; DAgger collection adds schema.OPTIONAL_TOPICS). ``write(topic, stamp_ns, data)`` takes CDR bytes; ``write_message``
-    serializes a rosbags message first. ``custom_data`` (str -> str) lands in
+    schema; DAgger collection adds schema.OPTIONAL_TOPICS). ``write(topic, stamp_ns, data)`` takes
+    CDR bytes; ``write_message`` serializes a rosbags message first. ``custom_data`` (str -> str) lands in
     ``metadata.yaml`` at every flush. ``compress`` zstd-compresses the MCAP
     chunks (rosbag2's storage compression; readers decompress transparently).
     """

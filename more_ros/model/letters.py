@@ -129,5 +129,6 @@ class PatchGlyphAffinity(nn.Module):
         """(B, P, hidden); zero where ``has_letter`` (B,) is false."""
         named = has_letter[:, None, None].to(self.out.weight.dtype)
         score, where = self.features(patches, letter)
-        mapped = self.out(score.to(named.dtype) * self.GAIN) + self.where_out(where.to(named.dtype) * self.GAIN)[:, None]
+        mapped = self.out(score.to(named.dtype) * self.GAIN)
+        mapped = mapped + self.where_out(where.to(named.dtype) * self.GAIN)[:, None]
         return mapped * named
