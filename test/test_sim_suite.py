@@ -1,5 +1,6 @@
 """Task suite files: the shipped ones load, user files work, malformed ones name the field."""
 import copy
+from pathlib import Path
 
 import pytest
 import yaml
@@ -25,6 +26,20 @@ def test_shipped_suites_load_and_differ_as_documented():
     assert train.task("unload").time_limit_s == train.task("go_through").time_limit_s == 15.0
     assert train.task("go_to").time_limit_s == 20.0
     assert len(train.episodes()) == len(train.tasks) * train.num_seeds
+
+
+def test_the_unseen_phrasings_are_the_train_scenes_in_wordings_no_other_suite_has():
+    train, unseen = Suite.load("config/suite_train.yaml"), Suite.load("config/suite_unseen_phrasing.yaml")
+    others = [Suite.load(p) for p in sorted(Path("config").glob("suite_*.yaml"))
+              if p.name != "suite_unseen_phrasing.yaml"]
+    assert set(unseen.tasks) == set(TASK_NAMES) and unseen.seeds() == train.seeds() and unseen.start == train.start
+    for name in TASK_NAMES:
+        u, t = unseen.task(name), train.task(name)
+        assert (u.objects, u.colours, u.distractors, u.time_limit_s) == (t.objects, t.colours, t.distractors,
+                                                                         t.time_limit_s)
+        assert len(u.templates) == 2
+        seen = {template for suite in others if name in suite.tasks for template in suite.task(name).templates}
+        assert not set(u.templates) & seen
 
 
 def _suite_dict():

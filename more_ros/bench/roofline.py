@@ -113,8 +113,7 @@ def measure(policy, image, instruction: str, repeats: int) -> dict:
     with torch.inference_mode():
         patches, ids = policy.model_inputs(image[None], [instruction])
         text_ids = ids[:, patches.shape[1]:]
-        sentence = model.sentence_vectors([instruction])  # None unless the model reads one (cached per text)
-        embeds = model.embed(patches, ids, sentence=sentence)
+        embeds = model.embed(patches, ids)
         p = next(model.parameters())
 
         def prefix():
@@ -128,11 +127,10 @@ def measure(policy, image, instruction: str, repeats: int) -> dict:
                     model.glyph_affinity(patches, letter, named)
 
         prefix_matmuls = _flops(prefix)
-        flops = {"embed": _flops(lambda: model.embed(patches, ids, sentence=sentence)), "glyph": _flops(glyph),
+        flops = {"embed": _flops(lambda: model.embed(patches, ids)), "glyph": _flops(glyph),
                  "prefix": prefix_matmuls + attention_flops(model, embeds.shape[1], 0)}
         steps = command.NUM_DIMS - 1
-        decode_all = _flops(lambda: model.decode(patches, ids, sentence=sentence))
-        flops["decode_steps"] = (decode_all - flops["embed"] - prefix_matmuls
+        flops["decode_steps"] = (_flops(lambda: model.decode(patches, ids)) - flops["embed"] - prefix_matmuls
                                  + attention_flops(model, steps, embeds.shape[1]))
         flops["embed"] -= flops["glyph"]
         def timed(fn) -> float:
@@ -140,8 +138,8 @@ def measure(policy, image, instruction: str, repeats: int) -> dict:
 
         seconds = {"act": timed(lambda: policy.act(image, instruction)),
                    "preprocess": timed(lambda: policy.model_inputs(image[None], [instruction])),
-                   "embed_all": timed(lambda: model.embed(patches, ids, sentence=sentence)), "glyph": timed(glyph),
-                   "prefix": timed(prefix), "decode": timed(lambda: model.decode(patches, ids, sentence=sentence))}
+                   "embed_all": timed(lambda: model.embed(patches, ids)), "glyph": timed(glyph),
+                   "prefix": timed(prefix), "decode": timed(lambda: model.decode(patches, ids))}
     ms = {"preprocess": seconds["preprocess"], "embed": seconds["embed_all"] - seconds["glyph"],
           "glyph": seconds["glyph"], "prefix": seconds["prefix"],
           "decode_steps": seconds["decode"] - seconds["embed_all"] - seconds["prefix"]}

@@ -173,16 +173,14 @@ def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, 
     decoder_ms = None
     if policy.onnx_decoder is not None:
         with torch.inference_mode():
-            embeds = policy.model.embed(*policy.model_inputs(image[None], [INSTRUCTION]),
-                                        sentence=policy.model.sentence_vectors([INSTRUCTION]))
+            embeds = policy.model.embed(*policy.model_inputs(image[None], [INSTRUCTION]))
         decoder_ms = 1000.0 * median_seconds(lambda: policy.onnx_decoder(embeds, None), repeats)
 
     model = policy.model
     patches = patchify(torch.from_numpy(image)[None], model.cfg.patch_size)
-    prefix, sentence = model.layout.prefix_ids([INSTRUCTION]), model.sentence_vectors([INSTRUCTION])
-    cache = interleaved_ms({"cache": lambda: model.decode(patches, prefix, True, sentence=sentence),
-                            "no_cache": lambda: model.decode(patches, prefix, False, sentence=sentence)},
-                           max(5, repeats // 3))
+    prefix = model.layout.prefix_ids([INSTRUCTION])
+    cache = interleaved_ms({"cache": lambda: model.decode(patches, prefix, True),
+                            "no_cache": lambda: model.decode(patches, prefix, False)}, max(5, repeats // 3))
 
     cfg = model.cfg
     same_base = {k: v for k, v in vars(cfg).items() if k != "variant"}

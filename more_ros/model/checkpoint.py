@@ -30,7 +30,7 @@ from safetensors import SafetensorError, safe_open
 from safetensors.torch import save_file
 
 from more_ros import command
-from more_ros.model.more import ADDABLE_PARTS, ModelConfig, MoreModel
+from more_ros.model.more import ModelConfig, MoreModel
 
 FORMAT = "more_ros.checkpoint/1"
 
@@ -128,9 +128,7 @@ def load_weights(model, tensors: dict[str, torch.Tensor], meta: dict[str, str], 
     """
     stored = json.loads(meta["backbone"])
     mine = model.backbone_identity
-    for key in ("kind", "config_hash", "seed", "vocab_hash", "fingerprint", "sentence_encoder"):
-        if key == "sentence_encoder" and key not in stored and ADDABLE_PARTS["sentence_embedding"] in absent_ok:
-            continue  # a fine-tune adding the sentence embedding to a model trained without it
+    for key in ("kind", "config_hash", "seed", "vocab_hash", "fingerprint"):
         if stored.get(key) != mine.get(key):
             raise CheckpointError(f"{where}: backbone mismatch in {key}: checkpoint {stored.get(key)!r}, "
                                   f"this model {mine.get(key)!r}")

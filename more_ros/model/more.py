@@ -34,15 +34,13 @@ from more_ros.config import load_params
 from more_ros.model.colours import COLOUR_SRGB
 from more_ros.model.letters import LETTERS, PatchGlyphAffinity
 from more_ros.model.lora import DenseLoRAFFN, LoRALinear, MixLoRAFFN
-from more_ros.model import sentence
 from more_ros.model.tokens import NUM_ACTION_TOKENS, FuyuPromptLayout, PromptLayout, WordTokenizer
 
 VARIANTS = ("more", "dense", "full")
-SENTENCE_EMBEDDINGS = ("", "instruction", "without_names")
 # Parts a fine-tune (--init-from) may add to a checkpoint trained without them: the ModelConfig
 # flag -> the prefix of the part's parameter names.
 ADDABLE_PARTS = {"colour_grounding": "colour_map.", "patch_positions": "patch_position",
-                 "glyph_affinity": "glyph_affinity.", "sentence_embedding": "sentence_projection."}
+                 "glyph_affinity": "glyph_affinity."}
 # Config keys of removed experiments: a checkpoint that has one switched off still loads.
 RETIRED_OFF_KEYS = ("colour_affinity",)
 
@@ -80,12 +78,6 @@ class ModelConfig:
     # Added to a glyph window's spread per pixel, so flat windows (floor, sky) do not score on noise.
     # The shipped weights were trained with 0.02; 0.005 matched dim (purple) boxes better.
     glyph_flat_floor: float = 0.02
-    # The instruction's pretrained sentence vector (more_ros.model.sentence), projected and added
-    # to every instruction slot, so that phrasings no template used read as their meaning: "" off,
-    # "instruction" the vector of the instruction as said, "without_names" of the instruction
-    # without its colour words and named letters (the words name the target; the vector says what
-    # to do with it).
-    sentence_embedding: str = ""
 
     def __post_init__(self):
         if self.variant not in VARIANTS:
@@ -96,11 +88,6 @@ class ModelConfig:
             raise ValueError("colour_grounding needs the small model's word tokenizer (backbone_dir must be empty)")
         if self.glyph_affinity and self.backbone_dir:
             raise ValueError("glyph_affinity needs the small model's word tokenizer (backbone_dir must be empty)")
-        if self.sentence_embedding not in SENTENCE_EMBEDDINGS:
-            raise ValueError(f"sentence_embedding {self.sentence_embedding!r} unknown; known: "
-                             f"{', '.join(repr(s) for s in SENTENCE_EMBEDDINGS)}")
-        if self.sentence_embedding and self.backbone_dir:
-            raise ValueError("sentence_embedding is for the small model (fuyu-8b reads words with its own knowledge)")
         self.extra_trainable = list(self.extra_trainable)
 
     @classmethod
@@ -341,9 +328,6 @@ class MoreModel(nn.Module):
         self.glyph_affinity = None
         if cfg.glyph_affinity:
             self._add_glyph_affinity(text.vocab_size, text.hidden_size)
-        self.sentence_projection = self.sentence_encoder = None
-        if cfg.sentence_embedding:
-            self._add_sentence_embedding(text.hidden_size)
 
     def _add_colour_grounding(self, vocab_size: int, hidden: int) -> None:
         """Per token id: its colour word's sRGB and whether it is one (a lookup, so embed stays batched)."""
@@ -369,24 +353,6 @@ class MoreModel(nn.Module):
         self.register_buffer("letter_index", letter_index, persistent=False)
         self.glyph_affinity = PatchGlyphAffinity(hidden, self.cfg.image_size, self.cfg.patch_size,
                                                  self.cfg.glyph_flat_floor)
-
-    def _add_sentence_embedding(self, hidden: int) -> None:
-        """The frozen encoder (not a module: its weights come from its package, not the checkpoint)
-        and a zero projection, so that adding it to a trained model changes none of its outputs."""
-        self.sentence_encoder = sentence.shared_encoder()
-        self.backbone_identity["sentence_encoder"] = f"{sentence.NAME}:{self.sentence_encoder.digest}"
-        self.sentence_projection = nn.Linear(sentence.DIM, hidden)
-        nn.init.zeros_(self.sentence_projection.weight)
-        nn.init.zeros_(self.sentence_projection.bias)
-
-    def sentence_vectors(self, instructions: list[str]) -> torch.Tensor | None:
-        """(B, 384) on the model's device for a model with ``sentence_embedding``, else None."""
-        if self.sentence_encoder is None:
-            return None
-        texts = [str(t) for t in instructions]
-        if self.cfg.sentence_embedding == "without_names":
-            texts = [sentence.without_names(t) for t in texts]
-        return self.sentence_encoder(texts).to(self.backbone.lm_head.weight.device)
 
     def fit_colour_map(self, words: list[str]) -> None:
         """Least-squares affine map from these colour words' sRGB to their frozen word embeddings.
@@ -415,19 +381,13 @@ class MoreModel(nn.Module):
         return [m.last_router_probs for m in self.moe_layers()]
 
     def embed(self, patches: torch.Tensor | None, ids: torch.Tensor,
-              unseen: tuple[torch.Tensor, torch.Tensor] | None = None,
-              sentence: torch.Tensor | None = None) -> torch.Tensor:
+              unseen: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
         """Image patches go where the placeholders are: the first num_patches positions.
 
         ``unseen`` (mask (B, P) bool, vectors (B, P, d)) over the first P positions (the prefix):
         the masked ones take the given vectors instead of their token's embedding
-        (PromptLayout.unseen_word_noise). ``sentence`` (B, 384): the instructions'
-        ``sentence_vectors``, which a model with ``sentence_embedding`` needs.
+        (PromptLayout.unseen_word_noise).
         """
-        if (sentence is None) != (self.sentence_projection is None):
-            raise ValueError("sentence given to a model without sentence_embedding" if sentence is not None else
-                             "this model reads the instruction's sentence vector: pass "
-                             "sentence=model.sentence_vectors(instructions)")
         if self.layout.newline_id is not None:  # Fuyu's own layout: as FuyuForCausalLM places the patches
             if unseen is not None:
                 raise ValueError("unseen-word noise needs the small model's layout")
@@ -447,10 +407,6 @@ class MoreModel(nn.Module):
             covered = mask.shape[1] - text_from
             noisy = torch.where(mask[:, text_from:, None], vectors[:, text_from:].to(text.dtype), text[:, :covered])
             text = torch.cat([noisy, text[:, covered:]], dim=1)
-        if sentence is not None:  # every instruction slot (bos, words, padding, BOA; not the actions)
-            meaning = self.sentence_projection(sentence.to(text.dtype))[:, None]
-            start, stop = self.layout.num_patches - text_from, self.layout.prefix_len - text_from
-            text = torch.cat([text[:, :start], text[:, start:stop] + meaning, text[:, stop:]], dim=1)
         if patches is None:
             return text
         vision = self.backbone.model.vision_embed_tokens(patches.to(text.dtype))
@@ -552,32 +508,31 @@ class MoreModel(nn.Module):
 
     # -- training forward -----------------------------------------------------------
     def forward(self, patches: torch.Tensor, prefix_ids: torch.Tensor, action_ids: torch.Tensor | None = None,
-                unseen: tuple[torch.Tensor, torch.Tensor] | None = None,
-                sentence: torch.Tensor | None = None) -> torch.Tensor:
+                unseen: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
         """Teacher-forced logits over the vocabulary at the action positions.
 
         With ``action_ids`` (B, 12): (B, 12, V), row i predicting dimension i from
         a^1..a^(i-1) (paper eq. 4). Without: (B, 1, V), the first dimension's logits.
-        ``unseen``: prefix positions with replaced embeddings, ``sentence`` (see ``embed``).
+        ``unseen``: prefix positions with replaced embeddings (see ``embed``).
         """
         ids = prefix_ids if action_ids is None else torch.cat([prefix_ids, action_ids[:, :-1]], dim=1)
-        h = self.decoder(self.embed(patches, ids, unseen, sentence), attended=self.layout.attended(ids))
+        h = self.decoder(self.embed(patches, ids, unseen), attended=self.layout.attended(ids))
         n = 1 if action_ids is None else command.NUM_DIMS
         return self.lm_head(h[:, -n:])
 
     # -- decoding -------------------------------------------------------------------
     @torch.inference_mode()  # no autograd bookkeeping at all: measured faster than no_grad per op
     def decode(self, patches: torch.Tensor, prefix_ids: torch.Tensor, use_cache: bool = True,
-               draft: torch.Tensor | None = None, sentence: torch.Tensor | None = None) -> torch.Tensor:
+               draft: torch.Tensor | None = None) -> torch.Tensor:
         """Greedy autoregressive decode of the 12 bins (B, 12), argmax over each dimension's valid bins.
 
         use_cache=True: the prefix runs once, then one token per step against the
         KV cache. use_cache=False: the whole sequence is recomputed for every
         token (the baseline of the kv_cache_speedup benchmark). ``draft`` (B, 12): a guess
         of the bins (the previous frame's, say), checked as ``speculative_decode`` does: the
-        same greedy bins, in fewer passes when the guess is right. ``sentence``: see ``embed``.
+        same greedy bins, in fewer passes when the guess is right.
         """
-        embeds, attended = self.embed(patches, prefix_ids, sentence=sentence), self.layout.attended(prefix_ids)
+        embeds, attended = self.embed(patches, prefix_ids), self.layout.attended(prefix_ids)
         if draft is not None:
             return self.decode_speculative(embeds, draft, attended)[0]
         return self.decode_embeds(embeds, attended, use_cache)

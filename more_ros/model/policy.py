@@ -68,8 +68,7 @@ class MorePolicy:
         return cls(MoreModel(cfg or ModelConfig()))
 
     def model_inputs(self, images, instructions: list[str]) -> tuple[torch.Tensor, torch.Tensor]:
-        """uint8 images (B, H, W, 3) + B instructions -> (patches, prefix ids) on the model's device
-        (with ``sentence_embedding`` the model also takes ``model.sentence_vectors(instructions)``)."""
+        """uint8 images (B, H, W, 3) + B instructions -> (patches, prefix ids) on the model's device."""
         images = prepare_images(images, self.model.cfg.image_size)
         if len(instructions) != images.shape[0]:
             raise ValueError(f"{images.shape[0]} images but {len(instructions)} instructions")
@@ -81,7 +80,7 @@ class MorePolicy:
     def act_bins(self, images, instructions: list[str]) -> np.ndarray:
         """uint8 images (B, H, W, 3) + B instructions -> bins (B, 12)."""
         patches, ids = self.model_inputs(images, instructions)
-        embeds = self.model.embed(patches, ids, sentence=self.model.sentence_vectors(instructions))
+        embeds = self.model.embed(patches, ids)
         draft = self.draft if self.draft is not None and self.draft.shape[0] == embeds.shape[0] else None
         if self.onnx_decoder is not None:  # without a draft every pass's bins are the next guess
             bins, self.last_passes = self.onnx_decoder(embeds, draft if self.speculative else None)
@@ -101,10 +100,9 @@ class MorePolicy:
         smoothly with them, which is what a probe of the policy's sensitivity needs.
         """
         patches, ids = self.model_inputs(images, instructions)
-        layout, sentence = self.model.layout, self.model.sentence_vectors(instructions)
-        bins = self.model.decode(patches, ids, sentence=sentence)
-        logits = self.model(patches, ids, layout.action_ids(bins), sentence=sentence)
-        probs = layout.action_logits(logits).float().softmax(-1)
+        layout = self.model.layout
+        bins = self.model.decode(patches, ids)
+        probs = layout.action_logits(self.model(patches, ids, layout.action_ids(bins))).float().softmax(-1)
         return (probs.cpu().numpy() * _BIN_VALUES.T[None]).sum(-1)
 
     def act_batch(self, images, instructions: list[str]) -> np.ndarray:

@@ -137,8 +137,6 @@ class TrainConfig:
     # config's flags unless None; a fine-tune from a checkpoint without them adds them.
     patch_positions: bool | None = None
     glyph_affinity: bool | None = None
-    # The pretrained sentence vector of the instruction (more_ros.model.sentence), likewise.
-    sentence_embedding: str | None = None
 
     def __post_init__(self):
         if self.objective not in ("rl", "il"):
@@ -363,10 +361,9 @@ class Trainer:
         """The seed of this step's text augmentation draws: a function of (seed, step, rank)."""
         return (self.cfg.seed * 1_000_003 + self.step) * 64 + self.rank + 1
 
-    def noisy_prefix(self, instructions: list[str]) -> tuple[torch.Tensor, tuple | None, torch.Tensor | None]:
+    def noisy_prefix(self, instructions: list[str]) -> tuple[torch.Tensor, tuple | None]:
         """The batch's prefix ids (instructions rephrased with chance ``rephrase``, filler words put in
-        with chance ``filler_words``), with unseen-word noise on its (mask, random embeddings), and
-        the sentence vectors of the instructions as said (None without ``sentence_embedding``):
+        with chance ``filler_words``) and, with unseen-word noise on, its (mask, random embeddings):
         drawn from generators seeded by (seed, step, rank), so a resumed run draws the same."""
         layout, cfg = self.model.layout, self.cfg
         rng = random.Random(self._step_seed())
@@ -375,21 +372,20 @@ class Trainer:
         if cfg.filler_words:
             instructions = [insert_fillers(t, rng, cfg.filler_words, layout.text_room(t)) for t in instructions]
         prefix = layout.prefix_ids(instructions)
-        sentence = self.model.sentence_vectors(instructions)
         if not (cfg.unseen_word_replace or cfg.unseen_word_insert):
-            return prefix.to(self.device), None, sentence
+            return prefix.to(self.device), None
         gen = torch.Generator().manual_seed(self._step_seed())
         prefix, mask = layout.unseen_word_noise(prefix, gen, cfg.unseen_word_replace, cfg.unseen_word_insert,
                                                 self.model.grounded_token_ids)
         embed = self.model.backbone.model.language_model.embed_tokens.weight
         vectors = torch.randn(*prefix.shape, embed.shape[1], generator=gen) * float(embed.detach().std())
-        return prefix.to(self.device), (mask.to(self.device), vectors.to(self.device)), sentence
+        return prefix.to(self.device), (mask.to(self.device), vectors.to(self.device))
 
     # -- one step ------------------------------------------------------------------
     def losses(self, batch: dict) -> dict[str, torch.Tensor]:
         layout, dev, p = self.model.layout, self.device, self.model_cfg.patch_size
         patches = patchify(batch["image"], p).to(dev)
-        prefix, unseen, sentence = self.noisy_prefix(batch["instruction"])
+        prefix, unseen = self.noisy_prefix(batch["instruction"])
         # Imitation learns the recorded labels; the RL objective the executed actions (they differ
         # only in DAgger episodes: the expert's label beside the learner's command).
         labels = batch["action_tokens"].to(dev)
@@ -400,14 +396,13 @@ class Trainer:
         # teacher forced with the label: extra rows of the one forward pass (one pass for DDP).
         expert = batch["expert"].to(dev)
         extra = (expert & (labels != bins).any(-1)) if self.cfg.objective == "rl" and self.cfg.bc_weight else None
-        rows = (patches, prefix, action_ids, unseen, sentence)
+        rows = (patches, prefix, action_ids, unseen)
         if extra is not None and extra.any():
             rows = (torch.cat([patches, patches[extra]]), torch.cat([prefix, prefix[extra]]),
                     torch.cat([action_ids, layout.action_ids(labels[extra])]),
-                    None if unseen is None else tuple(torch.cat([u, u[extra]]) for u in unseen),
-                    None if sentence is None else torch.cat([sentence, sentence[extra]]))
+                    None if unseen is None else tuple(torch.cat([u, u[extra]]) for u in unseen))
         with self.autocast:
-            logits_all = self.net(*rows[:3], unseen=rows[3], sentence=rows[4])
+            logits_all = self.net(*rows[:3], unseen=rows[3])
         logits, label_logits = logits_all[:len(bins)], logits_all[len(bins):]
         out = {"il": imitation_loss(logits, action_ids),
                "moe": switch_load_balancing_loss(self.model.router_probs()).to(dev),
@@ -417,10 +412,9 @@ class Trainer:
             return out
         with torch.no_grad(), self.autocast:
             target_logits = functional_call(self.model, self.target, (patches, prefix, action_ids),
-                                            {"unseen": unseen, "sentence": sentence})
+                                            {"unseen": unseen})
             next_patches = patchify(batch["next_image"], p).to(dev)
-            next_first = functional_call(self.model, self.target, (next_patches, prefix),
-                                         {"unseen": unseen, "sentence": sentence})[:, 0]
+            next_first = functional_call(self.model, self.target, (next_patches, prefix), {"unseen": unseen})[:, 0]
         w = self.weights
         truncated = batch["episode_truncated"].to(dev) if self.cfg.truncation_bootstrap else None
         targets = bellman_targets(target_logits, next_first, layout, batch["last_reward"].to(dev),
@@ -562,7 +556,7 @@ class Trainer:
         source = ModelConfig.from_dict(config)
         added = [flag for flag in ADDABLE_PARTS
                  if add_parts and getattr(self.model_cfg, flag) and not getattr(source, flag)]
-        if replace(source, **{flag: getattr(self.model_cfg, flag) for flag in added}) != self.model_cfg:
+        if replace(source, **{flag: True for flag in added}) != self.model_cfg:
             raise ckpt.CheckpointError(f"{path}: cannot {purpose}: its model config differs from this run's")
         ckpt.load_weights(self.model, tensors, meta, str(path), absent_ok=tuple(ADDABLE_PARTS[f] for f in added))
         if added and self.rank == 0:
