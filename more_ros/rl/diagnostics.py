@@ -27,6 +27,10 @@ EXECUTED = ("expert", "suboptimal")
 EXPERT_LABELLED = ("expert", "relabelled")
 
 
+def _mean_or_nan(values: np.ndarray) -> float:
+    return float(values.mean()) if len(values) else float("nan")
+
+
 def spearman(x: np.ndarray, y: np.ndarray) -> float:
     """Rank correlation (average ranks for ties); nan when either side is constant."""
     def ranks(v):
@@ -98,8 +102,8 @@ class QDiagnostics:
         mc, success, executed, expert = (np.concatenate(keep[k]) for k in ("mc", "success", "executed", "expert"))
         out = {"diag_q_mc_spearman": spearman(q_last[executed], mc[executed]),
                "diag_action_gap_median": float(np.median(gaps)),
-               "diag_q_success": float(q_last[executed & success].mean()) if (executed & success).any() else float("nan"),
-               "diag_q_failure": float(q_last[executed & ~success].mean()) if (executed & ~success).any() else float("nan"),
+               "diag_q_success": _mean_or_nan(q_last[executed & success]),
+               "diag_q_failure": _mean_or_nan(q_last[executed & ~success]),
                "diag_frames": float(len(q_last)),
                "action_gaps": torch.from_numpy(gaps.reshape(-1))}
         agree = (greedy[expert] == bins[expert]) if expert.any() else np.full((0, command.NUM_DIMS), np.nan)
