@@ -209,17 +209,16 @@ class Driver:
         self.ins = Instructor(context, options, out=sys.stderr, err=sys.stderr)
         node = self.ins.node
         fast = QoSProfile(depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
+        reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
         # raw: only the stamps are needed, so 500 Hz /clock and the images are not deserialized
         node.create_subscription(Clock, topics.CLOCK, self.on_clock, fast, raw=True)
         node.create_subscription(Image, topics.CAMERA_IMAGE, self.on_image, qos_profile_sensor_data, raw=True)
-        node.create_subscription(Float32MultiArray, topics.COMMAND, self.on_command,
-                                 QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE), raw=True)
-        node.create_subscription(Odometry, topics.ODOM, self.on_odom,
-                                 QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
+        node.create_subscription(Float32MultiArray, topics.COMMAND, self.on_command, reliable, raw=True)
+        node.create_subscription(Odometry, topics.ODOM, self.on_odom, reliable)
         node.create_subscription(Float32, topics.COMMAND_AGE, lambda m: self.node_ages_ms.append(float(m.data)),
-                                 QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
+                                 reliable)
         node.create_subscription(Float32, topics.DECISION_TIME, lambda m: self.decision_ms.append(float(m.data)),
-                                 QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
+                                 reliable)
         self.clock, self.images = Timeline(), Timeline()
         self.resets: list[int] = []  # publish wall ns of each /clock that went back (a reset)
         self.clock_last = None  # (wall ns, sim ns) of the last /clock
