@@ -116,7 +116,7 @@ class Killed(Exception):
 def test_killed_run_resumes_from_its_checkpoint(tmp_path, word_noise, rephrase):
     data = SyntheticDataset(100, seed=2)
     cfg = _config(steps=6, checkpoint_every=3, log_every=1, batch_size=4, unseen_word_replace=word_noise,
-                  unseen_word_insert=word_noise, rephrase=rephrase, reword=rephrase, filler_words=word_noise)
+                  unseen_word_insert=word_noise, rephrase=rephrase, filler_words=word_noise)
     model_cfg = ModelConfig(**TINY)
     straight = Trainer(cfg, data, tmp_path / "straight", model_cfg, progress=False).fit()
 
@@ -180,8 +180,6 @@ def test_unseen_word_noise_probabilities_are_checked():
         TrainConfig(unseen_word_insert=-0.1)
     with pytest.raises(ValueError, match="rephrase"):
         TrainConfig(rephrase=1.5)
-    with pytest.raises(ValueError, match="reword"):
-        TrainConfig(reword=-0.1)
 
 
 def test_ablation_configs():

@@ -55,7 +55,7 @@ from more_ros.data.episodes import QUALITIES
 from more_ros.model import checkpoint as ckpt
 from more_ros.model.colours import COLOUR_SRGB
 from more_ros.model.more import ADDABLE_PARTS, ModelConfig, MoreModel
-from more_ros.model.rephrase import insert_fillers, rephrase, reword_task
+from more_ros.model.rephrase import insert_fillers, rephrase
 from more_ros.model.tokens import patchify, prepare_images
 from more_ros.rl.diagnostics import EXPERT_LABELLED, QDiagnostics
 from more_ros.rl.losses import (LossWeights, bellman_targets, conservative_q_loss, imitation_loss,
@@ -119,9 +119,6 @@ class TrainConfig:
     # The chance that a training instruction has its locomotion clause said another way
     # (more_ros.model.rephrase: the same speed, gait and style; another wording and place).
     rephrase: float = 0.0
-    # The chance that a training instruction has its task said another way (more_ros.model.rephrase.
-    # reword_task: one of TASK_WORDINGS, the same slots and clause); drawn before the clause's rephrase.
-    reword: float = 0.0
     # Per word of a training instruction, the chance that a label-neutral vocabulary word is put
     # before it (more_ros.model.rephrase.insert_fillers: "go into and through the ... tunnel").
     filler_words: float = 0.0
@@ -157,7 +154,7 @@ class TrainConfig:
             raise ValueError("diagnostic_every needs holdout_every > 0: the diagnostics read held-out episodes")
         if not 0.0 <= self.gait_balance <= 1.0:
             raise ValueError(f"gait_balance={self.gait_balance} must be in [0, 1]")
-        for name in ("rephrase", "reword", "filler_words"):
+        for name in ("rephrase", "filler_words"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name}={getattr(self, name)} must be in [0, 1]")
         for name in ("unseen_word_replace", "unseen_word_insert"):
@@ -365,17 +362,11 @@ class Trainer:
         return (self.cfg.seed * 1_000_003 + self.step) * 64 + self.rank + 1
 
     def noisy_prefix(self, instructions: list[str]) -> tuple[torch.Tensor, tuple | None]:
-        """The batch's prefix ids (tasks reworded with chance ``reword``, locomotion clauses rephrased
-        with chance ``rephrase``, filler words put in with chance ``filler_words``) and, with unseen-word
-        noise on, its (mask, random embeddings): drawn from generators seeded by (seed, step, rank), so a
-        resumed run draws the same."""
+        """The batch's prefix ids (instructions rephrased with chance ``rephrase``, filler words put in
+        with chance ``filler_words``) and, with unseen-word noise on, its (mask, random embeddings):
+        drawn from generators seeded by (seed, step, rank), so a resumed run draws the same."""
         layout, cfg = self.model.layout, self.cfg
         rng = random.Random(self._step_seed())
-        if cfg.reword:
-            reworded = [reword_task(t, rng) if rng.random() < cfg.reword else t for t in instructions]
-            # a wording too long to leave the clause's rephrase two words (its most) stays unsaid:
-            # a truncated instruction would lose its last words, the speed, gait or style
-            instructions = [new if layout.text_room(new) >= 2 else old for new, old in zip(reworded, instructions)]
         if cfg.rephrase:
             instructions = [rephrase(t, rng) if rng.random() < cfg.rephrase else t for t in instructions]
         if cfg.filler_words:
