@@ -228,24 +228,6 @@ def test_word_tokenizer_words_bytes_and_truncation():
         assert len(layout.text_ids("go " * 40)) == TINY["max_text_tokens"]
 
 
-def test_unknown_words_hashed_are_one_stable_token_and_dropped_are_none():
-    known, text = "walk through the tunnel", "walk through the tunnel shaped like a cube"
-    spelled = WordTokenizer().encode(text)
-    hashed = WordTokenizer(unknown_words="hashed").encode(text)
-    dropped = WordTokenizer(unknown_words="drop").encode(text)
-    tok = WordTokenizer()
-    assert len(spelled) == len(tok.encode(known)) + len("shaped") + len("like") + 2
-    # the known words keep their ids; each unknown word is one byte id, the same in a new tokenizer
-    assert hashed[:4] == dropped[:4] == tok.encode(known) and hashed[-2:] == dropped[-2:] == tok.encode("a cube")
-    assert len(hashed) == len(dropped) + 2 and all(tok.BYTE_OFFSET <= i < tok.WORD_OFFSET for i in hashed[4:6])
-    assert hashed[4] != hashed[5] and WordTokenizer(unknown_words="hashed").encode("shaped") == hashed[4:5]
-    with pytest.raises(ValueError, match="unknown_words"):
-        ModelConfig(unknown_words="letters")
-    # the model's tokenizer follows its config
-    assert MoreModel(ModelConfig(**TINY, unknown_words="drop")).layout.text_ids(text) == \
-        MoreModel(ModelConfig(**TINY)).layout.text_ids("walk through the tunnel a cube")
-
-
 def test_unseen_word_noise_replaces_and_inserts_only_within_the_text():
     layout = MoreModel(ModelConfig(**TINY)).layout
     prefix = layout.prefix_ids(["go to the red cube", "crawl under the bar quickly with a trotting gait"])

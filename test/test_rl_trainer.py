@@ -171,10 +171,6 @@ def test_init_from_starts_a_fresh_run_at_another_runs_weights(tmp_path):
     with pytest.raises(ValueError, match="cannot initialise"):
         Trainer(_config(init_from=str(first)), data, tmp_path / "third", ModelConfig(**{**TINY, "lora_rank": 4}),
                 progress=False)
-    # how unknown words are read is the fine-tune's own choice, not the weights'
-    hashed = Trainer(_config(steps=2, init_from=str(first)), data, tmp_path / "fourth",
-                     ModelConfig(**TINY, unknown_words="hashed"), progress=False)
-    assert hashed.model.layout.tokenizer.unknown_words == "hashed"
 
 
 def test_unseen_word_noise_probabilities_are_checked():

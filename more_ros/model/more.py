@@ -34,7 +34,7 @@ from more_ros.config import load_params
 from more_ros.model.colours import COLOUR_SRGB
 from more_ros.model.letters import LETTERS, PatchGlyphAffinity
 from more_ros.model.lora import DenseLoRAFFN, LoRALinear, MixLoRAFFN
-from more_ros.model.tokens import NUM_ACTION_TOKENS, UNKNOWN_WORDS, FuyuPromptLayout, PromptLayout, WordTokenizer
+from more_ros.model.tokens import NUM_ACTION_TOKENS, FuyuPromptLayout, PromptLayout, WordTokenizer
 
 VARIANTS = ("more", "dense", "full")
 # Parts a fine-tune (--init-from) may add to a checkpoint trained without them: the ModelConfig
@@ -78,9 +78,6 @@ class ModelConfig:
     # Added to a glyph window's spread per pixel, so flat windows (floor, sky) do not score on noise.
     # The shipped weights were trained with 0.02; 0.005 matched dim (purple) boxes better.
     glyph_flat_floor: float = 0.02
-    # A word outside the small model's vocabulary: "bytes" (spelled out), "hashed" (one token) or
-    # "drop" (more_ros.model.tokens.WordTokenizer). Checkpoints without the key spelled them out.
-    unknown_words: str = "bytes"
 
     def __post_init__(self):
         if self.variant not in VARIANTS:
@@ -91,8 +88,6 @@ class ModelConfig:
             raise ValueError("colour_grounding needs the small model's word tokenizer (backbone_dir must be empty)")
         if self.glyph_affinity and self.backbone_dir:
             raise ValueError("glyph_affinity needs the small model's word tokenizer (backbone_dir must be empty)")
-        if self.unknown_words not in UNKNOWN_WORDS:
-            raise ValueError(f"unknown_words {self.unknown_words!r} is not one of {', '.join(UNKNOWN_WORDS)}")
         self.extra_trainable = list(self.extra_trainable)
 
     @classmethod
@@ -171,7 +166,7 @@ def build_backbone(cfg: ModelConfig):
     from transformers import FuyuForCausalLM
 
     if not cfg.backbone_dir:
-        tok = WordTokenizer(unknown_words=cfg.unknown_words)
+        tok = WordTokenizer()
         fuyu_cfg = _small_fuyu_config(cfg, tok)
         model = FuyuForCausalLM(fuyu_cfg)
         _seeded_init(model, cfg.backbone_seed, cfg.init_std)

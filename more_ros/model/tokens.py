@@ -43,25 +43,14 @@ def read_vocabulary(path: Path = VOCAB_FILE) -> list[str]:
     return words
 
 
-# How WordTokenizer encodes a word outside its vocabulary (ModelConfig.unknown_words).
-UNKNOWN_WORDS = ("bytes", "hashed", "drop")
-
-
 class WordTokenizer:
-    """Offline tokenizer of the small model: one id per known word; words outside the vocabulary
-    as ``unknown_words`` says.
+    """Offline tokenizer of the small model: one id per known word, UTF-8 bytes for the rest.
 
     Text is lower-cased and split into words and single punctuation marks. A
-    word of the shipped vocabulary (``vocab.txt``) is one token. Any other word is
-    ``bytes``: spelled out byte by byte, so every string has an exact encoding;
-    ``hashed``: one token, one of the 256 byte ids picked by a hash of the word; ``drop``: left out.
-    The text embeddings are frozen random vectors and no training instruction
-    spells a word in bytes, so a byte id is "a word never trained on", what
-    unseen-word noise (PromptLayout.unseen_word_noise) trains the model to read past, one
-    token per word. Spelled out, an unknown word is as many such tokens as it has
-    letters ("shaped like" is 10), which no training instruction resembles; hashed it is
-    one, the same one every time. Nothing is ever downloaded. Suite instructions are
-    8-14 words: 8-16 tokens, where bytes took 50-90.
+    word of the shipped vocabulary (``vocab.txt``) is one token; any other word
+    is spelled out byte by byte, so every string has an encoding and nothing is
+    ever downloaded. Suite instructions are 8-14 words: 8-16 tokens, where
+    bytes took 50-90.
     """
 
     PAD, BOS, EOS, IMAGE, BOA = 0, 1, 2, 3, 4
@@ -69,10 +58,7 @@ class WordTokenizer:
     WORD_OFFSET = BYTE_OFFSET + 256
     _SPLIT = re.compile(r"[^\W_]+|[^\w\s]|_", re.UNICODE)
 
-    def __init__(self, words: list[str] | None = None, unknown_words: str = "bytes"):
-        if unknown_words not in UNKNOWN_WORDS:
-            raise ValueError(f"unknown_words {unknown_words!r} is not one of {', '.join(UNKNOWN_WORDS)}")
-        self.unknown_words = unknown_words
+    def __init__(self, words: list[str] | None = None):
         self.words = read_vocabulary() if words is None else list(words)
         self.word_ids = {w: self.WORD_OFFSET + i for i, w in enumerate(self.words)}
         self.vocab_size = self.WORD_OFFSET + len(self.words)  # action ids follow
@@ -82,12 +68,7 @@ class WordTokenizer:
         ids = []
         for word in self._SPLIT.findall(text.lower()):
             known = self.word_ids.get(word)
-            if known is not None:
-                ids.append(known)
-            elif self.unknown_words == "bytes":
-                ids.extend(self.BYTE_OFFSET + b for b in word.encode("utf-8"))
-            elif self.unknown_words == "hashed":  # sha256, not hash(): the same id in every process
-                ids.append(self.BYTE_OFFSET + hashlib.sha256(word.encode("utf-8")).digest()[0])
+            ids.extend([known] if known is not None else [self.BYTE_OFFSET + b for b in word.encode("utf-8")])
         return ids
 
     def decode(self, ids: list[int]) -> str:

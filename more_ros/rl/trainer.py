@@ -550,15 +550,12 @@ class Trainer:
 
         ``add_parts``: the checkpoint may also be this architecture without some of its
         ADDABLE_PARTS; those keep their initial values, and a new colour map is fitted on
-        ``colour_fit_words``. It may also read unknown words otherwise (``unknown_words``, the
-        tokenizer's choice, not a weight's shape): the fine-tune reads them as its config says.
+        ``colour_fit_words``.
         """
         tensors, meta, config = ckpt.header(path)
         source = ModelConfig.from_dict(config)
         added = [flag for flag in ADDABLE_PARTS
                  if add_parts and getattr(self.model_cfg, flag) and not getattr(source, flag)]
-        if add_parts:
-            source = replace(source, unknown_words=self.model_cfg.unknown_words)
         if replace(source, **{flag: True for flag in added}) != self.model_cfg:
             raise ckpt.CheckpointError(f"{path}: cannot {purpose}: its model config differs from this run's")
         ckpt.load_weights(self.model, tensors, meta, str(path), absent_ok=tuple(ADDABLE_PARTS[f] for f in added))
