@@ -5,6 +5,7 @@ import torch
 
 from more_ros import command
 from more_ros.model import lora
+from more_ros.model.letters import LETTERS
 from more_ros.model.lora import MixLoRAFFN
 from more_ros.model.more import ModelConfig, MoreModel
 from more_ros.model.tokens import NUM_ACTION_TOKENS, WordTokenizer, patchify
@@ -361,10 +362,13 @@ def test_glyph_affinity_marks_the_patches_of_the_named_letter_only():
     (bx, bc), (ex, ec) = wheres["distinguish letter b slowly"], wheres["find the box marked e"]
     assert bx < -0.1 and ex > 0.1 and bc > 0.3 and ec > 0.3
     assert torch.all(outputs["crawl under the bar"] == 0)  # no one-letter word: no feature
-    # the rule is plain: an article "a" is the letter a
-    text_ids = layout.prefix_ids(["go to the red ball with a trotting gait"])[:, layout.num_patches:]
+    # "a" and "i" name a letter where no other one-letter word does, or after "letter"
+    named_letters = {"go to the red ball with a trotting gait": "a", "walk to a box marked c": "c",
+                     "with a pace, go to the letter d": "d", "go to the letter a with a trotting gait": "a",
+                     "I want you at the box with e": "e", "go to the letter i": "i", "crawl under the bar": None}
+    text_ids = layout.prefix_ids(list(named_letters))[:, layout.num_patches:]
     letter, named = model._named_letter(text_ids)
-    assert named.item() and letter.item() == 0
+    assert [LETTERS[i] if n else None for i, n in zip(letter.tolist(), named.tolist())] == list(named_letters.values())
     with pytest.raises(ValueError, match="glyph_affinity"):
         ModelConfig(glyph_affinity=True, backbone_dir="/somewhere")
 

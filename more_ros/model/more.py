@@ -290,6 +290,11 @@ class KVCache:
         return cache
 
 
+# English one-letter words: they name a letter where nothing else does (MoreModel._named_letter).
+WORD_LETTERS = ("a", "i")
+LETTER_CUE = "letter"  # a one-letter word after it is the named letter whatever it is ("the letter a")
+
+
 class MoreModel(nn.Module):
     """Fuyu backbone + adapters + the action-token layout; forward returns action logits."""
 
@@ -351,6 +356,13 @@ class MoreModel(nn.Module):
             if token is not None:
                 letter_index[token] = i
         self.register_buffer("letter_index", letter_index, persistent=False)
+        word_letter = torch.zeros(vocab_size, dtype=torch.bool)
+        for word in WORD_LETTERS:
+            token = self.layout.tokenizer.word_ids.get(word)
+            if token is not None:
+                word_letter[token] = True
+        self.register_buffer("word_letter", word_letter, persistent=False)
+        self.letter_cue_id = self.layout.tokenizer.word_ids.get(LETTER_CUE, -1)
         self.glyph_affinity = PatchGlyphAffinity(hidden, self.cfg.image_size, self.cfg.patch_size,
                                                  self.cfg.glyph_flat_floor)
 
@@ -418,24 +430,23 @@ class MoreModel(nn.Module):
                 vision = vision + self.glyph_affinity(patches, letter, named).to(vision.dtype)
         return torch.cat([vision, text], dim=1)
 
-    @staticmethod
-    def _first_marked(text_ids: torch.Tensor, marked: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Each instruction's first token id (B,) that ``marked`` (vocab,) flags, and whether it has one (B,).
-
-        Where there is none the first text token stands in; callers mask it with the second value.
-        """
-        is_marked = marked[text_ids]
-        first = is_marked.to(torch.uint8).argmax(1)
-        return text_ids.gather(1, first[:, None])[:, 0], is_marked.any(1)
-
     def _named_letter(self, text_ids: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Each instruction's first one-letter word (B,) as an index into LETTERS, and whether it has one.
+        """The letter each instruction names (B,) as an index into LETTERS, and whether it names one.
 
-        The rule is plain: in "... with a trotting gait" the article counts as the letter "a".
-        The policy learns from the instruction's other words when the feature is noise.
+        The named letter is the first one-letter word right after "letter"; failing that, the first
+        other than the English words "a" and "i" (in "go to a box marked c" it is c); failing that,
+        the first one-letter word. So "... with a trotting gait" still counts as naming the letter a,
+        as the shipped weights were trained: the policy learns from the instruction's other words
+        when the feature is noise.
         """
-        token, named = self._first_marked(text_ids, self.letter_index >= 0)
-        return self.letter_index[token].clamp_min(0), named
+        is_letter = self.letter_index[text_ids] >= 0
+        after_cue = torch.zeros_like(is_letter)
+        after_cue[:, 1:] = text_ids[:, :-1] == self.letter_cue_id
+        rank = is_letter.long() * (1 + (~self.word_letter[text_ids]).long() + 2 * after_cue.long())
+        # the best-ranked one-letter word, the first of equals (argmax returns the first maximum)
+        first = rank.argmax(1)
+        token = text_ids.gather(1, first[:, None])[:, 0]
+        return self.letter_index[token].clamp_min(0), is_letter.any(1)
 
     def _rotate(self, x: torch.Tensor, start: int) -> torch.Tensor:
         """Partial rotary embedding of x (B, H, T, head_dim) at positions [start, start+T).
