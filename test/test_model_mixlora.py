@@ -221,6 +221,8 @@ def test_word_tokenizer_words_bytes_and_truncation():
     ids = tok.encode("Go to the RED ball, quickly!")
     assert len(ids) == 8 and all(i >= tok.WORD_OFFSET for i in ids)  # every word and mark is known
     assert tok.decode(ids) == "go to the red ball , quickly !"
+    assert tok.encode("don't") == [tok.BYTE_OFFSET + b for b in b"don't"]  # one word, not don ' t
+    assert tok.encode("\u2018it\u2019s\u2019") == tok.encode("'it's'")  # typographic quotes are plain ones
     unknown = tok.encode("zebra")  # not in the vocabulary: spelled in bytes
     assert unknown == [tok.BYTE_OFFSET + b for b in b"zebra"] and tok.decode(unknown) == "zebra"
     layout = MoreModel(ModelConfig(**TINY)).layout
@@ -365,7 +367,9 @@ def test_glyph_affinity_marks_the_patches_of_the_named_letter_only():
     # "a" and "i" name a letter where no other one-letter word does, or after "letter"
     named_letters = {"go to the red ball with a trotting gait": "a", "walk to a box marked c": "c",
                      "with a pace, go to the letter d": "d", "go to the letter a with a trotting gait": "a",
-                     "I want you at the box with e": "e", "go to the letter i": "i", "crawl under the bar": None}
+                     "I want you at the box with e": "e", "go to the letter i": "i", "crawl under the bar": None,
+                     # a contraction's ending is no letter; a quoted letter is
+                     "I\u2019d like you at the box b": "b", "don't stop before the box marked 'e'": "e"}
     text_ids = layout.prefix_ids(list(named_letters))[:, layout.num_patches:]
     letter, named = model._named_letter(text_ids)
     assert [LETTERS[i] if n else None for i, n in zip(letter.tolist(), named.tolist())] == list(named_letters.values())

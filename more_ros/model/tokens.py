@@ -46,17 +46,19 @@ def read_vocabulary(path: Path = VOCAB_FILE) -> list[str]:
 class WordTokenizer:
     """Offline tokenizer of the small model: one id per known word, UTF-8 bytes for the rest.
 
-    Text is lower-cased and split into words and single punctuation marks. A
-    word of the shipped vocabulary (``vocab.txt``) is one token; any other word
-    is spelled out byte by byte, so every string has an encoding and nothing is
-    ever downloaded. Suite instructions are 8-14 words: 8-16 tokens, where
-    bytes took 50-90.
+    Text is lower-cased, typographic quotes made plain, and split into words and single
+    punctuation marks; an apostrophe inside a word keeps it one word ("don't", "i'd"), so that
+    a contraction's ending is not read as a one-letter word, which would name a letter
+    (MoreModel._named_letter). A word of the shipped vocabulary (``vocab.txt``) is one token; any
+    other word is spelled out byte by byte, so every string has an encoding and nothing is ever
+    downloaded. Suite instructions are 8-14 words: 8-16 tokens, where bytes took 50-90.
     """
 
     PAD, BOS, EOS, IMAGE, BOA = 0, 1, 2, 3, 4
     BYTE_OFFSET = 5
     WORD_OFFSET = BYTE_OFFSET + 256
-    _SPLIT = re.compile(r"[^\W_]+|[^\w\s]|_", re.UNICODE)
+    _SPLIT = re.compile(r"[^\W_]+(?:'[^\W_]+)*|[^\w\s]|_", re.UNICODE)
+    _PLAIN_QUOTES = str.maketrans({"\u2018": "'", "\u2019": "'", "\u201c": '"', "\u201d": '"'})
 
     def __init__(self, words: list[str] | None = None):
         self.words = read_vocabulary() if words is None else list(words)
@@ -66,7 +68,7 @@ class WordTokenizer:
 
     def encode(self, text: str) -> list[int]:
         ids = []
-        for word in self._SPLIT.findall(text.lower()):
+        for word in self._SPLIT.findall(text.lower().translate(self._PLAIN_QUOTES)):
             known = self.word_ids.get(word)
             ids.extend([known] if known is not None else [self.BYTE_OFFSET + b for b in word.encode("utf-8")])
         return ids
