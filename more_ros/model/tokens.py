@@ -66,12 +66,22 @@ class WordTokenizer:
         self.vocab_size = self.WORD_OFFSET + len(self.words)  # action ids follow
         self.vocab_hash = hashlib.sha256("\n".join(self.words).encode()).hexdigest()[:16]
 
-    def encode(self, text: str) -> list[int]:
-        ids = []
+    def encode(self, text: str, max_tokens: int | None = None) -> list[int]:
+        """Token ids of ``text``. Longer than ``max_tokens``: its spelled-out words are shortened
+        first, the longest by a byte at a time (to one byte at least), until it fits or none is
+        longer than one, so that the known words outlast the truncation that may follow."""
+        words = []
         for word in self._SPLIT.findall(text.lower().translate(self._PLAIN_QUOTES)):
             known = self.word_ids.get(word)
-            ids.extend([known] if known is not None else [self.BYTE_OFFSET + b for b in word.encode("utf-8")])
-        return ids
+            words.append([known] if known is not None else [self.BYTE_OFFSET + b for b in word.encode("utf-8")])
+        excess = sum(map(len, words)) - max_tokens if max_tokens is not None else 0
+        while excess > 0:
+            longest = max(words, key=len)  # the first of the longest
+            if len(longest) <= 1:
+                break
+            longest.pop()
+            excess -= 1
+        return [i for word in words for i in word]
 
     def decode(self, ids: list[int]) -> str:
         """Known words joined by spaces; byte runs are joined into their word."""
@@ -142,10 +152,10 @@ class PromptLayout:
 
     # -- text -------------------------------------------------------------------
     def text_ids(self, instruction: str) -> list[int]:
-        ids = self.tokenizer.encode(instruction)
+        ids = self.tokenizer.encode(instruction, self.max_text_tokens)
         if len(ids) > self.max_text_tokens:
-            warnings.warn(f"instruction of {len(ids)} tokens truncated to {self.max_text_tokens}: "
-                          f"{instruction!r}", stacklevel=3)
+            warnings.warn(f"instruction of {len(ids)} tokens (its unknown words shortened) truncated to "
+                          f"{self.max_text_tokens}: {instruction!r}", stacklevel=3)
             ids = ids[:self.max_text_tokens]
         return [self.pad_id] * (self.max_text_tokens - len(ids)) + ids
 
