@@ -37,19 +37,27 @@ class CommandMessageError(MessageError, cmd.CommandError):
     """A /more/command message that is no 12-D command (catchable as either parent)."""
 
 
+# Colour encodings of sensor_msgs/Image the policy reads: bytes per pixel, and whether red comes
+# last (an alpha channel, as simulators and some drivers publish, is dropped). Not mono8: the
+# tasks need colour.
+IMAGE_ENCODINGS = {"rgb8": (3, False), "bgr8": (3, True), "rgba8": (4, False), "bgra8": (4, True)}
+
+
 def image_to_array(msg) -> np.ndarray:
-    """sensor_msgs/Image (rgb8 or bgr8) -> uint8 (H, W, 3) RGB array (a copy)."""
-    if msg.encoding not in ("rgb8", "bgr8"):
-        raise MessageError(f"image encoding {clip(repr(msg.encoding))} is not rgb8 or bgr8", "image encoding")
+    """sensor_msgs/Image (rgb8, bgr8, rgba8 or bgra8) -> uint8 (H, W, 3) RGB array (a copy)."""
+    if msg.encoding not in IMAGE_ENCODINGS:
+        raise MessageError(f"image encoding {clip(repr(msg.encoding))} is not one of {', '.join(IMAGE_ENCODINGS)}",
+                           "image encoding")
+    channels, reversed_order = IMAGE_ENCODINGS[msg.encoding]
     height, width, step = int(msg.height), int(msg.width), int(msg.step)
-    if height <= 0 or width <= 0 or step < 3 * width:
+    if height <= 0 or width <= 0 or step < channels * width:
         raise MessageError(f"image size {width}x{height} with step {step} is invalid", "image size")
     data = np.frombuffer(bytes(msg.data) if not isinstance(msg.data, np.ndarray) else msg.data, dtype=np.uint8)
     if data.size != step * height:
         raise MessageError(f"image data has {data.size} bytes, expected {step * height} ({width}x{height})",
                            "image data length")
-    rgb = data.reshape(height, step)[:, : 3 * width].reshape(height, width, 3)
-    return np.ascontiguousarray(rgb[..., ::-1] if msg.encoding == "bgr8" else rgb)
+    pixels = data.reshape(height, step)[:, : channels * width].reshape(height, width, channels)
+    return np.ascontiguousarray(pixels[..., 2::-1] if reversed_order else pixels[..., :3])
 
 
 def array_to_image(rgb: np.ndarray, stamp=None, frame_id: str = "camera"):

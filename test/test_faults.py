@@ -105,21 +105,21 @@ def image_case(rng):
     _stamp(rng, msg.header)
     msg.is_bigendian = rng.randrange(2)
     h, w = rng.choice([(1, 1), (2, 3), (7, 5), (48, 64), (64, 48), (1, 200), (120, 160), (10, 1)])
-    step = 3 * w + rng.choice([0, 0, 1, 5])
+    msg.encoding = rng.choice(sorted(msgs.IMAGE_ENCODINGS))
+    channels = msgs.IMAGE_ENCODINGS[msg.encoding][0]
+    step = channels * w + rng.choice([0, 0, 1, 5])
     r = rng.random()
     if r < 0.25:  # wrong encoding (every size, data right or not)
-        msg.encoding = rng.choice(["mono8", "mono16", "rgba8", "bgra8", "RGB8", "yuv422", "", "rgb8 ", "8UC3",
+        msg.encoding = rng.choice(["mono8", "mono16", "RGB8", "yuv422", "", "rgb8 ", "8UC3", "rgba16",
                                    "rgb16", "rgb8\x00", "x" * 1000, "bayer_rggb8"])
         kind = "image encoding"
     elif r < 0.45:  # impossible size / step
-        msg.encoding = rng.choice(["rgb8", "bgr8"])
-        h, w, step = rng.choice([(0, w, step), (h, 0, 0), (h, w, rng.randrange(3 * w)), (2 ** 32 - 1, 2 ** 32 - 1,
-                                 2 ** 32 - 1), (h, 2 ** 31, 2 ** 32 - 1)])
+        h, w, step = rng.choice([(0, w, step), (h, 0, 0), (h, w, rng.randrange(channels * w)),
+                                 (2 ** 32 - 1, 2 ** 32 - 1, 2 ** 32 - 1), (h, 2 ** 31, 2 ** 32 - 1)])
         kind = "image size"
     elif r < 0.7:  # data of the wrong length
-        msg.encoding = rng.choice(["rgb8", "bgr8"])
         if rng.random() < 0.1:
-            h, w, step = 2 ** 32 - 1, 1, 3
+            h, w, step = 2 ** 32 - 1, 1, channels
         length = rng.choice([0, 1, step * h - 1, step * h + 1, 2 * step * h, 100])
         if length == step * h:
             length += 1
@@ -127,7 +127,6 @@ def image_case(rng):
         msg.data = rng.randbytes(min(length, 4 * MIB))
         return msg, "image data length", True
     else:  # valid, at any size
-        msg.encoding = rng.choice(["rgb8", "bgr8"])
         kind = None
     msg.height, msg.width, msg.step = h, w, step
     msg.data = rng.randbytes(step * h if step * h < MIB else rng.randrange(256))
@@ -465,6 +464,18 @@ def _executor(ctx, node):
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
     return executor
+
+
+@pytest.mark.parametrize("encoding", sorted(msgs.IMAGE_ENCODINGS))
+def test_every_colour_encoding_reads_as_the_same_rgb(encoding):
+    rgb = np.random.default_rng(0).integers(0, 256, (4, 5, 3), dtype=np.uint8)
+    channels, reversed_order = msgs.IMAGE_ENCODINGS[encoding]
+    pixels = rgb[..., ::-1] if reversed_order else rgb
+    if channels == 4:
+        pixels = np.concatenate([pixels, np.full((4, 5, 1), 9, np.uint8)], axis=-1)
+    msg = Image(encoding=encoding, height=4, width=5, step=5 * channels + 3)  # rows padded, as drivers may
+    msg.data = np.concatenate([pixels.reshape(4, -1), np.zeros((4, 3), np.uint8)], axis=1).tobytes()
+    assert np.array_equal(msgs.image_to_array(msg), rgb)
 
 
 def test_sim_node_survives_fuzzed_torques_and_resets(ros_context, fuzz, capfd):
