@@ -3,6 +3,9 @@ vla_node:
     checkpoint: ""          # empty: the shipped default (more_ros/assets/more_default.safetensors)
     rate_hz: 5.0            # actions per second on the latest image
     image_topic: /camera/image_raw
+    # raw: sensor_msgs/Image (rgb8, bgr8, rgba8, bgra8) on image_topic; compressed: sensor_msgs/CompressedImage
+    # (JPEG or PNG) on image_topic + /compressed, as image_transport's compressed plugin publishes
+    image_transport: raw
     instruction_topic: /instruction
     command_topic: /more/command
     cmd_vel_topic: /cmd_vel

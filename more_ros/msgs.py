@@ -8,11 +8,14 @@ use with a :class:`MessageError` whose ``kind`` the nodes count in a
 """
 from __future__ import annotations
 
+import io
 import json
 import math
 import unicodedata
+import warnings
 
 import numpy as np
+from PIL import Image as PILImage
 
 from more_ros import command as cmd
 from more_ros.faults import clip
@@ -58,6 +61,55 @@ def image_to_array(msg) -> np.ndarray:
                            "image data length")
     pixels = data.reshape(height, step)[:, : channels * width].reshape(height, width, channels)
     return np.ascontiguousarray(pixels[..., 2::-1] if reversed_order else pixels[..., :3])
+
+
+# Compressed images: the formats image_transport's "compressed" plugin publishes, and the most
+# pixels decoded (a small file can claim a huge image: refused before it is decoded).
+COMPRESSED_FORMATS = ("JPEG", "PNG")
+MAX_COMPRESSED_PIXELS = 4096 * 4096
+
+
+def compressed_image_to_array(msg) -> np.ndarray:
+    """sensor_msgs/CompressedImage (JPEG or PNG of a colour image) -> uint8 (H, W, 3) RGB array.
+
+    The ``format`` string ("bgr8; jpeg compressed bgr8") is not needed: the file says what it
+    holds, and a JPEG or PNG stores its pixels in RGB order whatever order they were encoded from.
+    """
+    data = bytes(msg.data) if not isinstance(msg.data, np.ndarray) else msg.data.tobytes()
+    if not data:
+        raise MessageError("compressed image has no data", "compressed image empty")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", PILImage.DecompressionBombWarning)
+            with PILImage.open(io.BytesIO(data), formats=COMPRESSED_FORMATS) as image:
+                if image.width * image.height > MAX_COMPRESSED_PIXELS:
+                    raise MessageError(f"compressed image of {image.width}x{image.height} pixels, at most "
+                                       f"{MAX_COMPRESSED_PIXELS}", "compressed image size")
+                if image.mode not in ("RGB", "RGBA", "P", "CMYK", "YCbCr"):
+                    raise MessageError(f"compressed image in mode {image.mode} has no colour", "compressed image mode")
+                return np.asarray(image.convert("RGB"), dtype=np.uint8).copy()
+    except MessageError:
+        raise
+    except Exception as exc:  # PIL raises many kinds on broken files: each is a refused message
+        raise MessageError(f"compressed image could not be decoded ({type(exc).__name__}: {clip(str(exc))})",
+                           "compressed image undecodable") from None
+
+
+def array_to_compressed_image(rgb: np.ndarray, stamp=None, frame_id: str = "camera", fmt: str = "jpeg"):
+    from sensor_msgs.msg import CompressedImage  # ROS message packages: builders only (the readers work without ROS)
+
+    if fmt not in ("jpeg", "png"):
+        raise ValueError(f"fmt {fmt!r} is not jpeg or png")
+    out = io.BytesIO()
+    image = PILImage.fromarray(np.ascontiguousarray(rgb, dtype=np.uint8))
+    image.save(out, format=fmt.upper(), **({"quality": 95} if fmt == "jpeg" else {}))
+    msg = CompressedImage()
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.format = f"rgb8; {fmt} compressed rgb8"
+    msg.data = out.getvalue()
+    return msg
 
 
 def array_to_image(rgb: np.ndarray, stamp=None, frame_id: str = "camera"):

@@ -478,6 +478,29 @@ def test_every_colour_encoding_reads_as_the_same_rgb(encoding):
     assert np.array_equal(msgs.image_to_array(msg), rgb)
 
 
+def test_broken_compressed_images_are_refused_never_raised():
+    rng = random.Random(0)
+    image = np.random.default_rng(0).integers(0, 256, (24, 32, 3), dtype=np.uint8)
+    files = [msgs.array_to_compressed_image(image, fmt=fmt).data for fmt in ("jpeg", "png")]
+    for i in range(400):
+        data = bytearray(rng.choice(files))
+        r = rng.random()
+        if r < 0.3:
+            data = data[:rng.randrange(len(data))]  # cut short
+        elif r < 0.7:
+            for _ in range(rng.randint(1, 8)):  # bits flipped
+                data[rng.randrange(len(data))] ^= 1 << rng.randrange(8)
+        else:
+            data = bytearray(rng.randbytes(rng.randrange(1, 300)))
+        msg = type("Msg", (), {"data": bytes(data)})()
+        try:
+            out = msgs.compressed_image_to_array(msg)
+        except msgs.MessageError as exc:
+            assert exc.kind.startswith("compressed image")
+        else:
+            assert out.dtype == np.uint8 and out.ndim == 3 and out.shape[2] == 3
+
+
 def test_sim_node_survives_fuzzed_torques_and_resets(ros_context, fuzz, capfd):
     from sim_bridge.sim_node import SimNode
 

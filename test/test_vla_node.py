@@ -7,7 +7,7 @@ from geometry_msgs.msg import Twist
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Float32, Float32MultiArray, String
 
 from more_ros import command as cmd
@@ -126,6 +126,38 @@ def test_bad_images_and_inference_errors_do_not_stop_the_node(graph):
     vla.session.policy.fail = False
     _stream_images(executor, pubs["image"], 0.8)
     assert len(got["command"]) > before
+
+
+class RecordingPolicy(ScriptedPolicy):
+    def act(self, image, instruction):
+        self.last_image = image
+        return super().act(image, instruction)
+
+
+def test_compressed_images_on_the_compressed_topic_and_broken_ones_refused(graph):
+    executor, vla, pubs, got = graph(RecordingPolicy(), image_transport="compressed")
+    user = [n for n in executor.get_nodes() if n.get_name() == "vla_test_user"][0]
+    compressed = user.create_publisher(CompressedImage, topics.CAMERA_IMAGE + "/compressed", 10)
+    spin_for(executor, 0.5)  # discovery
+    pubs["instruction"].publish(String(data="go to the red ball"))
+    colour = np.array([200, 30, 60], np.uint8)
+    _stream_images(executor, pubs["image"], 0.6)  # raw images are not what it listens to now
+    assert got["command"] == []
+
+    def broken():
+        m = msgs.array_to_compressed_image(np.full((48, 64, 3), colour))
+        m.data = m.data[:40]
+        return m
+
+    _stream_images(executor, compressed, 0.6, broken)
+    assert got["command"] == []
+    _stream_images(executor, compressed, 1.0, lambda: msgs.array_to_compressed_image(np.full((48, 64, 3), colour)))
+    assert got["command"]
+    image = vla.session.policy.last_image
+    assert image.shape == (48, 64, 3) and np.abs(image.reshape(-1, 3).mean(0) - colour).max() < 3  # JPEG, in RGB
+    with pytest.raises(ValueError, match="image_transport"):
+        VlaNode(policy=ScriptedPolicy(), context=vla.context,
+                parameter_overrides=[Parameter("image_transport", value="theora")])
 
 
 def test_session_replaces_instruction():

@@ -3,6 +3,10 @@
     ros2 run more_ros vla_node --ros-args -p checkpoint:=/path/to/ckpt.safetensors
     ros2 topic pub --once /instruction std_msgs/String "data: 'go to the red ball'"
 
+Images: sensor_msgs/Image on ``image_topic`` (rgb8, bgr8, rgba8, bgra8), or with
+``image_transport:=compressed`` sensor_msgs/CompressedImage (JPEG or PNG) on ``image_topic`` +
+"/compressed", as image_transport's compressed plugin publishes them.
+
 When it acts: on the arrival of an image, once an instruction is in force, at most ``rate_hz``
 times a second by the images' own stamps: an image is due from ``DUE_TOLERANCE`` of a period
 before the next due time, and the next due time is one period after the last, so the long-run
@@ -25,7 +29,7 @@ import numpy as np
 from geometry_msgs.msg import Twist
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Float32, Float32MultiArray, String
 
 from more_ros import msgs, topics
@@ -37,6 +41,7 @@ PARAMETERS = {
     "checkpoint": "",  # empty: the shipped default checkpoint
     "rate_hz": 5.0,
     "image_topic": topics.CAMERA_IMAGE,
+    "image_transport": "raw",  # IMAGE_TRANSPORTS
     "instruction_topic": topics.INSTRUCTION,
     "command_topic": topics.COMMAND,
     "cmd_vel_topic": topics.CMD_VEL,
@@ -50,6 +55,10 @@ PARAMETERS = {
 # camera stamps that jitter around the action period are all acted on.
 DUE_TOLERANCE = 0.25
 WARM_UP_INSTRUCTION = "go to the box with the letter a"
+# image_transport -> (message type, topic suffix, reader): image_transport's "compressed" plugin
+# publishes sensor_msgs/CompressedImage on the raw topic's name + "/compressed".
+IMAGE_TRANSPORTS = {"raw": (Image, "", msgs.image_to_array),
+                    "compressed": (CompressedImage, "/compressed", msgs.compressed_image_to_array)}
 # Sensor-data QoS, but only the newest image waits: one that arrives while inference runs
 # replaces the one before it instead of queueing behind it (stale frames would age every command).
 LATEST_IMAGE = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -78,6 +87,10 @@ class VlaNode(Node):
         p = {name: self.declare_parameter(name, default).value for name, default in PARAMETERS.items()}
         if not float(p["rate_hz"]) > 0:
             raise ValueError(f"parameter rate_hz must be positive, got {p['rate_hz']}")
+        if p["image_transport"] not in IMAGE_TRANSPORTS:
+            raise ValueError(f"parameter image_transport must be one of {', '.join(IMAGE_TRANSPORTS)}, "
+                             f"got {p['image_transport']!r}")
+        image_type, suffix, self.image_array = IMAGE_TRANSPORTS[p["image_transport"]]
         policy = policy or load_policy(p["checkpoint"], int(p["num_threads"]), str(p["inference_engine"]))
         self.session = VlaSession(policy, int(p["terminal_confirmations"]))
         self.faults = FaultLog(self.get_logger())  # refused messages, per kind
@@ -89,7 +102,7 @@ class VlaNode(Node):
         self.cmd_vel_pub = self.create_publisher(Twist, p["cmd_vel_topic"], 10)
         self.age_pub = self.create_publisher(Float32, p["command_age_topic"], 10)
         self.decision_pub = self.create_publisher(Float32, p["decision_time_topic"], 10)
-        self.create_subscription(Image, p["image_topic"], self.on_image, LATEST_IMAGE)
+        self.create_subscription(image_type, p["image_topic"] + suffix, self.on_image, LATEST_IMAGE)
         self.create_subscription(String, p["instruction_topic"], self.on_instruction, 10)
         self.faults.guard_subscriptions(self.subscriptions)
         self.get_logger().info(f"vla_node ready: acting at up to {p['rate_hz']} Hz once an instruction arrives")
@@ -108,10 +121,10 @@ class VlaNode(Node):
         if self.latest_image_ns is not None and 0 <= now_ns - self.latest_image_ns < self.period_ns:
             self.act(self.latest_image, self.latest_image_ns, now_ns, time.monotonic_ns())
 
-    def on_image(self, msg: Image) -> None:
+    def on_image(self, msg: Image | CompressedImage) -> None:
         arrived_ns, arrived_steady_ns = self.get_clock().now().nanoseconds, time.monotonic_ns()
         try:
-            image, stamp_ns = msgs.image_to_array(msg), msgs.stamp_to_ns(msg.header.stamp)
+            image, stamp_ns = self.image_array(msg), msgs.stamp_to_ns(msg.header.stamp)
         except msgs.MessageError as exc:
             self.faults.refused(exc, "camera image")
             return
