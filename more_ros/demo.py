@@ -20,8 +20,9 @@ from more_ros.eval.media import episode_video, plot_trajectory
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--task", default="go_to", help="task scene (go_to, go_avoid, go_through, crawl, "
-                                                         "distinguish, unload)")
+    parser.add_argument("--task", default=None, choices=TASKS,
+                        help="task scene (default: go_to, or with --instruction the task its words point to: "
+                             "\"crawl under the bar\" a crawl scene)")
     parser.add_argument("--seed", type=int, default=None,
                         help="scene seed (eval seeds start at 100000; default 100000, or with --instruction the "
                              "first scene from 100000 whose target is the colour and object the instruction names)")
@@ -31,6 +32,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--image-size", type=int, default=120)
 
 
+TASKS = ("go_to", "go_avoid", "go_through", "crawl", "distinguish", "unload")
+# Words that point an instruction to a task's scene, for choosing the scene only: the policy reads
+# the instruction itself. Checked in this order, the most words winning (Unload's "ball" and
+# Go avoid's "go to the ball" would otherwise read as Go to); none: go_to.
+TASK_WORDS = {
+    "unload": ("unload", "traybox", "tray", "drop", "deliver", "deposit", "release", "tip"),
+    "go_through": ("through", "tunnel", "traverse", "pass"),
+    "crawl": ("crawl", "bar", "under", "beneath", "below", "duck", "crouch", "sneak", "creep"),
+    "distinguish": ("letter", "distinguish", "marked", "labelled", "labeled", "says", "shows"),
+    "go_avoid": ("avoid", "avoiding", "obstacle", "around", "dodge", "dodging", "clear"),
+}
 SCENE_SEED = 100_000
 SCENE_SEARCH = 200  # scenes tried for one whose target the instruction names
 
@@ -38,6 +50,16 @@ SCENE_SEARCH = 200  # scenes tried for one whose target the instruction names
 def _words(text: str) -> set[str]:
     """The lower-case words of ``text``, without the punctuation around them ("ball," is "ball")."""
     return set(re.findall(r"[a-z]+", text.lower()))
+
+
+def task_for(instruction: str | None) -> tuple[str, str]:
+    """The task whose scene suits ``instruction`` (TASK_WORDS), and why."""
+    words = _words(instruction or "")
+    hits = {task: [w for w in cues if w in words] for task, cues in TASK_WORDS.items()}
+    best = max(hits, key=lambda task: len(hits[task]))  # the first of the most
+    if not hits[best]:
+        return "go_to", "the default task"
+    return best, f"the instruction says {', '.join(hits[best])}"
 
 
 def scene_for(task: str, instruction: str | None, suite_path: str) -> tuple[int, str]:
@@ -82,10 +104,11 @@ def run(args) -> int:
     context = rclpy.Context()
     rclpy.init(context=context)
     suite = str(config_path("suite_train.yaml"))
-    seed, why = (args.seed, "--seed") if args.seed is not None else scene_for(args.task, args.instruction, suite)
+    task, task_why = (args.task, "--task") if args.task else task_for(args.instruction)
+    seed, why = (args.seed, "--seed") if args.seed is not None else scene_for(task, args.instruction, suite)
     try:
-        print(f"demo: task {args.task}, seed {seed} ({why}), checkpoint {checkpoint}", file=sys.stderr)
-        outcome = run_graph_episode(context, policy, args.task, seed, suite=suite, image_size=args.image_size,
+        print(f"demo: task {task} ({task_why}), seed {seed} ({why}), checkpoint {checkpoint}", file=sys.stderr)
+        outcome = run_graph_episode(context, policy, task, seed, suite=suite, image_size=args.image_size,
                                     instruction=args.instruction, record=True)
     finally:
         context.try_shutdown()
@@ -101,7 +124,7 @@ def run(args) -> int:
                                                   f"{outcome.instruction!r}: {verdict} at {outcome.time_s:.1f} s"))
     gait, share = commanded_gait(outcome.commands)
     speed = walking_speed_mps(outcome.commands)
-    summary = {"task": args.task, "seed": seed, "instruction": outcome.instruction,
+    summary = {"task": task, "seed": seed, "instruction": outcome.instruction,
                "success": outcome.success, "reason": outcome.reason, "sim_time_s": round(outcome.time_s, 2),
                "wall_time_s": round(outcome.wall_s, 2), "gait": gait, "gait_share": round(share, 3),
                "walking_speed_mps": None if speed is None else round(speed, 2), "checkpoint": checkpoint,

@@ -6,7 +6,7 @@ import pytest
 
 from more_ros import cli
 from more_ros.config import config_path
-from more_ros.demo import SCENE_SEED, scene_for
+from more_ros.demo import SCENE_SEED, scene_for, task_for
 
 SUITE = str(config_path("suite_train.yaml"))
 
@@ -18,6 +18,15 @@ def test_an_instruction_gets_the_first_scene_whose_target_it_names():
     assert scene_for("go_to", None, SUITE)[0] == SCENE_SEED  # the scene's own instruction
     seed, why = scene_for("go_to", "walk forward", SUITE)  # names no colour or object
     assert seed == SCENE_SEED and "names none" in why
+
+
+@pytest.mark.parametrize("instruction, task", [
+    ("walk over to the red ball with a bounding gait", "go_to"), (None, "go_to"),
+    ("Can you squeeze under the bar?", "crawl"), ("go through the red triangle tunnel", "go_through"),
+    ("unload the ball into the red traybox", "unload"), ("go to the red ball and avoid the obstacle", "go_avoid"),
+    ("find the box marked c", "distinguish")])
+def test_without_task_the_demo_picks_the_scene_the_instruction_points_to(instruction, task):
+    assert task_for(instruction)[0] == task
 
 
 @pytest.mark.ros
