@@ -24,16 +24,18 @@ import time
 from pathlib import Path
 
 import numpy as np
+import yaml
 from tqdm import tqdm
 
-from more_ros.config import config_path
+from more_ros.config import config_path, find, load_params
 from more_ros.control.controller import GaitController
 from more_ros.episode import run_episode
 from more_ros.eval import TASK_ORDER, compliance
 from more_ros.eval.direct import DecisionBatcher, VlaRolloutPolicy
 from more_ros.eval.media import episode_video, plot_success
+from more_ros.model.rephrase import DEFAULT_GAIT, DEFAULT_SPEED
 from more_ros.model.vla_session import TERMINAL_CONFIRMATIONS
-from sim_bridge.suite import Suite
+from sim_bridge.suite import Suite, SuiteError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -41,6 +43,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--suite", default=str(config_path("suite_train.yaml")), help="task suite YAML")
     parser.add_argument("--episodes", type=int, default=25, help="episodes per task (paper: 25)")
     parser.add_argument("--tasks", nargs="*", default=None, help="subset of tasks (default: all of the suite)")
+    parser.add_argument("--template", action="append", default=None, metavar="TEXT",
+                        help="a phrasing to evaluate on the suite's scenes instead of its templates, for every "
+                             "task run (pick them with --tasks); repeat for several. Placeholders {colour} "
+                             "{object} (a letter in Distinguish), {speed} {gait}; without the last two: "
+                             "normally, trotting. The suite run is written to OUT/suite.yaml")
     parser.add_argument("--direct", action="store_true", help="in-process loop instead of the node graph")
     parser.add_argument("--videos", action="store_true", help="write one camera video per episode")
     parser.add_argument("--json", action="store_true", help="print the result JSON on stdout (table to stderr)")
@@ -88,13 +95,20 @@ def run(args) -> int:
     if unknown:
         print(f"more-ros eval: tasks {unknown} are not in suite {args.suite}", file=sys.stderr)
         return 2
+    mode = "direct" if args.direct else "graph"
+    if args.template:
+        try:
+            args.suite = str(_suite_with_templates(args, tasks, Path(args.out or f"runs/eval/custom-{mode}")))
+        except SuiteError as exc:
+            print(f"more-ros eval: --template: {exc}", file=sys.stderr)
+            return 2
+        suite = Suite.load(args.suite)
     if args.batch < 1 or (args.batch > 1 and not args.direct):
         print(f"more-ros eval: --batch {args.batch}: needs --direct and at least 1 (the node graph runs one "
               "episode at a time)", file=sys.stderr)
         return 2
     checkpoint = args.checkpoint or str(DEFAULT_CHECKPOINT)
     policy = MorePolicy.from_checkpoint(checkpoint, engine=args.engine)
-    mode = "direct" if args.direct else "graph"
     out = Path(args.out or f"runs/eval/{suite.name}-{mode}")
     out.mkdir(parents=True, exist_ok=True)
 
@@ -120,6 +134,23 @@ def run(args) -> int:
     if args.json:
         print(json.dumps(result))
     return 0
+
+
+def _suite_with_templates(args, tasks: list[str], out: Path) -> Path:
+    """``args.suite`` with ``args.template`` as the templates of ``tasks``, written to OUT/suite.yaml
+    (checked as any suite is: a placeholder the suite cannot fill is refused)."""
+    params = load_params(find(args.suite), "suite")
+    params["name"] = "custom"
+    params.setdefault("defaults", {"speed": DEFAULT_SPEED, "gait": DEFAULT_GAIT})
+    for task in tasks:
+        params["tasks"][task]["templates"] = list(args.template)
+    params["tasks"] = {task: params["tasks"][task] for task in tasks}
+    Suite.from_dict(params, source="--template")
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "suite.yaml"
+    path.write_text(f"# {args.suite} with the templates of `more-ros eval --template`\n"
+                    + yaml.safe_dump({"suite": {"ros__parameters": params}}, sort_keys=False))
+    return path
 
 
 def _run_episodes(args, policy, episodes, out: Path, progress: bool, log=None) -> list[dict]:
