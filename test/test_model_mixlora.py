@@ -229,10 +229,10 @@ def test_word_tokenizer_words_bytes_and_truncation():
     assert layout.text_ids("")[-1] == layout.pad_id and len(layout.text_ids("")) == TINY["max_text_tokens"]
     with pytest.warns(UserWarning, match="truncated"):
         assert len(layout.text_ids("go " * 40)) == TINY["max_text_tokens"]
-    # too long with unknown words: they are shortened (the longest first), the known words all kept
+    # too long with unknown words: without them, the known words all kept
     polite = "hey there little robot, would you kindly walk over to the red ball"
-    assert len(tok.encode(polite)) > 24 and len(tok.encode(polite, 24)) == 24
-    assert tok.decode(tok.encode(polite, 24)).endswith("walk over to the red ball")
+    assert len(tok.encode(polite)) > 24
+    assert tok.decode(tok.encode(polite, 24)) == "there , you walk over to the red ball"
     assert tok.encode("go to the red ball", 24) == tok.encode("go to the red ball")  # fits: as it is
 
 

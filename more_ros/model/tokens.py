@@ -67,20 +67,16 @@ class WordTokenizer:
         self.vocab_hash = hashlib.sha256("\n".join(self.words).encode()).hexdigest()[:16]
 
     def encode(self, text: str, max_tokens: int | None = None) -> list[int]:
-        """Token ids of ``text``. Longer than ``max_tokens``: its spelled-out words are shortened
-        first, the longest by a byte at a time (to one byte at least), until it fits or none is
-        longer than one, so that the known words outlast the truncation that may follow."""
+        """Token ids of ``text``. Longer than ``max_tokens``: without its spelled-out words, so that
+        the known words outlast the truncation that may follow (a policy reads an unknown word as
+        noise; measured, the instruction without them did better than with them shortened to fit:
+        docs/experiments.md, "Words outside the vocabulary, instructions too long ...")."""
         words = []
         for word in self._SPLIT.findall(text.lower().translate(self._PLAIN_QUOTES)):
             known = self.word_ids.get(word)
             words.append([known] if known is not None else [self.BYTE_OFFSET + b for b in word.encode("utf-8")])
-        excess = sum(map(len, words)) - max_tokens if max_tokens is not None else 0
-        while excess > 0:
-            longest = max(words, key=len)  # the first of the longest
-            if len(longest) <= 1:
-                break
-            longest.pop()
-            excess -= 1
+        if max_tokens is not None and sum(map(len, words)) > max_tokens:
+            words = [word for word in words if word[0] >= self.WORD_OFFSET]
         return [i for word in words for i in word]
 
     def decode(self, ids: list[int]) -> str:
@@ -154,7 +150,7 @@ class PromptLayout:
     def text_ids(self, instruction: str) -> list[int]:
         ids = self.tokenizer.encode(instruction, self.max_text_tokens)
         if len(ids) > self.max_text_tokens:
-            warnings.warn(f"instruction of {len(ids)} tokens (its unknown words shortened) truncated to "
+            warnings.warn(f"instruction of {len(ids)} tokens (without its unknown words) truncated to "
                           f"{self.max_text_tokens}: {instruction!r}", stacklevel=3)
             ids = ids[:self.max_text_tokens]
         return [self.pad_id] * (self.max_text_tokens - len(ids)) + ids
