@@ -150,7 +150,7 @@ def _suite_with_templates(args, tasks: list[str], out: Path) -> Path:
     path = out / "suite.yaml"
     path.write_text(f"# {args.suite} with the templates of `more-ros eval --template`\n"
                     + yaml.safe_dump({"suite": {"ros__parameters": params}}, sort_keys=False))
-    return path
+    return path.resolve()
 
 
 def _run_episodes(args, policy, episodes, out: Path, progress: bool, log=None) -> list[dict]:
