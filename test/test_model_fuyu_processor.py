@@ -70,6 +70,9 @@ def test_the_prefix_and_patches_are_fuyu_processors(fuyu_dir, text):
     assert unpadded[:20] == rows * 4 and unpadded[20] == WORDS.index("<s>") and unpadded[-1] == WORDS.index("<0x04>")
     ours = patchify(torch.from_numpy(image())[None], PATCH)[0]
     assert torch.allclose(ours, theirs["image_patches"].reshape(ours.shape).float(), atol=1e-6)
+    assert model.layout.reading(text) == (None, [])  # read whole; the tokenizer knows every word
+    read_as, unknown = model.layout.reading(" ".join([text] * 4))  # over max_text_tokens: cut
+    assert read_as is not None and unknown == []
 
 
 def test_a_local_fuyu_acts_as_fuyu_itself_computes(fuyu_dir):

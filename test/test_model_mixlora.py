@@ -234,6 +234,9 @@ def test_word_tokenizer_words_bytes_and_truncation():
     assert len(tok.encode(polite)) > 24
     assert tok.decode(tok.encode(polite, 24)) == "there , you walk over to the red ball"
     assert tok.encode("go to the red ball", 24) == tok.encode("go to the red ball")  # fits: as it is
+    assert layout.reading("Hey robot, go to the red ball.") == (None, ["hey", "robot"])  # read whole
+    assert layout.reading(polite) == ("there , you walk over to the red ball", ["hey", "little", "robot", "would",
+                                                                              "kindly"])
 
 
 def test_unseen_word_noise_replaces_and_inserts_only_within_the_text():

@@ -160,6 +160,18 @@ def test_compressed_images_on_the_compressed_topic_and_broken_ones_refused(graph
                 parameter_overrides=[Parameter("image_transport", value="theora")])
 
 
+def test_the_log_says_what_of_an_instruction_the_policy_reads(graph, capfd):
+    class ReadingPolicy(ScriptedPolicy):
+        def reading(self, text):
+            return "the to go to the red ball", ["what", "action"]
+
+    executor, vla, pubs, got = graph(ReadingPolicy())
+    pubs["instruction"].publish(String(data="What action should the robot take to go to the red ball?"))
+    spin_for(executor, 0.5)
+    assert ("too long for the model, read as 'the to go to the red ball'; words it does not know: what, action"
+            in capfd.readouterr().err)
+
+
 def test_session_replaces_instruction():
     s = VlaSession(ScriptedPolicy(terminate_after=1), terminal_confirmations=1)
     assert s.step(np.zeros((4, 4, 3), np.uint8)) is None

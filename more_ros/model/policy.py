@@ -67,6 +67,11 @@ class MorePolicy:
         """An untrained policy (random adapters on the configured backbone)."""
         return cls(MoreModel(cfg or ModelConfig()))
 
+    def reading(self, instruction: str) -> tuple[str | None, list[str]]:
+        """What the model reads of ``instruction`` where it does not read all of it (None: all), and
+        the words of it that it does not know (PromptLayout.reading)."""
+        return self.model.layout.reading(str(instruction))
+
     def model_inputs(self, images, instructions: list[str]) -> tuple[torch.Tensor, torch.Tensor]:
         """uint8 images (B, H, W, 3) + B instructions -> (patches, prefix ids) on the model's device."""
         images = prepare_images(images, self.model.cfg.image_size)

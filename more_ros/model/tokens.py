@@ -79,6 +79,10 @@ class WordTokenizer:
             words = [word for word in words if word[0] >= self.WORD_OFFSET]
         return [i for word in words for i in word]
 
+    def unknown_words(self, text: str) -> list[str]:
+        """The words of ``text`` outside the vocabulary (spelled out, or left out of an instruction too long)."""
+        return [w for w in self._SPLIT.findall(text.lower().translate(self._PLAIN_QUOTES)) if w not in self.word_ids]
+
     def decode(self, ids: list[int]) -> str:
         """Known words joined by spaces; byte runs are joined into their word."""
         pieces, run = [], bytearray()
@@ -154,6 +158,15 @@ class PromptLayout:
                           f"{self.max_text_tokens}: {instruction!r}", stacklevel=3)
             ids = ids[:self.max_text_tokens]
         return [self.pad_id] * (self.max_text_tokens - len(ids)) + ids
+
+    def reading(self, instruction: str) -> tuple[str | None, list[str]]:
+        """What the model reads of ``instruction`` where that is not all of it (its text slots
+        decoded; None when it reads the whole), and the words of it that it does not know."""
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # a truncation shows in what is read
+            ids = [i for i in self.text_ids(instruction) if i != self.pad_id]
+        whole = ids == self.tokenizer.encode(instruction)
+        return None if whole else self.tokenizer.decode(ids), self.tokenizer.unknown_words(instruction)
 
     def text_room(self, instruction: str) -> int:
         """How many more tokens the text slots hold after ``instruction`` (negative: it is truncated)."""
@@ -233,6 +246,14 @@ class FuyuPromptLayout(PromptLayout):
 
     def text_room(self, instruction: str) -> int:
         return self.max_text_tokens - len(self.tokenizer(instruction, add_special_tokens=False)["input_ids"])
+
+    def reading(self, instruction: str) -> tuple[str | None, list[str]]:
+        """As PromptLayout's; the backbone's tokenizer knows every word (no unknown ones)."""
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            text = self.prompt_ids(instruction)[self.image_tokens + 1:-1]
+        whole = text == self.tokenizer(instruction, add_special_tokens=False)["input_ids"]
+        return None if whole else self.tokenizer.decode(text), []
 
     def attended(self, prefix_ids: torch.Tensor) -> torch.Tensor:
         """Everything but the left padding (FuyuProcessor's attention mask)."""

@@ -113,13 +113,22 @@ class VlaNode(Node):
         except msgs.MessageError as exc:  # the episode in progress (if any) goes on
             self.faults.refused(exc, "instruction")
             return
-        self.get_logger().info(f"instruction: {text!r}")
+        self.get_logger().info(f"instruction: {text!r}{self._reading(text)}")
         self.session.set_instruction(text)
         self.next_due_ns = None
         # The first step acts on the current view if that is younger than one period, else on the next image.
         now_ns = self.get_clock().now().nanoseconds
         if self.latest_image_ns is not None and 0 <= now_ns - self.latest_image_ns < self.period_ns:
             self.act(self.latest_image, self.latest_image_ns, now_ns, time.monotonic_ns())
+
+    def _reading(self, text: str) -> str:
+        """How the policy reads ``text``, for the log: where it differs from the text, and its unknown words."""
+        reading = getattr(self.session.policy, "reading", None)  # MorePolicy has it; a stand-in may not
+        if reading is None:
+            return ""
+        read_as, unknown = reading(text)
+        note = f"; too long for the model, read as {read_as!r}" if read_as is not None else ""
+        return note + (f"; words it does not know: {', '.join(unknown)}" if unknown else "")
 
     def on_image(self, msg: Image | CompressedImage) -> None:
         arrived_ns, arrived_steady_ns = self.get_clock().now().nanoseconds, time.monotonic_ns()
