@@ -83,13 +83,3 @@ def test_fillers_go_between_the_words_and_respect_the_room():
     for room in (0, 2, 30):
         assert len(insert_fillers(text, random.Random(room), 0.5, room).split()) - n <= room
     assert insert_fillers(text, random.Random(0), 0.0, 30) == text
-
-
-def test_end_fillers_follow_the_last_word_within_the_room():
-    text = "go through the red rectangle tunnel"
-    n = len(text.split())
-    ended = [insert_fillers(text, random.Random(seed), 0.0, 4, end_chance=0.5).split() for seed in range(40)]
-    assert all(words[:n] == text.split() and set(words[n:]) <= set(FILLER_WORDS) for words in ended)
-    assert {len(words) - n for words in ended} == {0, 1, 2, 3, 4}  # 0 to room of them
-    # without end_chance the words and the draws are as before
-    assert insert_fillers(text, random.Random(3), 0.3, 8) == insert_fillers(text, random.Random(3), 0.3, 8, 0.0)

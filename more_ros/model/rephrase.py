@@ -81,21 +81,16 @@ def rephrase(instruction: str, rng: random.Random) -> str:
     return f"{task} {clause}".strip()
 
 
-def insert_fillers(instruction: str, rng: random.Random, chance: float, room: int, end_chance: float = 0.0) -> str:
+def insert_fillers(instruction: str, rng: random.Random, chance: float, room: int) -> str:
     """``instruction`` with a filler word (FILLER_WORDS) put before each of its words with
-    probability ``chance``, then after its last with probability ``end_chance`` (and another after
-    that with the same chance, and so on), at most ``room`` of them (each is one token of the small
-    model's vocabulary, so ``room`` is what the text slots have left). Draws nothing when both
-    chances are 0."""
-    if chance <= 0.0 and end_chance <= 0.0:
+    probability ``chance``, at most ``room`` of them (each is one token of the small model's
+    vocabulary, so ``room`` is what the text slots have left). Draws nothing when ``chance`` is 0."""
+    if chance <= 0.0:
         return instruction
     out = []
     for word in instruction.split():
-        if chance > 0.0 and room > 0 and rng.random() < chance:
+        if room > 0 and rng.random() < chance:
             out.append(rng.choice(FILLER_WORDS))
             room -= 1
         out.append(word)
-    while end_chance > 0.0 and room > 0 and rng.random() < end_chance:
-        out.append(rng.choice(FILLER_WORDS))
-        room -= 1
     return " ".join(out)

@@ -122,10 +122,6 @@ class TrainConfig:
     # Per word of a training instruction, the chance that a label-neutral vocabulary word is put
     # before it (more_ros.model.rephrase.insert_fillers: "go into and through the ... tunnel").
     filler_words: float = 0.0
-    # And the chance that one is put after its last word (again for each further one): words after
-    # the target ("go through the red triangle tunnel, please") move it from where the training
-    # wordings put it relative to the instruction's end.
-    filler_end: float = 0.0
     # Gait-balanced sampling: a frame is drawn with weight n_g ** -gait_balance, n_g the number of
     # training frames whose gait phases (theta1..3 bins) are its own. 0: every frame alike; 1: every
     # gait equally often. For data where one gait dominates (91 % of the language stage's frames
@@ -158,7 +154,7 @@ class TrainConfig:
             raise ValueError("diagnostic_every needs holdout_every > 0: the diagnostics read held-out episodes")
         if not 0.0 <= self.gait_balance <= 1.0:
             raise ValueError(f"gait_balance={self.gait_balance} must be in [0, 1]")
-        for name in ("rephrase", "filler_words", "filler_end"):
+        for name in ("rephrase", "filler_words"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name}={getattr(self, name)} must be in [0, 1]")
         for name in ("unseen_word_replace", "unseen_word_insert"):
@@ -373,9 +369,8 @@ class Trainer:
         rng = random.Random(self._step_seed())
         if cfg.rephrase:
             instructions = [rephrase(t, rng) if rng.random() < cfg.rephrase else t for t in instructions]
-        if cfg.filler_words or cfg.filler_end:
-            instructions = [insert_fillers(t, rng, cfg.filler_words, layout.text_room(t), cfg.filler_end)
-                            for t in instructions]
+        if cfg.filler_words:
+            instructions = [insert_fillers(t, rng, cfg.filler_words, layout.text_room(t)) for t in instructions]
         prefix = layout.prefix_ids(instructions)
         if not (cfg.unseen_word_replace or cfg.unseen_word_insert):
             return prefix.to(self.device), None
