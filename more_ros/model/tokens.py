@@ -72,7 +72,7 @@ class WordTokenizer:
         noise; measured, the instruction without them did better than with them shortened to fit:
         docs/experiments.md, "Words outside the vocabulary, instructions too long ...")."""
         words = []
-        for word in self._SPLIT.findall(text.lower().translate(self._PLAIN_QUOTES)):
+        for word in self._split(text):
             known = self.word_ids.get(word)
             words.append([known] if known is not None else [self.BYTE_OFFSET + b for b in word.encode("utf-8")])
         if max_tokens is not None and sum(map(len, words)) > max_tokens:
@@ -81,7 +81,11 @@ class WordTokenizer:
 
     def unknown_words(self, text: str) -> list[str]:
         """The words of ``text`` outside the vocabulary (spelled out, or left out of an instruction too long)."""
-        return [w for w in self._SPLIT.findall(text.lower().translate(self._PLAIN_QUOTES)) if w not in self.word_ids]
+        return [w for w in self._split(text) if w not in self.word_ids]
+
+    def _split(self, text: str) -> list[str]:
+        """``text``'s words and punctuation marks, lower case, quotes plain (the class docstring)."""
+        return self._SPLIT.findall(text.lower().translate(self._PLAIN_QUOTES))
 
     def decode(self, ids: list[int]) -> str:
         """Known words joined by spaces; byte runs are joined into their word."""
