@@ -6,6 +6,7 @@ import pytest
 
 from more_ros.config import config_path
 from more_ros.eval import runner
+from more_ros.eval.ending import failure_kind
 from more_ros.eval.graph_episode import run_graph_episode
 from more_ros.eval.media import beside
 from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
@@ -66,6 +67,10 @@ def test_graph_and_direct_agree(ros_context, policy):
         assert len(common) > 10 and np.allclose([g for g, _ in common], [d for _, d in common], atol=1e-9)
         # the commands vla_node published are the ones --direct reports (compliance is computed on them)
         np.testing.assert_array_equal(np.float32(graph.commands), np.float32(direct.commands))
+        # and their endings are judged alike (the graph's track is /odom's 50 Hz, direct's the decisions' 5 Hz)
+        assert graph.ending["policy_ended"] == direct.ending["policy_ended"]
+        assert failure_kind(graph.success, graph.reason, graph.ending) == \
+            failure_kind(direct.success, direct.reason, direct.ending)
     assert outcomes == {True, False}  # a success and a failure
 
 

@@ -19,6 +19,7 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Float32MultiArray, String
 
 from more_ros import msgs, topics
+from more_ros.eval.ending import episode_ending
 from more_ros.eval.media import FOLLOW_HZ
 from more_ros.nodes.gait_controller_node import GaitControllerNode
 from more_ros.nodes.graph import InProcessGraph, params
@@ -41,6 +42,7 @@ class EpisodeOutcome:
     extent: tuple = ()  # (x0, x1, y0, y1) metres that ``topdown`` covers
     commands: list = field(default_factory=list)  # the policy's 12-D commands, in order
     locomotion: dict = field(default_factory=dict)  # the instruction's speed and gait (scene facts)
+    ending: dict = field(default_factory=dict)  # where the robot ended (eval.ending.episode_ending)
     # when recording: (index of the latest camera frame, the robot seen from beside it) at FOLLOW_HZ
     follow_frames: list = field(default_factory=list)
 
@@ -126,6 +128,7 @@ def run_graph_episode(context, policy, task: str, seed: int, *, suite: str = "",
                                  str(status.get("reason", "wall-clock timeout")), float(sim.sim.time_s),
                                  time.monotonic() - wall_start, monitor.frames, monitor.trajectory,
                                  commands=list(monitor.commands), locomotion=locomotion(sim.sim),
+                                 ending=episode_ending(sim.sim.task, monitor.trajectory, monitor.commands),
                                  follow_frames=monitor.follow_frames)
         if record:
             outcome.topdown, outcome.extent = sim.sim.render_topdown_with_extent()

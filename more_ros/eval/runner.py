@@ -32,6 +32,7 @@ from more_ros.control.controller import GaitController
 from more_ros.episode import run_episode
 from more_ros.eval import TASK_ORDER, compliance
 from more_ros.eval.direct import DecisionBatcher, VlaRolloutPolicy
+from more_ros.eval.ending import count_failures, episode_ending, failure_kind
 from more_ros.eval.media import episode_video, plot_success
 from more_ros.model.rephrase import DEFAULT_GAIT, DEFAULT_SPEED
 from more_ros.model.vla_session import TERMINAL_CONFIRMATIONS
@@ -75,7 +76,8 @@ def _episode_row(outcome) -> dict:
            "success": outcome.success, "reason": outcome.reason,
            "time_s": round(outcome.time_s, 3), "wall_s": round(outcome.wall_s, 3),
            "speed": loco.get("speed"), "gait": loco.get("gait"), "style": loco.get("style") or None,
-           "commands": len(outcome.commands)}
+           "commands": len(outcome.commands), "failure": failure_kind(outcome.success, outcome.reason, outcome.ending),
+           "ending": outcome.ending or None}
     if loco:
         row.update(compliance.episode_compliance(np.array(outcome.commands), loco["gait_preset"],
                                                  loco["speed_scale"], loco.get("style_values")))
@@ -284,7 +286,7 @@ def _run_workers(args, total: int, out: Path) -> list[dict]:
 def _rates(mine: list[dict]) -> dict:
     wins = sum(r["success"] for r in mine)
     return {"success_rate": wins / len(mine), "episodes": len(mine), "successes": wins,
-            **compliance.summarise(mine)}
+            "failures": count_failures(mine), **compliance.summarise(mine)}
 
 
 def _rates_by(rows: list[dict], key: str) -> dict:
@@ -304,7 +306,7 @@ def summarise(rows: list[dict], suite: str, checkpoint: str, mode: str, episodes
     return {"suite": suite, "checkpoint": checkpoint, "mode": mode, "episodes_per_task": episodes_per_task,
             "tasks": tasks, "gaits": gaits, "styles": styles, "average": average,
             "gait_compliance": overall["gait_compliance"], "speed_compliance": overall["speed_compliance"],
-            "style_compliance": overall["style_compliance"], "episodes": rows}
+            "style_compliance": overall["style_compliance"], "failures": count_failures(rows), "episodes": rows}
 
 
 def markdown_table(result: dict) -> str:
@@ -320,6 +322,10 @@ def markdown_table(result: dict) -> str:
     for label, key, overall in rows:
         lines.append(f"| {label} | " + " | ".join(fmt(result["tasks"][n].get(key)) for n in names)
                      + f" | {fmt(overall)} |")
+    failed = [(n, result["tasks"][n].get("failures")) for n in names if result["tasks"][n].get("failures")]
+    if failed:  # what kind of failure each task's were (eval.ending)
+        lines += ["", "failures: " + "; ".join(
+            f"{n} " + ", ".join(f"{count} {kind}" for kind, count in kinds.items()) for n, kinds in failed)]
     return "\n".join(lines)
 
 
@@ -337,9 +343,11 @@ class _DirectRunner:
 
         start = time.monotonic()
         r = run_episode(self.sim, self.controller, self.policy, task, seed, np.random.default_rng(seed))
+        commands = self.policy.published_commands()
         return EpisodeOutcome(task, seed, r.instruction, r.success, r.reason, r.duration_s,
                               time.monotonic() - start, list(self.policy.frames), list(self.policy.trajectory),
-                              commands=self.policy.published_commands(), locomotion=locomotion(self.sim))
+                              commands=commands, locomotion=locomotion(self.sim),
+                              ending=episode_ending(self.sim.task, self.policy.trajectory, commands))
 
     def close(self) -> None:
         self.sim.close()

@@ -96,6 +96,18 @@ class Task:
     def facts(self, sim) -> dict:
         raise NotImplementedError
 
+    def goal_xy_m(self) -> np.ndarray:
+        """The point the success rule wants the base near: the target, the goal past a passage."""
+        raise NotImplementedError
+
+    def target_prop_xy_m(self) -> np.ndarray:
+        """The centre of the prop the instruction names."""
+        raise NotImplementedError
+
+    def decoy_xys_m(self) -> list[np.ndarray]:
+        """Centres of the scene's other props a policy could take for the named one."""
+        return []
+
     def retarget(self) -> None:
         """Hook of the tasks with ``paired_targets``: make another prop of the layout the target."""
         raise NotImplementedError(f"{self.NAME} has no paired targets")

@@ -59,6 +59,15 @@ class DistinguishTask(Task):
         self.object_word, self.colour_word = letter, target["colour"]
         self.target_xy = np.array(target["xy"])
 
+    def goal_xy_m(self) -> np.ndarray:
+        return self.target_xy
+
+    def target_prop_xy_m(self) -> np.ndarray:
+        return self.target_xy
+
+    def decoy_xys_m(self) -> list[np.ndarray]:
+        return [np.array(bx["xy"]) for bx in self.boxes if bx["letter"] != self.object_word]
+
     def retarget(self) -> None:
         """Name another box's letter (the row stays as it is)."""
         others = [bx["letter"] for bx in self.boxes if bx["letter"] != self.object_word]

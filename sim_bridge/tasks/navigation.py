@@ -57,6 +57,15 @@ class GoToTask(Task):
         self.colour_word, self.object_word, self.target_xy = d["colour"], d["object"], np.array(d["xy"])
         d.update(target)
 
+    def goal_xy_m(self) -> np.ndarray:
+        return self.target_xy
+
+    def target_prop_xy_m(self) -> np.ndarray:
+        return self.target_xy
+
+    def decoy_xys_m(self) -> list[np.ndarray]:
+        return [np.array(d["xy"]) for d in self.distractors]
+
     def distance_to_target(self, sim) -> float:
         q = sim.data.qpos
         return math.hypot(q[0] - self.target_xy[0], q[1] - self.target_xy[1])
@@ -134,6 +143,12 @@ class _PassTask(Task):
         self.passed = False
         self._last_along = None
 
+    def goal_xy_m(self) -> np.ndarray:
+        return self.goal_xy
+
+    def target_prop_xy_m(self) -> np.ndarray:
+        return self.centre_xy
+
     def _passage_coords(self, sim) -> np.ndarray:
         return to_local(sim.base_position()[:2], self.centre_xy, self.axis_yaw)
 
@@ -187,6 +202,9 @@ class GoThroughTask(_PassTask):
             self.world.append(so.tunnel_xml(f"distractor{i}", shape, self.rgba(colour), *dxy, dyaw))
             self.distractors.append({"colour": colour, "object": shape, "xy": dxy.tolist(), "yaw": dyaw})
         self.landmarks = [self.centre_xy, self.goal_xy] + [np.array(d["xy"]) for d in self.distractors]
+
+    def decoy_xys_m(self) -> list[np.ndarray]:
+        return [np.array(d["xy"]) for d in self.distractors]
 
     def check(self, sim):
         self._update_passed(sim)

@@ -61,6 +61,15 @@ class UnloadTask(Task):
         self.loose_qpos.extend([0, 0, 1, 1, 0, 0, 0])
         self.landmarks = [np.array(t["xy"]) for t in self.trayboxes]
 
+    def goal_xy_m(self) -> np.ndarray:
+        return self.traybox_xy
+
+    def target_prop_xy_m(self) -> np.ndarray:
+        return self.traybox_xy
+
+    def decoy_xys_m(self) -> list[np.ndarray]:
+        return [np.array(t["xy"]) for t in self.trayboxes if not t["target"]]
+
     def on_compiled(self, model) -> None:
         self._ball_qadr = model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "payload_joint")]
         self._ball_vadr = model.jnt_dofadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "payload_joint")]
