@@ -10,8 +10,7 @@
 # full fine-tuning) and data filter. The RL rows' settings are train_more.yaml's ("MoRE + BC": see
 # there); MoRE (pure RL) is the MoRE row without the cross-entropy term, and the two rows after it
 # the MoRE row with that term weighted 0.3 and 0.1 instead of 1 (a sweep, not a row of the paper's:
-# `more-ros table2 --update` adds rows run later to a finished table); the last two rows are the
-# pure and the MoRE + BC rows with a taken stop (T = 1) ending the backup. Every row:
+# `more-ros table2 --update` adds rows run later to a finished table). Every row:
 # 4,000 steps of batch 16, lr warm-up 200 steps then cosine to 1e-5 (QUART-like peaks at 1e-4).
 # Measured on 2 CPU cores: collection 14 min, imitation about 300 steps per min, the RL
 # objective about 160 (three forward passes a step), an evaluation about 2.5 min per suite.
@@ -22,11 +21,10 @@ recipe:
     table:
       rows: {more: table2_more, wo_rl: table2_wo_rl, wo_moe: table2_wo_moe, wo_suboptimal: table2_wo_suboptimal,
              quart_like: table2_quart_like, more_pure: table2_more_pure, more_bc03: table2_more_bc03,
-             more_bc01: table2_more_bc01, more_pure_stop: table2_more_pure_stop, more_stop: table2_more_stop}
+             more_bc01: table2_more_bc01}
       labels: {more: MoRE + BC, wo_rl: w/o RL, wo_moe: w/o MoE, wo_suboptimal: w/o sub-optimal,
                quart_like: QUART-like, more_pure: MoRE (pure RL), more_bc03: MoRE + BC (bc_weight 0.3),
-               more_bc01: MoRE + BC (bc_weight 0.1), more_pure_stop: "MoRE (pure RL), a stop ends the backup",
-               more_stop: "MoRE + BC, a stop ends the backup"}
+               more_bc01: MoRE + BC (bc_weight 0.1)}
     stages:
       # the same collection as config/recipe.yaml's finetune_bags: one DATA dir serves both
       - {name: finetune_bags, collect: {suite: suite_train.yaml, episodes: 1440, suboptimal_fraction: 0.3}}
@@ -65,14 +63,3 @@ recipe:
                                          set: {<<: *budget, bc_weight: 0.1}}}
       - {name: table2_more_bc01_train, eval: {checkpoint: table2_more_bc01, suite: suite_train.yaml}}
       - {name: table2_more_bc01_heldout, eval: {checkpoint: table2_more_bc01, suite: suite_heldout.yaml}}
-      # a taken T = 1 ends the backup (stop_is_terminal): a stop that a sub-optimal policy held until
-      # the time limit is worth that failure, not the walking values of the states after it
-      - name: table2_more_pure_stop
-        train: {config: train_more_pure.yaml, data: table2_ds, steps: 4000,
-                set: {<<: *budget, stop_is_terminal: true}}
-      - {name: table2_more_pure_stop_train, eval: {checkpoint: table2_more_pure_stop, suite: suite_train.yaml}}
-      - {name: table2_more_pure_stop_heldout, eval: {checkpoint: table2_more_pure_stop, suite: suite_heldout.yaml}}
-      - name: table2_more_stop
-        train: {config: train_more.yaml, data: table2_ds, steps: 4000, set: {<<: *budget, stop_is_terminal: true}}
-      - {name: table2_more_stop_train, eval: {checkpoint: table2_more_stop, suite: suite_train.yaml}}
-      - {name: table2_more_stop_heldout, eval: {checkpoint: table2_more_stop, suite: suite_heldout.yaml}}

@@ -13,21 +13,19 @@ from more_ros.recipe import Recipe, Runner
 from more_ros.rl.trainer import TrainConfig, parse_sets
 
 ROOT = Path(__file__).resolve().parents[1]
-ROWS = ("more", "wo_rl", "wo_moe", "wo_suboptimal", "quart_like", "more_pure", "more_bc03", "more_bc01",
-        "more_pure_stop", "more_stop")
+ROWS = ("more", "wo_rl", "wo_moe", "wo_suboptimal", "quart_like", "more_pure", "more_bc03", "more_bc01")
 
 
 def test_the_rows_differ_only_where_the_papers_rows_differ():
     recipe = Recipe.load("ablation.yaml")
     runner = Runner(recipe, Path("d"), Path("r"))
     trains = {s.name: s for s in recipe.stages if s.kind == "train"}
-    assert len(trains) == 10
-    # the same data, steps, schedule and held-out episodes for every row (the sweep's rows set
-    # their cross-entropy weight or the stop's backup on top)
+    assert len(trains) == 8
+    # the same data, steps, schedule and held-out episodes for every row (the bc_weight sweep's
+    # rows set their cross-entropy weight on top)
     assert {s.spec["data"] for s in trains.values()} == {"table2_ds"}
     assert len({s.spec["steps"] for s in trains.values()}) == 1
-    swept = ("bc_weight", "stop_is_terminal")
-    budgets = {json.dumps({k: v for k, v in s.spec["set"].items() if k not in swept}, sort_keys=True)
+    budgets = {json.dumps({k: v for k, v in s.spec["set"].items() if k != "bc_weight"}, sort_keys=True)
                for s in trains.values()}
     assert len(budgets) == 1
     configs = {}
@@ -39,8 +37,7 @@ def test_the_rows_differ_only_where_the_papers_rows_differ():
     expected = {"table2_more": ("more", "rl", "all"), "table2_wo_rl": ("more", "il", "expert"),
                 "table2_wo_moe": ("dense", "rl", "all"), "table2_wo_suboptimal": ("more", "rl", "expert"),
                 "table2_quart_like": ("full", "il", "expert"), "table2_more_pure": ("more", "rl", "all"),
-                "table2_more_bc03": ("more", "rl", "all"), "table2_more_bc01": ("more", "rl", "all"),
-                "table2_more_pure_stop": ("more", "rl", "all"), "table2_more_stop": ("more", "rl", "all")}
+                "table2_more_bc03": ("more", "rl", "all"), "table2_more_bc01": ("more", "rl", "all")}
     for name, (variant, objective, data_filter) in expected.items():
         c = configs[name]
         assert (c.variant, c.objective, c.data_filter) == (variant, objective, data_filter), name
@@ -52,10 +49,6 @@ def test_the_rows_differ_only_where_the_papers_rows_differ():
     for name, weight in (("table2_more_pure", 0.0), ("table2_more_bc03", 0.3), ("table2_more_bc01", 0.1)):
         c = configs[name]  # the MoRE row but for the cross-entropy's weight
         assert c.bc_weight == weight and all(getattr(c, f) == getattr(rl[0], f) for f in fields if f != "bc_weight")
-    assert not any(configs[n].stop_is_terminal for n in configs if not n.endswith("_stop"))
-    for name, like in (("table2_more_pure_stop", "table2_more_pure"), ("table2_more_stop", "table2_more")):
-        c = configs[name]  # the row it is named after, but for the stop's backup
-        assert c.stop_is_terminal and all(getattr(c, f) == getattr(configs[like], f) for f in fields)
     # every row is evaluated on both suites, 25 episodes per task
     for name in trains:
         evals = [s for s in recipe.stages if s.kind == "eval" and s.spec["checkpoint"] == name]
