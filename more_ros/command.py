@@ -165,12 +165,7 @@ def from_dict(values: Mapping[str, float]) -> np.ndarray:
 
 
 def is_terminal(command: Sequence[float] | np.ndarray) -> bool:
-    return float(np.asarray(command)[INDEX["T"]]) >= TERMINAL_T
-
-
-TERMINAL_T = 0.5
-# the lowest bin of T that decodes to a terminal command
-TERMINAL_BIN = int(np.ceil((TERMINAL_T - LOW[INDEX["T"]]) / (HIGH[INDEX["T"]] - LOW[INDEX["T"]]) * (NUM_BINS - 1)))
+    return float(np.asarray(command)[INDEX["T"]]) >= 0.5
 
 
 def spec_dict() -> dict:

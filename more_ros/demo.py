@@ -93,6 +93,7 @@ def run(args) -> int:
     import torch
     from imageio.v3 import imwrite
 
+    from more_ros.eval.ending import describe, failure_kind
     from more_ros.eval.graph_episode import run_graph_episode
     from more_ros.model.policy import DEFAULT_CHECKPOINT, MorePolicy
 
@@ -112,26 +113,29 @@ def run(args) -> int:
                                     instruction=args.instruction, record=True)
     finally:
         context.try_shutdown()
+    why = describe(outcome.success, outcome.reason, outcome.ending)
     files = {}
     if outcome.frames:
         files["video"] = str(episode_video(outcome, out / "demo.mp4"))
         files["first_frame"] = str(out / "camera_first.png")
         imwrite(files["first_frame"], outcome.frames[0])
     if outcome.topdown is not None:
-        verdict = "success" if outcome.success else f"failure ({outcome.reason})"
+        verdict = "success" if outcome.success else f"failure ({why})"
         files["trajectory"] = str(plot_trajectory(outcome.topdown, outcome.extent, outcome.trajectory,
                                                   out / "trajectory.png",
                                                   f"{outcome.instruction!r}: {verdict} at {outcome.time_s:.1f} s"))
     gait, share = commanded_gait(outcome.commands)
     speed = walking_speed_mps(outcome.commands)
     summary = {"task": task, "seed": seed, "instruction": outcome.instruction,
-               "success": outcome.success, "reason": outcome.reason, "sim_time_s": round(outcome.time_s, 2),
+               "success": outcome.success, "reason": outcome.reason,
+               "failure": failure_kind(outcome.success, outcome.reason, outcome.ending),
+               "ending": outcome.ending, "sim_time_s": round(outcome.time_s, 2),
                "wall_time_s": round(outcome.wall_s, 2), "gait": gait, "gait_share": round(share, 3),
                "walking_speed_mps": None if speed is None else round(speed, 2), "checkpoint": checkpoint,
                "files": files}
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     print(f"\ninstruction: {outcome.instruction!r}")
-    print(f"result:      {'SUCCESS' if outcome.success else 'FAILURE'} ({outcome.reason}) after "
+    print(f"result:      {'SUCCESS' if outcome.success else 'FAILURE'} ({why}) after "
           f"{outcome.time_s:.1f} s sim time, {outcome.wall_s:.1f} s wall time")
     speed_text = "" if speed is None else f", walking at {speed:.2f} m/s"
     print(f"commanded:   {gait or 'no gait preset'} in {100 * share:.0f} % of {len(outcome.commands)} commands"

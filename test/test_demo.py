@@ -36,6 +36,8 @@ def test_the_demo_writes_its_video_plots_and_summary(tmp_path):
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["seed"] == SCENE_SEED and summary["instruction"].startswith("go to the yellow cylinder")
     assert summary["gait"] == "trot" and summary["walking_speed_mps"] > 0  # the scene's own words: trotting
+    # within the 1 m of success, but for the last tick's step between two 50 Hz /odom samples
+    assert summary["success"] and summary["failure"] is None and summary["ending"]["closest_goal_distance_m"] < 1.05
     for name in ("video", "first_frame", "trajectory"):
         path = Path(summary["files"][name])
         assert path.parent == tmp_path and path.stat().st_size > 0, name

@@ -5,7 +5,7 @@ import pytest
 from more_ros import command as cmd
 from more_ros.eval import TASK_ORDER, runner
 from more_ros.eval.ending import (ENDED_BY_POLICY, STILL_WALKING, STOOD_STILL, WENT_TO_DECOY, count_failures,
-                                  episode_ending, failure_kind)
+                                  describe, episode_ending, failure_kind)
 
 WALK = cmd.make_command(vx=0.6)
 DONE = cmd.STAND_COMMAND  # T = 1
@@ -64,6 +64,17 @@ def test_time_limit_failures_are_told_apart(sim):
     assert ending["goal_distance_m"] == pytest.approx(0.0, abs=1e-6)
     assert ending["closest_prop_distance_m"] == pytest.approx(0.0, abs=1e-6)
     assert failure_kind(True, "went through the tunnel", ending) is None
+
+
+def test_a_failure_is_described_with_its_kind_and_the_distance_left(sim):
+    sim.reset("go_through", 0)
+    t = sim.task
+    ending = episode_ending(t, track([t.start_xy, t.target_prop_xy_m()]), [WALK, DONE])
+    left = np.hypot(*(t.goal_xy_m() - t.target_prop_xy_m()))
+    assert describe(False, "time limit 15 s", ending) == \
+        f"time limit 15 s: ended by the policy, {left:.1f} m from the goal"
+    assert describe(False, "hit the bar", ending) == f"hit the bar: {left:.1f} m from the goal"
+    assert describe(True, "went through the red triangle tunnel", ending) == "went through the red triangle tunnel"
 
 
 def test_other_failures_keep_the_simulators_reason_without_its_details():

@@ -140,26 +140,3 @@ def test_a_time_limit_end_bootstraps_and_a_terminal_one_does_not():
     plain = bellman_targets(target, next_first, LAYOUT, reward, success, steps_to_end, gamma)
     assert plain[0, 11].item() == pytest.approx(0.0, abs=1e-6)  # without it every end is terminal
 
-
-def test_a_stop_is_worth_the_logged_outcome_not_a_backup():
-    """stops: a frame whose taken T is 1 gets gamma^s * success as its last dimension's target,
-    however much the next state's walking bins are worth; the other dimensions and frames keep theirs."""
-    gamma = 0.9
-    target = torch.full((3, 12, V), -10.0)
-    next_first = torch.full((3, V), -10.0)
-    next_first[:, LAYOUT.dim_slice(0).start + 5] = 3.0          # walking on looks good from here
-    reward = torch.tensor([0.0, 0.0, 0.0])
-    success, steps_to_end = torch.tensor([False, True, False]), torch.tensor([40, 2, 40])
-    truncated = torch.tensor([True, False, True])
-    stops = torch.tensor([True, True, False])
-    plain = bellman_targets(target, next_first, LAYOUT, reward, success, steps_to_end, gamma,
-                            monte_carlo_bound=False, truncated=truncated)
-    got = bellman_targets(target, next_first, LAYOUT, reward, success, steps_to_end, gamma,
-                          monte_carlo_bound=False, truncated=truncated, stops=stops)
-    assert plain[0, 11].item() == pytest.approx(gamma * sig(3.0), abs=1e-6)  # a stop that timed out
-    assert got[0, 11].item() == 0.0                                           # ... is worth its failure
-    assert got[1, 11].item() == pytest.approx(gamma ** 2, abs=1e-6)          # a stop two frames from success
-    assert got[2, 11].item() == plain[2, 11].item()                           # not a stop: as before
-    assert torch.equal(got[:, :11], plain[:, :11])
-    assert command.is_terminal(command.decode([command.TERMINAL_BIN] * 12))
-    assert not command.is_terminal(command.decode([command.TERMINAL_BIN - 1] * 12))

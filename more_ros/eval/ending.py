@@ -76,6 +76,16 @@ def failure_kind(success: bool, reason: str, ending: dict | None) -> str | None:
     return STILL_WALKING
 
 
+def describe(success: bool, reason: str, ending: dict | None) -> str:
+    """The simulator's reason, with the failure's kind and the distance left where they add to it:
+    "time limit 15 s: ended by the policy, 2.1 m from the goal"."""
+    kind = failure_kind(success, reason, ending)
+    if kind is None or not ending or ending.get("goal_distance_m") is None:
+        return reason
+    extra = "" if kind == reason else f"{kind}, "
+    return f"{reason}: {extra}{ending['goal_distance_m']:.1f} m from the goal"
+
+
 def count_failures(rows: list[dict]) -> dict[str, int]:
     """Failure kinds of the rows (episode rows of eval.json), the most frequent first."""
     return dict(Counter(r["failure"] for r in rows if r.get("failure")).most_common())

@@ -39,7 +39,7 @@ def imitation_loss(logits: torch.Tensor, action_ids: torch.Tensor) -> torch.Tens
 def bellman_targets(target_logits: torch.Tensor, target_next_first: torch.Tensor, layout: PromptLayout,
                     last_reward: torch.Tensor, success: torch.Tensor, steps_to_end: torch.Tensor, gamma: float,
                     monte_carlo_bound: bool = True, truncated: torch.Tensor | None = None,
-                    n_step: int = 1, stops: torch.Tensor | None = None) -> torch.Tensor:
+                    n_step: int = 1) -> torch.Tensor:
     """Targets (B, 12) of eq. 7 from the EMA target network's logits.
 
       i < 12:  max_{a^{i+1}} Q'(s_t, a^{1:i}, a^{i+1})                      (next dimension, same state)
@@ -57,11 +57,6 @@ def bellman_targets(target_logits: torch.Tensor, target_next_first: torch.Tensor
     observed, so a time-limit end is not a property of the state). None: every end is terminal.
     With the Monte Carlo bound (Q-Transformer), every target is at least gamma^s * success, the
     return of the logged episode from this step.
-    ``stops`` (B,): frames whose taken action says T = 1. Deployed, T = 1 ends the policy's
-    episode (vla_node stops commanding, the robot stands), so what such a frame's last dimension
-    earns is the logged outcome from there, gamma^s * success, not a backup through later frames
-    in which the policy no longer acts. Without it a stop that times out bootstraps (``truncated``)
-    from walking values and is worth almost as much as walking on. None: T is backed up as any bin.
     """
     q_next_dim = torch.sigmoid(layout.action_logits(target_logits).float())[:, 1:].amax(-1)   # (B, 11)
     q_next_state = torch.sigmoid(target_next_first[..., layout.dim_slice(0)].float()).amax(-1)  # (B,)
@@ -71,8 +66,6 @@ def bellman_targets(target_logits: torch.Tensor, target_next_first: torch.Tensor
     reward = torch.where(ends, last_reward.float() * gamma ** s, 0.0)
     terminal = ends if truncated is None else ends & ~truncated
     last = reward + gamma ** k * (1.0 - terminal.float()) * q_next_state
-    if stops is not None:
-        last = torch.where(stops, success.float() * gamma ** s, last)
     targets = torch.cat([q_next_dim, last.unsqueeze(-1)], dim=-1)
     if monte_carlo_bound:
         mc = success.float() * gamma ** s

@@ -92,9 +92,6 @@ class TrainConfig:
     truncation_bootstrap: bool = False
     # the last dimension's backup spans this many frames (n-step return; 1: eq. 7's one-step backup)
     n_step: int = 1
-    # A taken T = 1 ends the episode for the backup: its target is the logged outcome from that
-    # frame (losses.bellman_targets' ``stops``). A departure from eq. 7, which backs T up as any bin.
-    stop_is_terminal: bool = False
     # > 0: the objective "rl" adds bc_weight x the imitation cross-entropy of the expert-labelled
     # frames' tokens (never a sub-optimal policy's). A combined objective ("MoRE + BC"), not the
     # paper's pure form.
@@ -420,10 +417,9 @@ class Trainer:
             next_first = functional_call(self.model, self.target, (next_patches, prefix), {"unseen": unseen})[:, 0]
         w = self.weights
         truncated = batch["episode_truncated"].to(dev) if self.cfg.truncation_bootstrap else None
-        stops = bins[:, cmd.INDEX["T"]] >= cmd.TERMINAL_BIN if self.cfg.stop_is_terminal else None
         targets = bellman_targets(target_logits, next_first, layout, batch["last_reward"].to(dev),
                                   batch["success"].to(dev), batch["steps_to_end"].to(dev), w.gamma,
-                                  w.monte_carlo_bound, truncated=truncated, n_step=self.cfg.n_step, stops=stops)
+                                  w.monte_carlo_bound, truncated=truncated, n_step=self.cfg.n_step)
         out.update(conservative_q_loss(logits, bins, targets, layout))
         out["loss"] = (out["bellman"] + w.alpha * out["conservative"] + w.invalid_weight * out["invalid"]
                        + w.beta * out["moe"])
