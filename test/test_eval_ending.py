@@ -85,7 +85,7 @@ def test_other_failures_keep_the_simulators_reason_without_its_details():
     assert failure_kind(False, "time limit 20 s", None) == "time limit"  # no trajectory to judge by
 
 
-def test_the_summary_and_the_table_count_the_kinds():
+def test_the_summary_the_table_and_the_plot_count_the_kinds(tmp_path):
     rows = [{"task": "go_through", "success": False, "time_s": 15.0, "failure": ENDED_BY_POLICY},
             {"task": "go_through", "success": False, "time_s": 15.0, "failure": ENDED_BY_POLICY},
             {"task": "go_through", "success": False, "time_s": 15.0, "failure": STOOD_STILL},
@@ -95,3 +95,11 @@ def test_the_summary_and_the_table_count_the_kinds():
     assert result["tasks"]["go_through"]["failures"] == {ENDED_BY_POLICY: 2, STOOD_STILL: 1}
     assert result["tasks"]["crawl"]["failures"] == {}
     assert "failures: go_through 2 ended by the policy, 1 stood still" in runner.markdown_table(result)
+    from imageio.v3 import imread
+
+    from more_ros.eval.media import plot_success
+
+    picture = imread(plot_success(result["tasks"], tmp_path / "success.png", "a title"))
+    assert picture.ndim == 3 and picture.shape[1] > 1000  # the rates and, beside them, the endings
+    old = {task: {k: v for k, v in rates.items() if k != "failures"} for task, rates in result["tasks"].items()}
+    assert plot_success(old, tmp_path / "old.png", "an eval.json from before the kinds").stat().st_size > 0

@@ -81,7 +81,8 @@ def plot_trajectory(topdown: np.ndarray, extent: tuple[float, float, float, floa
 
 
 def plot_success(tasks: dict[str, dict], path: str | Path, title: str) -> Path:
-    """Bars per task: success rate (the paper's Table I as a picture), gait and speed compliance."""
+    """Bars per task: success rate (the paper's Table I as a picture), gait and speed compliance;
+    beside them, how each task's episodes ended (successes, then the failures by kind)."""
     import matplotlib  # heavy: only the plots need it
 
     matplotlib.use("Agg")
@@ -92,7 +93,8 @@ def plot_success(tasks: dict[str, dict], path: str | Path, title: str) -> Path:
     names = list(tasks)
     series = (("success_rate", "success", "tab:blue"), ("gait_compliance", "gait compliance", "tab:green"),
               ("speed_compliance", "speed compliance", "tab:orange"))
-    fig, ax = plt.subplots(figsize=(8, 3.5))
+    fig, (ax, ends) = plt.subplots(1, 2, figsize=(14, 3.5), gridspec_kw={"width_ratios": [8, 4]})
+    _plot_endings(ends, tasks, names)
     width = 0.8 / len(series)
     for k, (key, label, colour) in enumerate(series):
         values = [tasks[n].get(key) for n in names]
@@ -107,6 +109,24 @@ def plot_success(tasks: dict[str, dict], path: str | Path, title: str) -> Path:
     ax.set_ylabel("rate")
     ax.set_title(title, fontsize=9)
     return save_figure(fig, path)
+
+
+def _plot_endings(ax, tasks: dict[str, dict], names: list[str]) -> None:
+    """Stacked horizontal bars per task: successes, then each kind of failure (eval.ending)."""
+    kinds = list(dict.fromkeys(k for n in names for k in tasks[n].get("failures", {})))
+    palette = ["tab:red", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:gray", "tab:olive",
+               "tab:cyan", "gold", "black"]
+    left = [0] * len(names)
+    for label, colour in [("success", "tab:blue")] + list(zip(kinds, palette * (1 + len(kinds) // len(palette)))):
+        counts = [tasks[n].get("successes", 0) if label == "success" else tasks[n].get("failures", {}).get(label, 0)
+                  for n in names]
+        ax.barh(range(len(names)), counts, left=left, color=colour, label=label)
+        left = [a + b for a, b in zip(left, counts)]
+    ax.set_yticks(range(len(names)), names, fontsize=7)
+    ax.invert_yaxis()
+    ax.set_xlabel("episodes")
+    ax.set_title("how the episodes ended", fontsize=9)
+    ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0))
 
 
 def save_figure(fig, path, dpi: int = 100) -> Path:
