@@ -17,6 +17,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "dataset": ("more_ros.data.dataset", "inspect a converted dataset (more-ros dataset info DIR)"),
     "train": ("more_ros.rl.trainer", "train MoRE (offline RL / IL / ablations) from a dataset"),
     "eval": ("more_ros.eval.runner", "evaluate a checkpoint on a task suite, through the node graph"),
+    "compare": ("more_ros.eval.compare", "two evaluations of the same episodes, episode by episode"),
     "probe": ("more_ros.eval.probe", "does the policy turn towards the object its instruction names?"),
     "demo": ("more_ros.demo", "run the node graph on one instruction, write video and plots"),
     "up": ("more_ros.deploy.up", "start the node graph as processes (config/graph.yaml); Ctrl-C stops all"),
