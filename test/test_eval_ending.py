@@ -74,6 +74,7 @@ def test_a_failure_is_described_with_its_kind_and_the_distance_left(sim):
     assert describe(False, "time limit 15 s", ending) == \
         f"time limit 15 s: ended by the policy, {left:.1f} m from the goal"
     assert describe(False, "hit the bar", ending) == f"hit the bar: {left:.1f} m from the goal"
+    assert describe(False, "went to letter b", ending) == f"went to letter b: {left:.1f} m from the goal"
     assert describe(True, "went through the red triangle tunnel", ending) == "went through the red triangle tunnel"
 
 

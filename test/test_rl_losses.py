@@ -139,4 +139,3 @@ def test_a_time_limit_end_bootstraps_and_a_terminal_one_does_not():
     assert got[1, 11].item() == pytest.approx(0.0, abs=1e-6)
     plain = bellman_targets(target, next_first, LAYOUT, reward, success, steps_to_end, gamma)
     assert plain[0, 11].item() == pytest.approx(0.0, abs=1e-6)  # without it every end is terminal
-

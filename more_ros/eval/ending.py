@@ -24,7 +24,7 @@ import numpy as np
 
 from more_ros import command as cmd
 
-DECOY_RADIUS_M = 0.75   # a base this near a prop's centre is at the prop (the props' radii are 0.1-0.5 m)
+DECOY_RADIUS_M = 0.75   # a base this near a prop's centre has gone to that prop
 STILL_WINDOW_S = 3.0    # the end of an episode over which a standing robot is told from a slow one
 STILL_DISTANCE_M = 0.15
 
@@ -82,7 +82,7 @@ def describe(success: bool, reason: str, ending: dict | None) -> str:
     kind = failure_kind(success, reason, ending)
     if kind is None or not ending or ending.get("goal_distance_m") is None:
         return reason
-    extra = "" if kind == reason else f"{kind}, "
+    extra = f"{kind}, " if reason.startswith("time limit") else ""  # other reasons say what happened
     return f"{reason}: {extra}{ending['goal_distance_m']:.1f} m from the goal"
 
 

@@ -101,8 +101,8 @@ class Task:
         raise NotImplementedError
 
     def target_prop_xy_m(self) -> np.ndarray:
-        """The centre of the prop the instruction names."""
-        raise NotImplementedError
+        """The centre of the prop the instruction names (the goal itself, but past a passage)."""
+        return self.goal_xy_m()
 
     def decoy_xys_m(self) -> list[np.ndarray]:
         """Centres of the scene's other props a policy could take for the named one."""

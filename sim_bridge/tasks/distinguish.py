@@ -62,9 +62,6 @@ class DistinguishTask(Task):
     def goal_xy_m(self) -> np.ndarray:
         return self.target_xy
 
-    def target_prop_xy_m(self) -> np.ndarray:
-        return self.target_xy
-
     def decoy_xys_m(self) -> list[np.ndarray]:
         return [np.array(bx["xy"]) for bx in self.boxes if bx["letter"] != self.object_word]
 

@@ -60,9 +60,6 @@ class GoToTask(Task):
     def goal_xy_m(self) -> np.ndarray:
         return self.target_xy
 
-    def target_prop_xy_m(self) -> np.ndarray:
-        return self.target_xy
-
     def decoy_xys_m(self) -> list[np.ndarray]:
         return [np.array(d["xy"]) for d in self.distractors]
 

@@ -64,9 +64,6 @@ class UnloadTask(Task):
     def goal_xy_m(self) -> np.ndarray:
         return self.traybox_xy
 
-    def target_prop_xy_m(self) -> np.ndarray:
-        return self.traybox_xy
-
     def decoy_xys_m(self) -> list[np.ndarray]:
         return [np.array(t["xy"]) for t in self.trayboxes if not t["target"]]
 
