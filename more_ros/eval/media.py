@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -76,7 +77,7 @@ def plot_trajectory(topdown: np.ndarray, extent: tuple[float, float, float, floa
         ax.legend(loc="upper right", fontsize=8)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_title(title, fontsize=9)
+    ax.set_title(textwrap.fill(title, 70), fontsize=9)  # an instruction and a failure's description: long
     return save_figure(fig, path)
 
 
