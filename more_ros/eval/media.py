@@ -7,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 
-from more_ros.eval import ending
 
 CAMERA_HZ = 5.0  # sim_node's image rate: the video rate of camera frames alone
 FOLLOW_HZ = 25.0  # the follow view's rate (graph_episode renders it): fast enough to show a gait
@@ -106,8 +105,8 @@ def plot_success(tasks: dict[str, dict], path: str | Path, title: str) -> Path:
             ax.text(bar.get_x() + bar.get_width() / 2, (v or 0.0) + 0.02, "-" if v is None else f"{v:.2f}",
                     ha="center", fontsize=6)
     ax.set_xticks(range(len(names)), names)
-    ax.legend(fontsize=7, loc="upper center", ncol=3)  # above the bars, not over them
-    ax.set_ylim(0, 1.3)
+    ax.legend(fontsize=7, loc="lower right")
+    ax.set_ylim(0, 1.15)
     ax.set_ylabel("rate")
     ax.set_title(title, fontsize=9)
     return save_figure(fig, path)
@@ -116,12 +115,10 @@ def plot_success(tasks: dict[str, dict], path: str | Path, title: str) -> Path:
 def _plot_endings(ax, tasks: dict[str, dict], names: list[str]) -> None:
     """Stacked horizontal bars per task: successes, then each kind of failure (eval.ending)."""
     kinds = list(dict.fromkeys(k for n in names for k in tasks[n].get("failures", {})))
-    # the time-limit kinds keep their colours from one plot to the next; the simulator's reasons take the rest
-    fixed = {ending.ENDED_BY_POLICY: "tab:red", ending.STOOD_STILL: "tab:pink", ending.WENT_TO_DECOY: "tab:orange",
-             ending.STILL_WALKING: "tab:gray"}
-    rest = iter(["tab:purple", "tab:brown", "tab:olive", "tab:cyan", "gold", "black"] * len(kinds))
+    palette = ["tab:red", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:gray", "tab:olive",
+               "tab:cyan", "gold", "black"]
     left = [0] * len(names)
-    for label, colour in [("success", "tab:blue")] + [(k, fixed.get(k) or next(rest)) for k in kinds]:
+    for label, colour in [("success", "tab:blue")] + list(zip(kinds, palette * (1 + len(kinds) // len(palette)))):
         counts = [tasks[n].get("successes", 0) if label == "success" else tasks[n].get("failures", {}).get(label, 0)
                   for n in names]
         ax.barh(range(len(names)), counts, left=left, color=colour, label=label)
