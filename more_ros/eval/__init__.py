@@ -2,3 +2,8 @@
 
 # The paper's column order (Table I), for every table and figure of task results.
 TASK_ORDER = ("distinguish", "go_to", "go_avoid", "go_through", "crawl", "unload")
+
+
+def task_rank(task: str) -> tuple[int, str]:
+    """Sort key of a task name: the paper's order, then any other task by name."""
+    return (TASK_ORDER.index(task) if task in TASK_ORDER else len(TASK_ORDER), task)

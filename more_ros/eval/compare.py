@@ -19,7 +19,7 @@ import sys
 from collections import Counter
 from pathlib import Path
 
-from more_ros.eval import TASK_ORDER
+from more_ros.eval import task_rank
 
 
 class CompareError(ValueError):
@@ -56,8 +56,7 @@ def compare(a: dict, b: dict) -> dict:
     if not common:
         raise CompareError("the two evaluations share no episode (task and seed): run them on the same "
                            "suite, --seed-base and --episodes")
-    order = {t: i for i, t in enumerate(TASK_ORDER)}
-    tasks = sorted({t for t, _ in common}, key=lambda t: (order.get(t, len(order)), t))
+    tasks = sorted({t for t, _ in common}, key=task_rank)
     out = {"a": a.get("checkpoint"), "b": b.get("checkpoint"), "suite": (a.get("suite"), b.get("suite")),
            "left_out": len(rows_a) + len(rows_b) - 2 * len(common), "tasks": {}}
     for task in tasks:

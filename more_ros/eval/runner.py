@@ -30,7 +30,7 @@ from tqdm import tqdm
 from more_ros.config import config_path, find, load_params
 from more_ros.control.controller import GaitController
 from more_ros.episode import run_episode
-from more_ros.eval import TASK_ORDER, compliance
+from more_ros.eval import TASK_ORDER, compliance, task_rank
 from more_ros.eval.direct import DecisionBatcher, VlaRolloutPolicy
 from more_ros.eval.ending import count_failures, episode_ending, failure_kind
 from more_ros.eval.media import episode_video, plot_success
@@ -279,8 +279,7 @@ def _run_workers(args, total: int, out: Path) -> list[dict]:
         raise RuntimeError(f"eval workers {failed} failed; see {shards}/worker-<k>.log")
     rows = [row for path in logs for row in _read_rows(path)]
     shutil.rmtree(shards)  # merged into eval.json (kept above when a worker failed)
-    order = {t: i for i, t in enumerate(TASK_ORDER)}
-    return sorted(rows, key=lambda r: (order.get(r["task"], len(order)), r["task"], r["seed"]))
+    return sorted(rows, key=lambda r: (*task_rank(r["task"]), r["seed"]))
 
 
 def _rates(mine: list[dict]) -> dict:
