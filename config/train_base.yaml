@@ -5,7 +5,7 @@ more_train:
   ros__parameters:
     model_config: model_small.yaml
     variant: more            # more (MixLoRA) | dense (one LoRA) | full (full fine-tuning)
-    objective: rl            # rl | il
+    objective: rl            # rl | il | critic_weighted
     data_filter: all         # all | expert
     steps: 3000
     batch_size: 16           # per process

@@ -10,6 +10,7 @@ A recipe is a list of stages, each making one output from the outputs of earlier
 - ``collect``: ``more-ros collect`` into DATA/NAME (``dagger: STAGE``: that run drives);
 - ``convert``: ``more-ros bag2dataset`` of the named collections into DATA/NAME;
 - ``train``: ``more-ros train`` into RUNS/NAME (``init_from: STAGE``: start from that run;
+  ``critic: STAGE``: that run's Q-function weighs the imitation (objective critic_weighted);
   ``set: {KEY: VALUE}``: ``--set`` overrides of the config);
 - ``eval``: ``more-ros eval --direct`` of a train stage's model on a suite into EVAL/NAME.
 
@@ -106,7 +107,7 @@ def _inputs(kind: str, spec, where: str) -> list[str]:
             raise ConfigError(f"{where}: train: {key} is required")
     if not isinstance(spec.get("set", {}), dict):
         raise ConfigError(f"{where}: train: set: expected a mapping of more_train parameters")
-    return [spec["data"]] + ([spec["init_from"]] if spec.get("init_from") else [])
+    return [spec["data"]] + [spec[key] for key in ("init_from", "critic") if spec.get(key)]
 
 
 class Runner:
@@ -174,8 +175,9 @@ class Runner:
             return argv
         argv = ["train", "--threads", str(self.threads), "--config", str(spec["config"]), "--data",
                 str(self.output(self.by_name[spec["data"]])), "--out", out]
-        if spec.get("init_from"):
-            argv += ["--init-from", str(self.marker(self.by_name[spec["init_from"]]))]
+        for key in ("init_from", "critic"):
+            if spec.get(key):
+                argv += [f"--{key.replace('_', '-')}", str(self.marker(self.by_name[spec[key]]))]
         steps = self.recipe.tiny.get("steps", 2) if self.tiny else spec.get("steps")
         if steps is not None:
             argv += ["--steps", str(int(steps))]

@@ -1,4 +1,5 @@
 """The Table II ablation recipe (config/ablation.yaml) runs at toy scale and its table is written."""
+import argparse
 import json
 import shutil
 import subprocess
@@ -10,34 +11,39 @@ from more_ros import cli
 from more_ros.config import ConfigError
 from more_ros.eval.table2 import differences, standard_error
 from more_ros.recipe import Recipe, Runner
-from more_ros.rl.trainer import TrainConfig, parse_sets
+from more_ros.rl.trainer import add_arguments, train_config
 
 ROOT = Path(__file__).resolve().parents[1]
-ROWS = ("more", "wo_rl", "wo_moe", "wo_suboptimal", "quart_like", "more_pure", "more_bc03", "more_bc01")
+ROWS = ("more", "wo_rl", "wo_moe", "wo_suboptimal", "quart_like", "more_pure", "more_bc03", "more_bc01",
+        "more_critic", "il_all")
 
 
 def test_the_rows_differ_only_where_the_papers_rows_differ():
     recipe = Recipe.load("ablation.yaml")
     runner = Runner(recipe, Path("d"), Path("r"))
     trains = {s.name: s for s in recipe.stages if s.kind == "train"}
-    assert len(trains) == 8
+    assert len(trains) == 10
     # the same data, steps, schedule and held-out episodes for every row (the bc_weight sweep's
-    # rows set their cross-entropy weight on top)
+    # rows set their cross-entropy weight on top, the control of critic weighting its data filter)
     assert {s.spec["data"] for s in trains.values()} == {"table2_ds"}
     assert len({s.spec["steps"] for s in trains.values()}) == 1
-    budgets = {json.dumps({k: v for k, v in s.spec["set"].items() if k != "bc_weight"}, sort_keys=True)
+    on_top = ("bc_weight", "data_filter")
+    budgets = {json.dumps({k: v for k, v in s.spec["set"].items() if k not in on_top}, sort_keys=True)
                for s in trains.values()}
     assert len(budgets) == 1
     configs = {}
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
     for name, stage in trains.items():  # the config as the stage's command line makes it
         argv = runner.argv(stage)
-        sets = [argv[i + 1] for i, a in enumerate(argv) if a == "--set"]
-        configs[name] = cfg = TrainConfig.from_yaml(stage.spec["config"], **parse_sets(sets))
+        assert argv[0] == "train"
+        configs[name] = cfg = train_config(parser.parse_args(argv[1:]))
         assert cfg.lr_schedule == "cosine" and 0 < cfg.lr_at(cfg.steps - 1) < cfg.lr_at(cfg.warmup_steps), name
     expected = {"table2_more": ("more", "rl", "all"), "table2_wo_rl": ("more", "il", "expert"),
                 "table2_wo_moe": ("dense", "rl", "all"), "table2_wo_suboptimal": ("more", "rl", "expert"),
                 "table2_quart_like": ("full", "il", "expert"), "table2_more_pure": ("more", "rl", "all"),
-                "table2_more_bc03": ("more", "rl", "all"), "table2_more_bc01": ("more", "rl", "all")}
+                "table2_more_bc03": ("more", "rl", "all"), "table2_more_bc01": ("more", "rl", "all"),
+                "table2_more_critic": ("more", "critic_weighted", "all"), "table2_il_all": ("more", "il", "all")}
     for name, (variant, objective, data_filter) in expected.items():
         c = configs[name]
         assert (c.variant, c.objective, c.data_filter) == (variant, objective, data_filter), name
@@ -49,6 +55,11 @@ def test_the_rows_differ_only_where_the_papers_rows_differ():
     for name, weight in (("table2_more_pure", 0.0), ("table2_more_bc03", 0.3), ("table2_more_bc01", 0.1)):
         c = configs[name]  # the MoRE row but for the cross-entropy's weight
         assert c.bc_weight == weight and all(getattr(c, f) == getattr(rl[0], f) for f in fields if f != "bc_weight")
+    # the critic-weighted row reads the pure row's Q-function, from the stage that made it
+    critic = trains["table2_more_critic"]
+    assert critic.spec["critic"] == "table2_more_pure" and "table2_more_pure" in critic.inputs
+    argv = runner.argv(critic)
+    assert argv[argv.index("--critic") + 1] == str(runner.marker(trains["table2_more_pure"]))
     # every row is evaluated on both suites, 25 episodes per task
     for name in trains:
         evals = [s for s in recipe.stages if s.kind == "eval" and s.spec["checkpoint"] == name]

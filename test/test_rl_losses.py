@@ -6,7 +6,8 @@ import torch
 
 from more_ros import command
 from more_ros.model.tokens import NUM_ACTION_TOKENS, PromptLayout, WordTokenizer
-from more_ros.rl.losses import bellman_targets, conservative_q_loss, imitation_loss, switch_load_balancing_loss
+from more_ros.rl.losses import (advantage_weighted_imitation_loss, bellman_targets, conservative_q_loss,
+                                critic_advantages, imitation_loss, switch_load_balancing_loss)
 
 TOK = WordTokenizer()
 LAYOUT = PromptLayout(TOK, num_patches=64, max_text_tokens=8, vocab_size=TOK.vocab_size + NUM_ACTION_TOKENS,
@@ -121,6 +122,34 @@ def test_imitation_loss_is_cross_entropy_of_action_ids():
     ids = LAYOUT.action_ids(torch.zeros(1, 12, dtype=torch.long))
     assert imitation_loss(logits, ids).item() == pytest.approx(math.log(V), rel=1e-5)
     assert command.NUM_BINS == 256
+
+
+def test_critic_advantage_is_the_logged_actions_q_against_the_best_first_bin():
+    logits = torch.zeros(2, 12, V)                   # every Q = 0.5
+    bins = torch.zeros(2, 12, dtype=torch.long)
+    bins[:, -1] = 7
+    _set_bin(logits, 0, 11, 7, 2.0)                  # frame 0: Q(s, a) = sig(2)
+    _set_bin(logits, 0, 0, 30, 3.0)                  #          V(s) = sig(3), another first-dimension bin
+    _set_bin(logits, 1, 11, 7, 1.0)                  # frame 1: Q(s, a) = sig(1), V(s) = 0.5
+    _set_bin(logits, 1, 11, 8, 9.0)                  # a better last bin does not count: only the first's max
+    logits[1, 0, 3] = 9.0                            # nor does a text id at the first position
+    found = critic_advantages(logits, bins, LAYOUT)
+    assert found.tolist() == pytest.approx([sig(2) - sig(3), sig(1) - 0.5], rel=1e-5)
+
+
+def test_advantage_weights_divide_by_their_mean_and_are_capped():
+    logits = torch.randn(3, 12, V)
+    ids = LAYOUT.action_ids(torch.randint(0, 256, (3, 12)))
+    equal, w = advantage_weighted_imitation_loss(logits, ids, torch.full((3,), -0.2), 0.1, 8.0)
+    assert equal.item() == pytest.approx(imitation_loss(logits, ids).item(), rel=1e-5) and w.tolist() == [1, 1, 1]
+    per_frame = torch.stack([imitation_loss(logits[i:i + 1], ids[i:i + 1]) for i in range(3)])
+    advantages = torch.tensor([0.0, -0.1, -0.5])
+    raw = torch.exp(advantages / 0.1)
+    loss, w = advantage_weighted_imitation_loss(logits, ids, advantages, 0.1, 8.0)
+    assert w.tolist() == pytest.approx((raw / raw.mean()).tolist(), rel=1e-5)
+    assert loss.item() == pytest.approx((w * per_frame).mean().item(), rel=1e-5)
+    _, capped = advantage_weighted_imitation_loss(logits, ids, advantages, 0.1, 1.5)
+    assert capped.tolist() == pytest.approx([1.5, *(raw / raw.mean())[1:].tolist()], rel=1e-5)
 
 
 def test_a_time_limit_end_bootstraps_and_a_terminal_one_does_not():

@@ -15,10 +15,12 @@ from more_ros.config import config_path
 from more_ros.data.convert import convert
 from more_ros.data.dataset import MoreDataset
 from more_ros.data.synthetic_bags import write_synthetic_bag
+from more_ros.model import checkpoint as ckpt
 from more_ros.model.more import ModelConfig
 from more_ros.model.policy import MorePolicy
 from more_ros.model.tokens import patchify
 from more_ros.rl import trainer as trainer_module
+from more_ros.rl.losses import advantage_weighted_imitation_loss, critic_advantages
 from more_ros.rl.synthetic_dataset import SyntheticDataset
 from more_ros import command as cmd
 from more_ros.rl.trainer import StepBatches, TrainConfig, Trainer, collate, gait_weights, training_indices
@@ -382,6 +384,51 @@ def test_bc_weight_adds_the_cross_entropy_and_is_named(tmp_path):
                                                       rel=1e-5)
     assert pure.cfg.objective_name() == "offline RL (MoRE)"
     assert "MoRE + BC" in mixed.cfg.objective_name()
+
+
+def test_critic_weighted_imitation_weighs_each_logged_action_by_a_frozen_critic(tmp_path):
+    data = SyntheticDataset(100, seed=4)
+    model_cfg = ModelConfig(**TINY)
+    Trainer(_config(objective="rl", steps=3), data, tmp_path / "critic", model_cfg, progress=False).fit()
+    critic_file = tmp_path / "critic" / "model.safetensors"
+    cfg = _config(objective="critic_weighted", critic=str(critic_file), batch_size=16, steps=4,
+                  unseen_word_replace=0.3)
+    trainer = Trainer(cfg, data, tmp_path / "policy", model_cfg, progress=False)
+    assert "not the paper's" in cfg.objective_name()
+    batch = trainer.batch(0)
+    relabelled = int(batch["expert"].nonzero()[0])  # an expert label beside another executed command
+    batch["executed_tokens"][relabelled, 0] = (batch["action_tokens"][relabelled, 0] + 1) % cmd.NUM_BINS
+    # by hand: every executed action, and the label where it differs, through the critic (which reads the
+    # recorded instruction) and the policy (which reads it with this step's unseen-word noise)
+    layout = trainer.model.layout
+    patches = patchify(batch["image"], model_cfg.patch_size)
+    prefix, (mask, vectors) = trainer.noisy_prefix(batch["instruction"])
+    clean = layout.prefix_ids(batch["instruction"])
+    assert not torch.equal(prefix, clean)
+    rows = [(i, batch["executed_tokens"][i]) for i in range(16)] + [(relabelled, batch["action_tokens"][relabelled])]
+    critic, _ = ckpt.load_model(critic_file)
+    with torch.no_grad():
+        ids = layout.action_ids(torch.stack([b for _, b in rows]))
+        frames = torch.tensor([i for i, _ in rows])
+        critic_logits = critic(patches[frames], clean[frames], ids)
+        policy_logits = trainer.model(patches[frames], prefix[frames], ids, unseen=(mask[frames], vectors[frames]))
+    advantages = critic_advantages(critic_logits, torch.stack([b for _, b in rows]), layout)
+    expected, _ = advantage_weighted_imitation_loss(policy_logits, ids, advantages, 0.1, 8.0)
+    out = trainer.losses(batch)
+    assert float(out["advantage"]) == pytest.approx(float(advantages.mean()), rel=1e-4)
+    assert float(out["awr"].detach()) == pytest.approx(float(expected), rel=1e-4)
+    assert 0 < float(out["awr_effective_share"]) <= 1
+    before = {n: t.clone() for n, t in trainer.critic.trainable_state().items()}
+    trainer.fit()
+    assert all(torch.equal(before[n], t) for n, t in trainer.critic.trainable_state().items())  # frozen
+    policy = MorePolicy.from_checkpoint(tmp_path / "policy" / "model.safetensors")
+    assert policy.act(data[0]["image"].numpy(), "go to the red cube").shape == (12,)
+    with pytest.raises(ValueError, match="needs critic"):
+        _config(objective="critic_weighted")
+    Trainer(_config(objective="il", steps=1), data, tmp_path / "il", model_cfg, progress=False).fit()
+    with pytest.raises(ckpt.CheckpointError, match="objective 'rl'"):
+        Trainer(replace(cfg, critic=str(tmp_path / "il" / "model.safetensors")), data, tmp_path / "p2", model_cfg,
+                progress=False)
 
 
 def test_a_float_parameter_written_without_a_dot_is_a_number(tmp_path):

@@ -9,6 +9,11 @@ Shapes: B steps, 12 action dimensions, V vocabulary ids, 256 bins per dimension.
 is the position that predicts dimension i (after a^1..a^(i-1)).
 
 Q(s, a^{1:i}) = sigmoid(logit of token a^i)        (paper, after eq. 8)
+
+Not the paper's: critic-weighted imitation (``critic_advantages``,
+``advantage_weighted_imitation_loss``), one step of policy improvement on a Q-function
+trained beforehand by eq. 8 (Brandfonbrener et al. 2021, "Offline RL without off-policy
+evaluation"; the weighting of AWR and CRR). The policy acts from its own logits.
 """
 from __future__ import annotations
 
@@ -33,6 +38,34 @@ class LossWeights:
 def imitation_loss(logits: torch.Tensor, action_ids: torch.Tensor) -> torch.Tensor:
     """Cross-entropy of the dataset's action tokens over the whole vocabulary (IL, "w/o RL")."""
     return F.cross_entropy(logits.reshape(-1, logits.shape[-1]).float(), action_ids.reshape(-1))
+
+
+@torch.no_grad()
+def critic_advantages(critic_logits: torch.Tensor, action_bins: torch.Tensor, layout: PromptLayout) -> torch.Tensor:
+    """(B,) A(s, a) = Q(s, a) - V(s) from a trained Q-function's logits, teacher forced with ``action_bins``.
+
+    Q(s, a) is the last dimension's Q of the logged action (all 12 bins chosen); V(s) the first
+    dimension's best bin, which by the chain of maxes of eq. 7 is max_a Q(s, a). So A <= 0 where
+    the critic is consistent, and 0 where the logged action is its greedy one.
+    """
+    q = torch.sigmoid(layout.action_logits(critic_logits).float())               # (B, 12, 256)
+    q_taken = q[:, -1].gather(-1, action_bins[:, -1:]).squeeze(-1)
+    return q_taken - q[:, 0].amax(-1)
+
+
+def advantage_weighted_imitation_loss(logits: torch.Tensor, action_ids: torch.Tensor, advantages: torch.Tensor,
+                                      temperature: float, max_weight: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Cross-entropy of the logged actions, frame i weighted by exp(A_i / temperature) (AWR, CRR).
+
+    The weights are divided by their batch mean, so that the step size is imitation's whatever the
+    advantages' level, then capped at ``max_weight`` (one frame cannot carry a batch). -> (loss, weights).
+    """
+    b = logits.shape[0]
+    ce = F.cross_entropy(logits.reshape(-1, logits.shape[-1]).float(), action_ids.reshape(-1),
+                         reduction="none").view(b, -1).mean(-1)
+    weights = torch.exp((advantages - advantages.max()) / temperature)   # shifted: no overflow; the mean cancels it
+    weights = (weights / weights.mean()).clamp(max=max_weight)
+    return (weights * ce).mean(), weights
 
 
 @torch.no_grad()

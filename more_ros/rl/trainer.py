@@ -22,6 +22,9 @@ One step (objective "rl", paper eqs. 7-10):
                [+ bc_weight * cross-entropy of the expert-labelled frames' labels: "MoRE + BC"]
     target  <- (1 - tau) target + tau online  (Polyak, trainable weights only)
 Objective "il": L = cross-entropy(a_t) + beta * L_MoE, a_t the recorded label.
+Objective "critic_weighted" (not the paper's; one-step offline RL): a Q-function trained before by
+the objective "rl" (``critic``, frozen) weighs each logged action's cross-entropy by
+exp(A / awr_temperature), A = Q(s, a) - max_a' Q(s, a'); the policy acts from its own logits.
 With holdout_every and diagnostic_every, rl/diagnostics.py measures the Q-function on
 held-out episodes (metrics diag_*).
 """
@@ -58,11 +61,12 @@ from more_ros.model.more import ADDABLE_PARTS, ModelConfig, MoreModel
 from more_ros.model.rephrase import insert_fillers, rephrase
 from more_ros.model.tokens import patchify, prepare_images
 from more_ros.rl.diagnostics import EXPERT_LABELLED, QDiagnostics
-from more_ros.rl.losses import (LossWeights, bellman_targets, conservative_q_loss, imitation_loss,
-                                switch_load_balancing_loss)
+from more_ros.rl.losses import (LossWeights, advantage_weighted_imitation_loss, bellman_targets,
+                                conservative_q_loss, critic_advantages, imitation_loss, switch_load_balancing_loss)
 from more_ros.rl.synthetic_dataset import SyntheticDataset
 
 SECTION = "more_train"
+OBJECTIVES = ("rl", "il", "critic_weighted")
 CHECKPOINT_RE = re.compile(r"step_(\d+)\.safetensors$")
 
 
@@ -70,7 +74,7 @@ CHECKPOINT_RE = re.compile(r"step_(\d+)\.safetensors$")
 class TrainConfig:
     model_config: str = "model_small.yaml"  # file in config/ (or a path)
     variant: str = "more"                   # overrides the model config's variant
-    objective: str = "rl"                   # "rl" (paper eq. 8) | "il" (cross-entropy, "w/o RL")
+    objective: str = "rl"                   # "rl" (paper eq. 8) | "il" (cross-entropy, "w/o RL") | "critic_weighted"
     data_filter: str = "all"                # "all" | "expert" ("w/o sub-optimal data")
     steps: int = 3000
     batch_size: int = 16                    # per process
@@ -96,6 +100,12 @@ class TrainConfig:
     # frames' tokens (never a sub-optimal policy's). A combined objective ("MoRE + BC"), not the
     # paper's pure form.
     bc_weight: float = 0.0
+    # Objective "critic_weighted": the Q-function (a policy file of an "rl" run on this data) whose
+    # advantages weigh the imitation, the temperature of exp(A / T) and the cap of a frame's
+    # weight after dividing by the batch mean. A departure from the paper, named so everywhere.
+    critic: str = ""
+    awr_temperature: float = 0.1
+    awr_max_weight: float = 8.0
     # Q diagnostics (more_ros.rl.diagnostics) every diagnostic_every steps (0: never) on up to
     # diagnostic_frames frames of the held-out episodes: those whose index % holdout_every is
     # holdout_every - 1 (0: none held out), which are then never trained on.
@@ -139,8 +149,14 @@ class TrainConfig:
     glyph_affinity: bool | None = None
 
     def __post_init__(self):
-        if self.objective not in ("rl", "il"):
-            raise ValueError(f"objective {self.objective!r} must be 'rl' or 'il'")
+        if self.objective not in OBJECTIVES:
+            raise ValueError(f"objective {self.objective!r} must be one of {', '.join(OBJECTIVES)}")
+        if self.objective == "critic_weighted":
+            if not self.critic:
+                raise ValueError("objective 'critic_weighted' needs critic: the policy file of an 'rl' run")
+            if self.awr_temperature <= 0 or self.awr_max_weight < 1:
+                raise ValueError(f"awr_temperature={self.awr_temperature} must be > 0 and "
+                                 f"awr_max_weight={self.awr_max_weight} >= 1")
         if self.data_filter not in ("all", "expert"):
             raise ValueError(f"data_filter {self.data_filter!r} must be 'all' or 'expert'")
         if self.lr_schedule not in ("constant", "cosine"):
@@ -199,6 +215,8 @@ class TrainConfig:
         """What the run optimises, as tables and the model card name it."""
         if self.objective == "il":
             return "imitation (cross-entropy)"
+        if self.objective == "critic_weighted":
+            return "critic-weighted imitation (one-step offline RL, not the paper's)"
         return f"offline RL + {self.bc_weight:g} x BC (MoRE + BC)" if self.bc_weight else "offline RL (MoRE)"
 
 
@@ -207,7 +225,8 @@ def training_indices(dataset, data_filter: str, objective: str, holdout_every: i
 
     data_filter "expert" keeps the frames whose action an expert chose (expert and
     relabelled episodes); "all" keeps every frame. The RL objective never takes
-    relabelled frames whose executed command is unknown: their recorded action is
+    relabelled frames whose executed command is unknown (nor does critic-weighted
+    imitation, which learns executed actions): their recorded action is
     the expert's label, not the action that produced the next state, so without the
     executed one (datasets of DAgger bags recorded before it was) they are no
     transitions of the MDP. ``holdout_every``: the held-out episodes (``held_out``)
@@ -222,7 +241,7 @@ def training_indices(dataset, data_filter: str, objective: str, holdout_every: i
     keep = {"expert", "relabelled"} if data_filter == "expert" else set(QUALITIES)
     out = held_out(dataset, holdout_every)
     return [i for i, q in enumerate(qualities)
-            if q in keep and not out[i] and (objective != "rl" or known[i])]
+            if q in keep and not out[i] and (objective == "il" or known[i])]
 
 
 def gait_weights(dataset, indices: list[int], balance: float) -> np.ndarray | None:
@@ -329,6 +348,7 @@ class Trainer:
         use_bf16 = cfg.mixed_precision == "bf16" or (cfg.mixed_precision == "auto" and self.device.type == "cuda")
         self.autocast = torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=use_bf16)
         self.weights = cfg.loss_weights()
+        self.critic = self._load_critic(cfg.critic) if cfg.objective == "critic_weighted" else None
         self.diagnostics = None
         if cfg.diagnostic_every and self.rank == 0:
             out = held_out(dataset, cfg.holdout_every)
@@ -394,8 +414,10 @@ class Trainer:
         # The added cross-entropy (bc_weight) learns expert labels. Where a label is not what was
         # executed (relabelled DAgger frames), its frame goes through the model a second time,
         # teacher forced with the label: extra rows of the one forward pass (one pass for DDP).
+        # Critic-weighted imitation learns both, each weighted by its own advantage.
         expert = batch["expert"].to(dev)
-        extra = (expert & (labels != bins).any(-1)) if self.cfg.objective == "rl" and self.cfg.bc_weight else None
+        wants_labels = self.cfg.objective == "critic_weighted" or (self.cfg.objective == "rl" and self.cfg.bc_weight)
+        extra = (expert & (labels != bins).any(-1)) if wants_labels else None
         rows = (patches, prefix, action_ids, unseen)
         if extra is not None and extra.any():
             rows = (torch.cat([patches, patches[extra]]), torch.cat([prefix, prefix[extra]]),
@@ -409,6 +431,21 @@ class Trainer:
                "accuracy": (layout.action_logits(logits.detach()).argmax(-1) == bins).float().mean()}
         if self.cfg.objective == "il":
             out["loss"] = out["il"] + self.weights.beta * out["moe"]
+            return out
+        if self.cfg.objective == "critic_weighted":
+            row_bins = bins if extra is None else torch.cat([bins, labels[extra]])
+            # the critic reads the recorded instruction, not this step's rewording or noise
+            clean = self.critic.layout.prefix_ids(batch["instruction"]).to(dev)
+            with torch.no_grad(), self.autocast:
+                critic_logits = self.critic(rows[0], clean if extra is None else torch.cat([clean, clean[extra]]),
+                                            rows[2])
+            advantages = critic_advantages(critic_logits, row_bins, layout)
+            out["awr"], weights = advantage_weighted_imitation_loss(
+                logits_all, rows[2], advantages, self.cfg.awr_temperature, self.cfg.awr_max_weight)
+            out["loss"] = out["awr"] + self.weights.beta * out["moe"]
+            out["advantage"], out["advantage_std"] = advantages.mean(), advantages.std()
+            # the share of the batch that carries the step: (sum w)^2 / (n sum w^2)
+            out["awr_effective_share"] = weights.sum().pow(2) / (len(weights) * weights.pow(2).sum())
             return out
         with torch.no_grad(), self.autocast:
             target_logits = functional_call(self.model, self.target, (patches, prefix, action_ids),
@@ -579,6 +616,20 @@ class Trainer:
             print(f"initialised from {path} (its step {meta.get('step')})", file=sys.stderr)
         return path
 
+    def _load_critic(self, path: str) -> MoreModel:
+        """The frozen Q-function of critic-weighted imitation: a policy file of an "rl" run that reads
+        this run's prompts (the same backbone and vocabulary)."""
+        critic, meta = ckpt.load_model(path)
+        objective = json.loads(meta.get("extra", "{}")).get("train", {}).get("objective")
+        if objective != "rl":
+            raise ckpt.CheckpointError(f"{path}: a critic must be trained with the objective 'rl', "
+                                       f"not {objective!r}: its logits are no Q-values")
+        if critic.backbone_identity != self.model.backbone_identity:
+            raise ckpt.CheckpointError(f"{path}: the critic's backbone differs from this run's")
+        if self.rank == 0:
+            print(f"critic {path} (its step {meta.get('step')})", file=sys.stderr)
+        return critic.to(self.device).eval().requires_grad_(False)
+
     # -- logs ----------------------------------------------------------------------
     def _open_logs(self):
         from torch.utils.tensorboard import SummaryWriter  # heavy (tensorboard): only rank 0 writes logs
@@ -612,8 +663,8 @@ def load_dataset(args, image_size: int, objective: str, n_step: int = 1):
         return SyntheticDataset(args.synthetic, seed=args.seed or 0, image_size=image_size, n_step=n_step)
     if not args.data:
         raise SystemExit("more-ros train: give --data DIR (a converted dataset) or --synthetic N")
-    # imitation reads no next frame
-    return MoreDataset(args.data, image_size=image_size, next_image=objective != "il", n_step=n_step)
+    # only the Bellman backup reads the next frame
+    return MoreDataset(args.data, image_size=image_size, next_image=objective == "rl", n_step=n_step)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -627,6 +678,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lr", type=float, help="override the config's (peak) learning rate")
     parser.add_argument("--init-from", metavar="CKPT",
                         help="start a fresh run from this policy checkpoint's weights (e.g. the shipped default)")
+    parser.add_argument("--critic", metavar="CKPT",
+                        help="objective critic_weighted: the policy file of an 'rl' run whose Q-values weigh "
+                             "the imitation")
     parser.add_argument("--threads", type=int, help="torch CPU threads per process")
     parser.add_argument("--data-workers", type=int, metavar="N",
                         help="override data_workers: DataLoader processes that build batches ahead (0: none)")
@@ -658,7 +712,7 @@ def parse_sets(items: list[str]) -> dict:
 def train_config(args) -> TrainConfig:
     """The run's settings: the config file, then ``--set``, then the flags that were given."""
     flags = {"steps": args.steps, "batch_size": args.batch_size, "seed": args.seed, "threads": args.threads,
-             "init_from": args.init_from, "lr": args.lr, "data_workers": args.data_workers,
+             "init_from": args.init_from, "critic": args.critic, "lr": args.lr, "data_workers": args.data_workers,
              "unseen_word_replace": args.unseen_word_replace, "unseen_word_insert": args.unseen_word_insert}
     given = {name: value for name, value in flags.items() if value is not None}  # an absent flag leaves --set be
     return TrainConfig.from_yaml(args.config, **{**parse_sets(args.set), **given})
