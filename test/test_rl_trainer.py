@@ -391,11 +391,12 @@ def test_critic_weighted_imitation_weighs_each_logged_action_by_a_frozen_critic(
     model_cfg = ModelConfig(**TINY)
     Trainer(_config(objective="rl", steps=3), data, tmp_path / "critic", model_cfg, progress=False).fit()
     critic_file = tmp_path / "critic" / "model.safetensors"
-    cfg = _config(objective="critic_weighted", critic=str(critic_file), batch_size=16, steps=4,
+    cfg = _config(objective="critic_weighted", critic=str(critic_file), batch_size=32, steps=4,
                   unseen_word_replace=0.3)
     trainer = Trainer(cfg, data, tmp_path / "policy", model_cfg, progress=False)
     assert "not the paper's" in cfg.objective_name()
     batch = trainer.batch(0)
+    assert 0 < int(batch["expert"].sum()) < len(batch["expert"])  # a mixed batch
     relabelled = int(batch["expert"].nonzero()[0])  # an expert label beside another executed command
     batch["executed_tokens"][relabelled, 0] = (batch["action_tokens"][relabelled, 0] + 1) % cmd.NUM_BINS
     # by hand: every executed action, and the label where it differs, through the critic (which reads the
@@ -405,7 +406,7 @@ def test_critic_weighted_imitation_weighs_each_logged_action_by_a_frozen_critic(
     prefix, (mask, vectors) = trainer.noisy_prefix(batch["instruction"])
     clean = layout.prefix_ids(batch["instruction"])
     assert not torch.equal(prefix, clean)
-    rows = [(i, batch["executed_tokens"][i]) for i in range(16)] + [(relabelled, batch["action_tokens"][relabelled])]
+    rows = [(i, batch["executed_tokens"][i]) for i in range(32)] + [(relabelled, batch["action_tokens"][relabelled])]
     critic, _ = ckpt.load_model(critic_file)
     with torch.no_grad():
         ids = layout.action_ids(torch.stack([b for _, b in rows]))
@@ -418,6 +419,9 @@ def test_critic_weighted_imitation_weighs_each_logged_action_by_a_frozen_critic(
     assert float(out["advantage"]) == pytest.approx(float(advantages.mean()), rel=1e-4)
     assert float(out["awr"].detach()) == pytest.approx(float(expected), rel=1e-4)
     assert 0 < float(out["awr_effective_share"]) <= 1
+    weights = advantage_weighted_imitation_loss(policy_logits, ids, advantages, 0.1, 8.0)[1]
+    suboptimal = ~batch["expert"][frames]  # the label row's frame is an expert's
+    assert float(out["awr_weight_suboptimal"]) == pytest.approx(float(weights[suboptimal].mean()), rel=1e-4)
     before = {n: t.clone() for n, t in trainer.critic.trainable_state().items()}
     trainer.fit()
     assert all(torch.equal(before[n], t) for n, t in trainer.critic.trainable_state().items())  # frozen

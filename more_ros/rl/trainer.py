@@ -444,6 +444,10 @@ class Trainer:
                 logits_all, rows[2], advantages, self.cfg.awr_temperature, self.cfg.awr_max_weight)
             out["loss"] = out["awr"] + self.weights.beta * out["moe"]
             out["advantage"], out["advantage_std"] = advantages.mean(), advantages.std()
+            # what the weighting does with the sub-optimal policies' actions: their mean weight (1: as imitation)
+            suboptimal = ~expert if extra is None else torch.cat([~expert, expert.new_zeros(int(extra.sum()))])
+            if suboptimal.any():
+                out["awr_weight_suboptimal"] = weights[suboptimal].mean()
             # the share of the batch that carries the step: (sum w)^2 / (n sum w^2)
             out["awr_effective_share"] = weights.sum().pow(2) / (len(weights) * weights.pow(2).sum())
             return out
