@@ -135,6 +135,9 @@ def test_critic_advantage_is_the_logged_actions_q_against_the_best_first_bin():
     logits[1, 0, 3] = 9.0                            # nor does a text id at the first position
     found = critic_advantages(logits, bins, LAYOUT)
     assert found.tolist() == pytest.approx([sig(2) - sig(3), sig(1) - 0.5], rel=1e-5)
+    # AWR's form: the logged return against the same baseline
+    found = critic_advantages(logits, bins, LAYOUT, returns=torch.tensor([0.9, 0.0]))
+    assert found.tolist() == pytest.approx([0.9 - sig(3), -0.5], rel=1e-5)
 
 
 def test_advantage_weights_divide_by_their_mean_and_are_capped():

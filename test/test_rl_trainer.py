@@ -422,6 +422,11 @@ def test_critic_weighted_imitation_weighs_each_logged_action_by_a_frozen_critic(
     weights = advantage_weighted_imitation_loss(policy_logits, ids, advantages, 0.1, 8.0)[1]
     suboptimal = ~batch["expert"][frames]  # the label row's frame is an expert's
     assert float(out["awr_weight_suboptimal"]) == pytest.approx(float(weights[suboptimal].mean()), rel=1e-4)
+    # AWR's form: each row's logged return in Q(s, a)'s place (a label row has its frame's)
+    awr = Trainer(replace(cfg, awr_advantage="return"), data, tmp_path / "awr", model_cfg, progress=False)
+    returns = (batch["success"].float() * cfg.gamma ** batch["steps_to_end"].float())[frames]
+    by_return = critic_advantages(critic_logits, torch.stack([b for _, b in rows]), layout, returns)
+    assert float(awr.losses(batch)["advantage"]) == pytest.approx(float(by_return.mean()), rel=1e-4)
     before = {n: t.clone() for n, t in trainer.critic.trainable_state().items()}
     trainer.fit()
     assert all(torch.equal(before[n], t) for n, t in trainer.critic.trainable_state().items())  # frozen
@@ -429,6 +434,8 @@ def test_critic_weighted_imitation_weighs_each_logged_action_by_a_frozen_critic(
     assert policy.act(data[0]["image"].numpy(), "go to the red cube").shape == (12,)
     with pytest.raises(ValueError, match="needs critic"):
         _config(objective="critic_weighted")
+    with pytest.raises(ValueError, match="awr_advantage"):
+        _config(objective="critic_weighted", critic="c.safetensors", awr_advantage="mc")
     Trainer(_config(objective="il", steps=1), data, tmp_path / "il", model_cfg, progress=False).fit()
     with pytest.raises(ckpt.CheckpointError, match="objective 'rl'"):
         Trainer(replace(cfg, critic=str(tmp_path / "il" / "model.safetensors")), data, tmp_path / "p2", model_cfg,

@@ -41,15 +41,17 @@ def imitation_loss(logits: torch.Tensor, action_ids: torch.Tensor) -> torch.Tens
 
 
 @torch.no_grad()
-def critic_advantages(critic_logits: torch.Tensor, action_bins: torch.Tensor, layout: PromptLayout) -> torch.Tensor:
+def critic_advantages(critic_logits: torch.Tensor, action_bins: torch.Tensor, layout: PromptLayout,
+                      returns: torch.Tensor | None = None) -> torch.Tensor:
     """(B,) A(s, a) = Q(s, a) - V(s) from a trained Q-function's logits, teacher forced with ``action_bins``.
 
     Q(s, a) is the last dimension's Q of the logged action (all 12 bins chosen); V(s) the first
     dimension's best bin, which by the chain of maxes of eq. 7 is max_a Q(s, a). So A <= 0 where
-    the critic is consistent, and 0 where the logged action is its greedy one.
+    the critic is consistent, and 0 where the logged action is its greedy one. With ``returns``
+    (B,) the logged return takes Q(s, a)'s place (AWR's advantage, the critic as its baseline).
     """
     q = torch.sigmoid(layout.action_logits(critic_logits).float())               # (B, 12, 256)
-    q_taken = q[:, -1].gather(-1, action_bins[:, -1:]).squeeze(-1)
+    q_taken = q[:, -1].gather(-1, action_bins[:, -1:]).squeeze(-1) if returns is None else returns.float()
     return q_taken - q[:, 0].amax(-1)
 
 

@@ -106,6 +106,10 @@ class TrainConfig:
     critic: str = ""
     awr_temperature: float = 0.1
     awr_max_weight: float = 8.0
+    # "q": A = Q(s, a) - V(s), both the critic's; "return": the logged return success * gamma^steps_to_end
+    # in Q(s, a)'s place (AWR; a relabelled frame's label gets its episode's return, as if it had been
+    # executed)
+    awr_advantage: str = "q"
     # Q diagnostics (more_ros.rl.diagnostics) every diagnostic_every steps (0: never) on up to
     # diagnostic_frames frames of the held-out episodes: those whose index % holdout_every is
     # holdout_every - 1 (0: none held out), which are then never trained on.
@@ -154,6 +158,8 @@ class TrainConfig:
         if self.objective == "critic_weighted":
             if not self.critic:
                 raise ValueError("objective 'critic_weighted' needs critic: the policy file of an 'rl' run")
+            if self.awr_advantage not in ("q", "return"):
+                raise ValueError(f"awr_advantage {self.awr_advantage!r} must be 'q' or 'return'")
             if self.awr_temperature <= 0 or self.awr_max_weight < 1:
                 raise ValueError(f"awr_temperature={self.awr_temperature} must be > 0 and "
                                  f"awr_max_weight={self.awr_max_weight} >= 1")
@@ -439,7 +445,11 @@ class Trainer:
             with torch.no_grad(), self.autocast:
                 critic_logits = self.critic(rows[0], clean if extra is None else torch.cat([clean, clean[extra]]),
                                             rows[2])
-            advantages = critic_advantages(critic_logits, row_bins, layout)
+            returns = None
+            if self.cfg.awr_advantage == "return":
+                returns = batch["success"].to(dev).float() * self.weights.gamma ** batch["steps_to_end"].to(dev).float()
+                returns = returns if extra is None else torch.cat([returns, returns[extra]])
+            advantages = critic_advantages(critic_logits, row_bins, layout, returns)
             out["awr"], weights = advantage_weighted_imitation_loss(
                 logits_all, rows[2], advantages, self.cfg.awr_temperature, self.cfg.awr_max_weight)
             out["loss"] = out["awr"] + self.weights.beta * out["moe"]
