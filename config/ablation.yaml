@@ -11,8 +11,9 @@
 # there); MoRE (pure RL) is the MoRE row without the cross-entropy term, and the two rows after it
 # the MoRE row with that term weighted 0.3 and 0.1 instead of 1 (a sweep, not a row of the paper's:
 # `more-ros table2 --update` adds rows run later to a finished table); the last row imitates every
-# logged action weighted by the pure row's Q-values (train_critic_weighted.yaml), and its control
-# imitates the same actions unweighted. Every row:
+# logged action weighted by the pure row's Q-values (train_critic_weighted.yaml), the next by the
+# logged return against that Q-function's state value (AWR), and their control imitates the same
+# actions unweighted. Every row:
 # 4,000 steps of batch 16, lr warm-up 200 steps then cosine to 1e-5 (QUART-like peaks at 1e-4).
 # Measured on 2 CPU cores: collection 14 min, imitation about 300 steps per min, the RL
 # objective about 160 (three forward passes a step), an evaluation about 2.5 min per suite.
@@ -23,11 +24,12 @@ recipe:
     table:
       rows: {more: table2_more, wo_rl: table2_wo_rl, wo_moe: table2_wo_moe, wo_suboptimal: table2_wo_suboptimal,
              quart_like: table2_quart_like, more_pure: table2_more_pure, more_bc03: table2_more_bc03,
-             more_bc01: table2_more_bc01, more_critic: table2_more_critic, il_all: table2_il_all}
+             more_bc01: table2_more_bc01, more_critic: table2_more_critic, more_awr: table2_more_awr,
+             il_all: table2_il_all}
       labels: {more: MoRE + BC, wo_rl: w/o RL, wo_moe: w/o MoE, wo_suboptimal: w/o sub-optimal,
                quart_like: QUART-like, more_pure: MoRE (pure RL), more_bc03: MoRE + BC (bc_weight 0.3),
                more_bc01: MoRE + BC (bc_weight 0.1), more_critic: MoRE critic-weighted (one-step RL),
-               il_all: imitation of expert + sub-optimal}
+               more_awr: MoRE critic-weighted by return (AWR), il_all: imitation of expert + sub-optimal}
     stages:
       # the same collection as config/recipe.yaml's finetune_bags: one DATA dir serves both
       - {name: finetune_bags, collect: {suite: suite_train.yaml, episodes: 1440, suboptimal_fraction: 0.3}}
@@ -72,7 +74,13 @@ recipe:
                                            critic: table2_more_pure, set: *budget}}
       - {name: table2_more_critic_train, eval: {checkpoint: table2_more_critic, suite: suite_train.yaml}}
       - {name: table2_more_critic_heldout, eval: {checkpoint: table2_more_critic, suite: suite_heldout.yaml}}
-      # its control: the same logged actions imitated unweighted (what the critic's weights add)
+      # AWR's form of it: the logged return against the critic's state value
+      - {name: table2_more_awr, train: {config: train_critic_weighted.yaml, data: table2_ds, steps: 4000,
+                                        critic: table2_more_pure,
+                                        set: {<<: *budget, awr_advantage: return, awr_temperature: 0.4}}}
+      - {name: table2_more_awr_train, eval: {checkpoint: table2_more_awr, suite: suite_train.yaml}}
+      - {name: table2_more_awr_heldout, eval: {checkpoint: table2_more_awr, suite: suite_heldout.yaml}}
+      # their control: the same logged actions imitated unweighted (what the critic's weights add)
       - {name: table2_il_all, train: {config: train_wo_rl.yaml, data: table2_ds, steps: 4000,
                                       set: {<<: *budget, data_filter: all}}}
       - {name: table2_il_all_train, eval: {checkpoint: table2_il_all, suite: suite_train.yaml}}

@@ -10,5 +10,9 @@ more_train:
     objective: critic_weighted
     data_filter: all
     critic: ""               # the policy file of an "rl" run on the same data (--critic; a recipe's critic: STAGE)
-    awr_temperature: 0.1     # T
+    # T: the standard deviation of the advantages over 40 training batches, to one significant
+    # figure (measured on the Table II data with the Table II critic: 0.16 -> 0.2; with
+    # awr_advantage "return" 0.35 -> 0.4); the trainer logs it as advantage_std
+    awr_temperature: 0.2
+    awr_advantage: q         # q: Q(s, a) - V(s) | return: the logged return - V(s) (AWR)
     awr_max_weight: 8.0      # a frame's weight at most 8 batch means
