@@ -35,9 +35,20 @@ class LossWeights:
     monte_carlo_bound: bool = True
 
 
+def frame_cross_entropy(logits: torch.Tensor, action_ids: torch.Tensor) -> torch.Tensor:
+    """(B,) each frame's mean cross-entropy of its action tokens over the whole vocabulary."""
+    ce = F.cross_entropy(logits.reshape(-1, logits.shape[-1]).float(), action_ids.reshape(-1), reduction="none")
+    return ce.view(logits.shape[0], -1).mean(-1)
+
+
 def imitation_loss(logits: torch.Tensor, action_ids: torch.Tensor) -> torch.Tensor:
     """Cross-entropy of the dataset's action tokens over the whole vocabulary (IL, "w/o RL")."""
-    return F.cross_entropy(logits.reshape(-1, logits.shape[-1]).float(), action_ids.reshape(-1))
+    return frame_cross_entropy(logits, action_ids).mean()
+
+
+def logged_return(success: torch.Tensor, steps_to_end: torch.Tensor, gamma: float) -> torch.Tensor:
+    """(B,) the return of the logged episode from each frame: success * gamma^steps_to_end."""
+    return success.float() * gamma ** steps_to_end.float()
 
 
 @torch.no_grad()
@@ -62,9 +73,7 @@ def advantage_weighted_imitation_loss(logits: torch.Tensor, action_ids: torch.Te
     The weights are divided by their batch mean, so that the step size is imitation's whatever the
     advantages' level, then capped at ``max_weight`` (one frame cannot carry a batch). -> (loss, weights).
     """
-    b = logits.shape[0]
-    ce = F.cross_entropy(logits.reshape(-1, logits.shape[-1]).float(), action_ids.reshape(-1),
-                         reduction="none").view(b, -1).mean(-1)
+    ce = frame_cross_entropy(logits, action_ids)
     weights = torch.exp((advantages - advantages.max()) / temperature)   # shifted: no overflow; the mean cancels it
     weights = (weights / weights.mean()).clamp(max=max_weight)
     return (weights * ce).mean(), weights
@@ -103,8 +112,7 @@ def bellman_targets(target_logits: torch.Tensor, target_next_first: torch.Tensor
     last = reward + gamma ** k * (1.0 - terminal.float()) * q_next_state
     targets = torch.cat([q_next_dim, last.unsqueeze(-1)], dim=-1)
     if monte_carlo_bound:
-        mc = success.float() * gamma ** s
-        targets = torch.maximum(targets, mc.unsqueeze(-1))
+        targets = torch.maximum(targets, logged_return(success, steps_to_end, gamma).unsqueeze(-1))
     return targets
 
 

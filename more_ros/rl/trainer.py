@@ -62,7 +62,8 @@ from more_ros.model.rephrase import insert_fillers, rephrase
 from more_ros.model.tokens import patchify, prepare_images
 from more_ros.rl.diagnostics import EXPERT_LABELLED, QDiagnostics
 from more_ros.rl.losses import (LossWeights, advantage_weighted_imitation_loss, bellman_targets,
-                                conservative_q_loss, critic_advantages, imitation_loss, switch_load_balancing_loss)
+                                conservative_q_loss, critic_advantages, imitation_loss, logged_return,
+                                switch_load_balancing_loss)
 from more_ros.rl.synthetic_dataset import SyntheticDataset
 
 SECTION = "more_train"
@@ -439,23 +440,24 @@ class Trainer:
             out["loss"] = out["il"] + self.weights.beta * out["moe"]
             return out
         if self.cfg.objective == "critic_weighted":
-            row_bins = bins if extra is None else torch.cat([bins, labels[extra]])
+            def with_labels(x):  # a frame's row, then the rows of the labels that differ (as in ``rows``)
+                return torch.cat([x, x[extra]])
+            row_bins = torch.cat([bins, labels[extra]])
             # the critic reads the recorded instruction, not this step's rewording or noise
             clean = self.critic.layout.prefix_ids(batch["instruction"]).to(dev)
             with torch.no_grad(), self.autocast:
-                critic_logits = self.critic(rows[0], clean if extra is None else torch.cat([clean, clean[extra]]),
-                                            rows[2])
+                critic_logits = self.critic(rows[0], with_labels(clean), rows[2])
             returns = None
             if self.cfg.awr_advantage == "return":
-                returns = batch["success"].to(dev).float() * self.weights.gamma ** batch["steps_to_end"].to(dev).float()
-                returns = returns if extra is None else torch.cat([returns, returns[extra]])
+                returns = with_labels(logged_return(batch["success"].to(dev), batch["steps_to_end"].to(dev),
+                                                    self.weights.gamma))
             advantages = critic_advantages(critic_logits, row_bins, layout, returns)
             out["awr"], weights = advantage_weighted_imitation_loss(
                 logits_all, rows[2], advantages, self.cfg.awr_temperature, self.cfg.awr_max_weight)
             out["loss"] = out["awr"] + self.weights.beta * out["moe"]
             out["advantage"], out["advantage_std"] = advantages.mean(), advantages.std()
             # what the weighting does with the sub-optimal policies' actions: their mean weight (1: as imitation)
-            suboptimal = ~expert if extra is None else torch.cat([~expert, expert.new_zeros(int(extra.sum()))])
+            suboptimal = torch.cat([~expert, expert.new_zeros(int(extra.sum()))])
             if suboptimal.any():
                 out["awr_weight_suboptimal"] = weights[suboptimal].mean()
             # the share of the batch that carries the step: (sum w)^2 / (n sum w^2)
