@@ -17,9 +17,10 @@ class VlaRolloutPolicy(Policy):
     name = "vla"
     quality = "eval"
 
-    def __init__(self, sim, policy, record: bool = False, terminal_confirmations: int = TERMINAL_CONFIRMATIONS):
+    def __init__(self, sim, policy, record: bool = False, terminal_confirmations: int = TERMINAL_CONFIRMATIONS,
+                 normalise_instructions: bool = True):
         self.sim = sim
-        self.session = VlaSession(policy, terminal_confirmations)
+        self.session = VlaSession(policy, terminal_confirmations, normalise_instructions)
         self.record = record
         self.frames: list[np.ndarray] = []
         self.trajectory: list[tuple[float, float, float]] = []

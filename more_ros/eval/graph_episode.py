@@ -102,17 +102,20 @@ def locomotion(sim) -> dict:
 
 def run_graph_episode(context, policy, task: str, seed: int, *, suite: str = "", image_size: int = 120,
                       instruction: str | None = None, record: bool = False,
-                      terminal_confirmations: int | None = None, wall_timeout_s: float = 300.0) -> EpisodeOutcome:
+                      terminal_confirmations: int | None = None, normalise_instructions: bool | None = None,
+                      wall_timeout_s: float = 300.0) -> EpisodeOutcome:
     """Run one episode of ``task``/``seed`` through the node graph; ``instruction`` overrides the task's.
 
-    ``terminal_confirmations``: the vla_node parameter (None: its default).
+    ``terminal_confirmations``, ``normalise_instructions``: the vla_node parameters (None: their defaults).
     """
     with InProcessGraph(context) as graph:
         sim = graph.add(SimNode(context=context, parameter_overrides=params(
             mode="lockstep", suite=suite, image_width=image_size, image_height=image_size,
             publish_instruction=instruction is None)))
         graph.add(GaitControllerNode(context=context, parameter_overrides=params(use_sim_time=True)))
-        vla_params = {} if terminal_confirmations is None else {"terminal_confirmations": int(terminal_confirmations)}
+        vla_params = {name: kind(value) for name, kind, value in (
+            ("terminal_confirmations", int, terminal_confirmations),
+            ("normalise_instructions", bool, normalise_instructions)) if value is not None}
         graph.add(VlaNode(policy=policy, context=context, parameter_overrides=params(use_sim_time=True, **vla_params)))
         monitor = graph.add(EpisodeMonitor(record, follow=sim.sim.render_follow if record else None, context=context))
         wall_start = time.monotonic()

@@ -67,6 +67,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="parallel episode processes (each gets its own ROS_DOMAIN_ID); about one per core")
     parser.add_argument("--terminal-confirmations", type=int, default=TERMINAL_CONFIRMATIONS,
                         help="consecutive T = 1 steps that end an episode (the vla_node parameter)")
+    parser.add_argument("--raw-instructions", action="store_true",
+                        help="give the policy each instruction as typed (the vla_node parameter "
+                             "normalise_instructions false); by default it is said again in the training "
+                             "templates' words where its words leave no doubt (more_ros.model.normalise)")
     parser.add_argument("--shard", default="", help=argparse.SUPPRESS)  # "k/N": a worker's share (internal)
 
 
@@ -124,6 +128,8 @@ def run(args) -> int:
 
     result = summarise(rows, suite.name, checkpoint, mode, args.episodes)
     result["terminal_confirmations"] = args.terminal_confirmations
+    result["normalise_instructions"] = not args.raw_instructions
+    result["seed_base"] = args.seed_base
     result["engine"] = args.engine
     tmp = out / "eval.json.tmp"  # whole or absent: the recipe's eval stages take eval.json as done
     tmp.write_text(json.dumps(result, indent=2))
@@ -258,6 +264,7 @@ def _run_workers(args, total: int, out: Path) -> list[dict]:
     argv += ["--tasks", *args.tasks] if args.tasks else []
     argv += ["--direct"] if args.direct else []
     argv += ["--videos"] if args.videos else []
+    argv += ["--raw-instructions"] if args.raw_instructions else []
     shutil.rmtree(shards, ignore_errors=True)  # a killed earlier run's partial rows
     shards.mkdir(parents=True)
     procs, outputs = [], []
@@ -335,7 +342,8 @@ class _DirectRunner:
         self.sim = Go2Sim(args.image_size, args.image_size, suite=Suite.load(args.suite))
         self.controller = GaitController()
         self.policy = VlaRolloutPolicy(self.sim, policy, record=args.videos,
-                                       terminal_confirmations=args.terminal_confirmations)
+                                       terminal_confirmations=args.terminal_confirmations,
+                                       normalise_instructions=not args.raw_instructions)
 
     def run(self, task: str, seed: int):
         from more_ros.eval.graph_episode import EpisodeOutcome, locomotion  # its module pulls rclpy and MuJoCo
@@ -365,7 +373,8 @@ class _GraphRunner:
 
         return run_graph_episode(self.context, self.policy, task, seed, suite=self.args.suite,
                                  image_size=self.args.image_size, record=self.args.videos,
-                                 terminal_confirmations=self.args.terminal_confirmations)
+                                 terminal_confirmations=self.args.terminal_confirmations,
+                                 normalise_instructions=not self.args.raw_instructions)
 
     def close(self) -> None:
         self.context.try_shutdown()

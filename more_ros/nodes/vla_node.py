@@ -50,6 +50,7 @@ PARAMETERS = {
     "num_threads": 1,  # config/vla.yaml says why
     "inference_engine": "onnx",  # "onnx" | "torch" (more_ros.model.policy.ENGINES): the same bins
     "terminal_confirmations": TERMINAL_CONFIRMATIONS,  # consecutive T = 1 steps that end an episode
+    "normalise_instructions": True,  # said again in the training templates' words (more_ros.model.normalise)
 }
 # An image is due when its stamp is this share of a period or less before the next due time:
 # camera stamps that jitter around the action period are all acted on.
@@ -92,7 +93,7 @@ class VlaNode(Node):
                              f"got {p['image_transport']!r}")
         image_type, suffix, self.image_array = IMAGE_TRANSPORTS[p["image_transport"]]
         policy = policy or load_policy(p["checkpoint"], int(p["num_threads"]), str(p["inference_engine"]))
-        self.session = VlaSession(policy, int(p["terminal_confirmations"]))
+        self.session = VlaSession(policy, int(p["terminal_confirmations"]), bool(p["normalise_instructions"]))
         self.faults = FaultLog(self.get_logger())  # refused messages, per kind
         self.latest_image = None
         self.latest_image_ns = None  # its header stamp
@@ -113,8 +114,10 @@ class VlaNode(Node):
         except msgs.MessageError as exc:  # the episode in progress (if any) goes on
             self.faults.refused(exc, "instruction")
             return
-        self.get_logger().info(f"instruction: {text!r}{self._reading(text)}")
         self.session.set_instruction(text)
+        reading = self.session.reading
+        said = f"; read as {reading.text!r}" if reading.normalised else f"; read as typed ({reading.note})"
+        self.get_logger().info(f"instruction: {text!r}{said}{self._reading(reading.text)}")
         self.next_due_ns = None
         # The first step acts on the current view if that is younger than one period, else on the next image.
         now_ns = self.get_clock().now().nanoseconds
