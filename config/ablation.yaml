@@ -5,7 +5,8 @@
 # 30 % sub-optimal policies; no DAgger data, as in the paper's setting), for the same number of
 # steps with the same seed, batch and learning rate, from the same architecture as the shipped
 # default, and holds out the same episodes (every 40th) for the Q diagnostics. Each row is then
-# evaluated 25 episodes per task on both suites, in-process (--direct: tick for tick the graph).
+# evaluated 25 episodes per task on both suites, in-process (--direct: tick for tick the graph),
+# the instructions as typed (raw_instructions: the model's own reading, not vla_node's normalised one).
 # The rows differ only in what the paper's rows differ in: objective, experts (MixLoRA / one LoRA /
 # full fine-tuning) and data filter. The RL rows' settings are train_more.yaml's ("MoRE + BC": see
 # there); MoRE (pure RL) is the MoRE row without the cross-entropy term, and the two rows after it
@@ -13,7 +14,8 @@
 # `more-ros table2 --update` adds rows run later to a finished table); the last row imitates every
 # logged action weighted by the pure row's Q-values (train_critic_weighted.yaml), the next by the
 # logged return against that Q-function's state value (AWR), and their control imitates the same
-# actions unweighted. Every row:
+# actions unweighted; the last row is the pure row with SARSA backups (one-step RL's critic, acting
+# greedy on it). Every row:
 # 4,000 steps of batch 16, lr warm-up 200 steps then cosine to 1e-5 (QUART-like peaks at 1e-4).
 # Measured on 2 CPU cores: collection 14 min, imitation about 300 steps per min, the RL
 # objective about 160 (three forward passes a step), an evaluation about 2.5 min per suite.
@@ -25,11 +27,12 @@ recipe:
       rows: {more: table2_more, wo_rl: table2_wo_rl, wo_moe: table2_wo_moe, wo_suboptimal: table2_wo_suboptimal,
              quart_like: table2_quart_like, more_pure: table2_more_pure, more_bc03: table2_more_bc03,
              more_bc01: table2_more_bc01, more_critic: table2_more_critic, more_awr: table2_more_awr,
-             il_all: table2_il_all}
+             il_all: table2_il_all, more_sarsa: table2_more_sarsa}
       labels: {more: MoRE + BC, wo_rl: w/o RL, wo_moe: w/o MoE, wo_suboptimal: w/o sub-optimal,
                quart_like: QUART-like, more_pure: MoRE (pure RL), more_bc03: MoRE + BC (bc_weight 0.3),
                more_bc01: MoRE + BC (bc_weight 0.1), more_critic: MoRE critic-weighted (one-step RL),
-               more_awr: MoRE critic-weighted by return (AWR), il_all: imitation of expert + sub-optimal}
+               more_awr: MoRE critic-weighted by return (AWR), il_all: imitation of expert + sub-optimal,
+               more_sarsa: MoRE (pure RL) with SARSA backups (one-step RL)}
     stages:
       # the same collection as config/recipe.yaml's finetune_bags: one DATA dir serves both
       - {name: finetune_bags, collect: {suite: suite_train.yaml, episodes: 1440, suboptimal_fraction: 0.3}}
@@ -39,49 +42,57 @@ recipe:
         train: {config: train_more.yaml, data: table2_ds, steps: 4000,
                 set: &budget {holdout_every: 40, diagnostic_every: 500, lr_schedule: cosine, warmup_steps: 200,
                               min_lr: 1.0e-5}}
-      - {name: table2_more_train, eval: {checkpoint: table2_more, suite: suite_train.yaml}}
-      - {name: table2_more_heldout, eval: {checkpoint: table2_more, suite: suite_heldout.yaml}}
+      - {name: table2_more_train, eval: {checkpoint: table2_more, suite: suite_train.yaml, raw_instructions: true}}
+      - {name: table2_more_heldout, eval: {checkpoint: table2_more, suite: suite_heldout.yaml, raw_instructions: true}}
       - {name: table2_wo_rl, train: {config: train_wo_rl.yaml, data: table2_ds, steps: 4000, set: *budget}}
-      - {name: table2_wo_rl_train, eval: {checkpoint: table2_wo_rl, suite: suite_train.yaml}}
-      - {name: table2_wo_rl_heldout, eval: {checkpoint: table2_wo_rl, suite: suite_heldout.yaml}}
+      - {name: table2_wo_rl_train, eval: {checkpoint: table2_wo_rl, suite: suite_train.yaml, raw_instructions: true}}
+      - {name: table2_wo_rl_heldout, eval: {checkpoint: table2_wo_rl, suite: suite_heldout.yaml, raw_instructions: true}}
       - {name: table2_wo_suboptimal, train: {config: train_wo_suboptimal.yaml, data: table2_ds, steps: 4000,
                                              set: *budget}}
-      - {name: table2_wo_suboptimal_train, eval: {checkpoint: table2_wo_suboptimal, suite: suite_train.yaml}}
-      - {name: table2_wo_suboptimal_heldout, eval: {checkpoint: table2_wo_suboptimal, suite: suite_heldout.yaml}}
+      - {name: table2_wo_suboptimal_train, eval: {checkpoint: table2_wo_suboptimal, suite: suite_train.yaml, raw_instructions: true}}
+      - {name: table2_wo_suboptimal_heldout, eval: {checkpoint: table2_wo_suboptimal, suite: suite_heldout.yaml, raw_instructions: true}}
       - {name: table2_wo_moe, train: {config: train_wo_moe.yaml, data: table2_ds, steps: 4000, set: *budget}}
-      - {name: table2_wo_moe_train, eval: {checkpoint: table2_wo_moe, suite: suite_train.yaml}}
-      - {name: table2_wo_moe_heldout, eval: {checkpoint: table2_wo_moe, suite: suite_heldout.yaml}}
+      - {name: table2_wo_moe_train, eval: {checkpoint: table2_wo_moe, suite: suite_train.yaml, raw_instructions: true}}
+      - {name: table2_wo_moe_heldout, eval: {checkpoint: table2_wo_moe, suite: suite_heldout.yaml, raw_instructions: true}}
       - {name: table2_quart_like, train: {config: train_quart_like.yaml, data: table2_ds, steps: 4000,
                                           set: *budget}}
-      - {name: table2_quart_like_train, eval: {checkpoint: table2_quart_like, suite: suite_train.yaml}}
-      - {name: table2_quart_like_heldout, eval: {checkpoint: table2_quart_like, suite: suite_heldout.yaml}}
+      - {name: table2_quart_like_train, eval: {checkpoint: table2_quart_like, suite: suite_train.yaml, raw_instructions: true}}
+      - {name: table2_quart_like_heldout, eval: {checkpoint: table2_quart_like, suite: suite_heldout.yaml, raw_instructions: true}}
       # the objective's pure form (no cross-entropy term), last
       - {name: table2_more_pure, train: {config: train_more_pure.yaml, data: table2_ds, steps: 4000, set: *budget}}
-      - {name: table2_more_pure_train, eval: {checkpoint: table2_more_pure, suite: suite_train.yaml}}
-      - {name: table2_more_pure_heldout, eval: {checkpoint: table2_more_pure, suite: suite_heldout.yaml}}
+      - {name: table2_more_pure_train, eval: {checkpoint: table2_more_pure, suite: suite_train.yaml, raw_instructions: true}}
+      - {name: table2_more_pure_heldout, eval: {checkpoint: table2_more_pure, suite: suite_heldout.yaml, raw_instructions: true}}
       # the cross-entropy's weight between the two: does a smaller one let the RL terms rank the bins?
       - {name: table2_more_bc03, train: {config: train_more.yaml, data: table2_ds, steps: 4000,
                                          set: {<<: *budget, bc_weight: 0.3}}}
-      - {name: table2_more_bc03_train, eval: {checkpoint: table2_more_bc03, suite: suite_train.yaml}}
-      - {name: table2_more_bc03_heldout, eval: {checkpoint: table2_more_bc03, suite: suite_heldout.yaml}}
+      - {name: table2_more_bc03_train, eval: {checkpoint: table2_more_bc03, suite: suite_train.yaml, raw_instructions: true}}
+      - {name: table2_more_bc03_heldout, eval: {checkpoint: table2_more_bc03, suite: suite_heldout.yaml, raw_instructions: true}}
       - {name: table2_more_bc01, train: {config: train_more.yaml, data: table2_ds, steps: 4000,
                                          set: {<<: *budget, bc_weight: 0.1}}}
-      - {name: table2_more_bc01_train, eval: {checkpoint: table2_more_bc01, suite: suite_train.yaml}}
-      - {name: table2_more_bc01_heldout, eval: {checkpoint: table2_more_bc01, suite: suite_heldout.yaml}}
+      - {name: table2_more_bc01_train, eval: {checkpoint: table2_more_bc01, suite: suite_train.yaml, raw_instructions: true}}
+      - {name: table2_more_bc01_heldout, eval: {checkpoint: table2_more_bc01, suite: suite_heldout.yaml, raw_instructions: true}}
       # critic-weighted imitation (one-step offline RL, not the paper's method): MoRE (pure RL)'s
       # Q-function, frozen, weighs the imitation of every logged action, expert and sub-optimal
       - {name: table2_more_critic, train: {config: train_critic_weighted.yaml, data: table2_ds, steps: 4000,
                                            critic: table2_more_pure, set: *budget}}
-      - {name: table2_more_critic_train, eval: {checkpoint: table2_more_critic, suite: suite_train.yaml}}
-      - {name: table2_more_critic_heldout, eval: {checkpoint: table2_more_critic, suite: suite_heldout.yaml}}
+      - {name: table2_more_critic_train, eval: {checkpoint: table2_more_critic, suite: suite_train.yaml, raw_instructions: true}}
+      - {name: table2_more_critic_heldout, eval: {checkpoint: table2_more_critic, suite: suite_heldout.yaml, raw_instructions: true}}
       # AWR's form of it: the logged return against the critic's state value
       - {name: table2_more_awr, train: {config: train_critic_weighted.yaml, data: table2_ds, steps: 4000,
                                         critic: table2_more_pure,
                                         set: {<<: *budget, awr_advantage: return, awr_temperature: 0.4}}}
-      - {name: table2_more_awr_train, eval: {checkpoint: table2_more_awr, suite: suite_train.yaml}}
-      - {name: table2_more_awr_heldout, eval: {checkpoint: table2_more_awr, suite: suite_heldout.yaml}}
+      - {name: table2_more_awr_train, eval: {checkpoint: table2_more_awr, suite: suite_train.yaml, raw_instructions: true}}
+      - {name: table2_more_awr_heldout, eval: {checkpoint: table2_more_awr, suite: suite_heldout.yaml, raw_instructions: true}}
       # their control: the same logged actions imitated unweighted (what the critic's weights add)
       - {name: table2_il_all, train: {config: train_wo_rl.yaml, data: table2_ds, steps: 4000,
                                       set: {<<: *budget, data_filter: all}}}
-      - {name: table2_il_all_train, eval: {checkpoint: table2_il_all, suite: suite_train.yaml}}
-      - {name: table2_il_all_heldout, eval: {checkpoint: table2_il_all, suite: suite_heldout.yaml}}
+      - {name: table2_il_all_train, eval: {checkpoint: table2_il_all, suite: suite_train.yaml, raw_instructions: true}}
+      - {name: table2_il_all_heldout, eval: {checkpoint: table2_il_all, suite: suite_heldout.yaml, raw_instructions: true}}
+      # one-step RL's own critic: the pure row with SARSA backups (each max replaced by the bin the
+      # data took: the behaviour policy's Q-function), the policy greedy on it (not the paper's method)
+      - {name: table2_more_sarsa, train: {config: train_more_pure.yaml, data: table2_ds, steps: 4000,
+                                          set: {<<: *budget, backup: sarsa}}}
+      - {name: table2_more_sarsa_train, eval: {checkpoint: table2_more_sarsa, suite: suite_train.yaml,
+                                               raw_instructions: true}}
+      - {name: table2_more_sarsa_heldout, eval: {checkpoint: table2_more_sarsa, suite: suite_heldout.yaml,
+                                                 raw_instructions: true}}

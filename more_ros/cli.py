@@ -22,6 +22,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("more_ros.demo", "run the node graph on one instruction, write video and plots"),
     "up": ("more_ros.deploy.up", "start the node graph as processes (config/graph.yaml); Ctrl-C stops all"),
     "instruct": ("more_ros.deploy.instruct", "send the running graph an instruction, follow /task/status"),
+    "read": ("more_ros.model.normalise", "how vla_node reads an instruction: what the model is given, and why"),
     "recipe": ("more_ros.recipe", "run a training recipe (config/recipe.yaml: make checkpoint), resumably"),
     "table2": ("more_ros.eval.table2", "the paper's Table II from the ablation recipe's runs (make ablation)"),
 }

@@ -17,6 +17,7 @@ from pathlib import Path
 from more_ros.config import config_path
 from more_ros.eval.compliance import commanded_gait, walking_speed_mps
 from more_ros.eval.media import episode_video, plot_trajectory
+from more_ros.model.normalise import normalise_instruction
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -33,16 +34,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 TASKS = ("go_to", "go_avoid", "go_through", "crawl", "distinguish", "unload")
-# Words that point an instruction to a task's scene, for choosing the scene only: the policy reads
-# the instruction itself. Checked in this order, the most words winning (Unload's "ball" and
-# Go avoid's "go to the ball" would otherwise read as Go to); none: go_to.
-TASK_WORDS = {
-    "unload": ("unload", "traybox", "tray", "drop", "deliver", "deposit", "release", "tip"),
-    "go_through": ("through", "tunnel", "traverse", "pass"),
-    "crawl": ("crawl", "bar", "under", "beneath", "below", "duck", "crouch", "sneak", "creep"),
-    "distinguish": ("letter", "distinguish", "marked", "labelled", "labeled", "says", "shows"),
-    "go_avoid": ("avoid", "avoiding", "obstacle", "around", "dodge", "dodging", "clear"),
-}
 SCENE_SEED = 100_000
 SCENE_SEARCH = 200  # scenes tried for one whose target the instruction names
 
@@ -53,13 +44,14 @@ def _words(text: str) -> set[str]:
 
 
 def task_for(instruction: str | None) -> tuple[str, str]:
-    """The task whose scene suits ``instruction`` (TASK_WORDS), and why."""
-    words = _words(instruction or "")
-    hits = {task: [w for w in cues if w in words] for task, cues in TASK_WORDS.items()}
-    best = max(hits, key=lambda task: len(hits[task]))  # the first of the most
-    if not hits[best]:
+    """The task whose scene suits ``instruction`` (the one its words point to, as vla_node reads
+    them: more_ros.model.normalise), and why."""
+    if not instruction:
         return "go_to", "the default task"
-    return best, f"the instruction says {', '.join(hits[best])}"
+    reading = normalise_instruction(instruction)
+    if reading.task is None:
+        return "go_to", f"the default task (the instruction {reading.note})"
+    return reading.task, "the task its words point to"
 
 
 def scene_for(task: str, instruction: str | None, suite_path: str) -> tuple[int, str]:
@@ -135,6 +127,8 @@ def run(args) -> int:
                "files": files}
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     print(f"\ninstruction: {outcome.instruction!r}")
+    reading = normalise_instruction(outcome.instruction)
+    print(f"read as:     {reading.text!r}" if reading.normalised else f"read as:     typed ({reading.note})")
     print(f"result:      {'SUCCESS' if outcome.success else 'FAILURE'} ({why}) after "
           f"{outcome.time_s:.1f} s sim time, {outcome.wall_s:.1f} s wall time")
     speed_text = "" if speed is None else f", walking at {speed:.2f} m/s"

@@ -12,7 +12,8 @@ A recipe is a list of stages, each making one output from the outputs of earlier
 - ``train``: ``more-ros train`` into RUNS/NAME (``init_from: STAGE``: start from that run;
   ``critic: STAGE``: that run's Q-function weighs the imitation (objective critic_weighted);
   ``set: {KEY: VALUE}``: ``--set`` overrides of the config);
-- ``eval``: ``more-ros eval --direct`` of a train stage's model on a suite into EVAL/NAME.
+- ``eval``: ``more-ros eval --direct`` of a train stage's model on a suite into EVAL/NAME
+  (``seed_base: N``; ``raw_instructions: true``: the instructions as typed, not normalised).
 
 A stage is done when its output's marker exists and is newer than every input's marker (as make
 decides): a collection's ``NAME.done`` stamp, a dataset's ``meta/info.json``, a run's
@@ -170,6 +171,8 @@ class Runner:
                     "--checkpoint", str(self.marker(self.by_name[spec["checkpoint"]])), "--out", out]
             if "seed_base" in spec:
                 argv += ["--seed-base", str(int(spec["seed_base"]))]
+            if spec.get("raw_instructions"):  # the model's own reading (vla_node's normalisation off)
+                argv += ["--raw-instructions"]
             if self.tiny and self.recipe.tiny.get("eval_tasks"):
                 argv += ["--tasks", *map(str, self.recipe.tiny["eval_tasks"])]
             return argv

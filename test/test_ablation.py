@@ -22,12 +22,12 @@ def test_the_rows_differ_only_where_the_papers_rows_differ():
     recipe = Recipe.load("ablation.yaml")
     runner = Runner(recipe, Path("d"), Path("r"))
     trains = {s.name: s for s in recipe.stages if s.kind == "train"}
-    assert len(trains) == 11
+    assert len(trains) == 12
     # the same data, steps, schedule and held-out episodes for every row (the bc_weight sweep's
     # rows set their cross-entropy weight on top, the control of critic weighting its data filter)
     assert {s.spec["data"] for s in trains.values()} == {"table2_ds"}
     assert len({s.spec["steps"] for s in trains.values()}) == 1
-    on_top = ("bc_weight", "data_filter", "awr_advantage", "awr_temperature")
+    on_top = ("bc_weight", "data_filter", "awr_advantage", "awr_temperature", "backup")
     budgets = {json.dumps({k: v for k, v in s.spec["set"].items() if k not in on_top}, sort_keys=True)
                for s in trains.values()}
     assert len(budgets) == 1
@@ -44,7 +44,8 @@ def test_the_rows_differ_only_where_the_papers_rows_differ():
                 "table2_quart_like": ("full", "il", "expert"), "table2_more_pure": ("more", "rl", "all"),
                 "table2_more_bc03": ("more", "rl", "all"), "table2_more_bc01": ("more", "rl", "all"),
                 "table2_more_critic": ("more", "critic_weighted", "all"),
-                "table2_more_awr": ("more", "critic_weighted", "all"), "table2_il_all": ("more", "il", "all")}
+                "table2_more_awr": ("more", "critic_weighted", "all"), "table2_il_all": ("more", "il", "all"),
+                "table2_more_sarsa": ("more", "rl", "all")}
     for name, (variant, objective, data_filter) in expected.items():
         c = configs[name]
         assert (c.variant, c.objective, c.data_filter) == (variant, objective, data_filter), name
@@ -56,6 +57,9 @@ def test_the_rows_differ_only_where_the_papers_rows_differ():
     for name, weight in (("table2_more_pure", 0.0), ("table2_more_bc03", 0.3), ("table2_more_bc01", 0.1)):
         c = configs[name]  # the MoRE row but for the cross-entropy's weight
         assert c.bc_weight == weight and all(getattr(c, f) == getattr(rl[0], f) for f in fields if f != "bc_weight")
+    sarsa, pure = configs["table2_more_sarsa"], configs["table2_more_pure"]  # the pure row but for its backups
+    assert (sarsa.backup, pure.backup) == ("sarsa", "max")
+    assert all(getattr(sarsa, f) == getattr(pure, f) for f in fields)
     # the critic-weighted rows read the pure row's Q-function, from the stage that made it
     for name, advantage in (("table2_more_critic", "q"), ("table2_more_awr", "return")):
         critic = trains[name]
@@ -63,11 +67,12 @@ def test_the_rows_differ_only_where_the_papers_rows_differ():
         argv = runner.argv(critic)
         assert argv[argv.index("--critic") + 1] == str(runner.marker(trains["table2_more_pure"]))
         assert configs[name].awr_advantage == advantage
-    # every row is evaluated on both suites, 25 episodes per task
+    # every row is evaluated on both suites, 25 episodes per task, as the model reads the instructions typed
     for name in trains:
         evals = [s for s in recipe.stages if s.kind == "eval" and s.spec["checkpoint"] == name]
         assert sorted(s.spec["suite"] for s in evals) == ["suite_heldout.yaml", "suite_train.yaml"]
         assert all(runner.argv(s)[runner.argv(s).index("--episodes") + 1] == "25" for s in evals)
+        assert all("--raw-instructions" in runner.argv(s) for s in evals)
 
 
 def test_standard_errors_and_differences():

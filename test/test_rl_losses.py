@@ -55,6 +55,26 @@ def test_bellman_targets_on_a_two_step_episode():
     assert torch.allclose(failed, got)                          # failures: the bound is 0
 
 
+def test_sarsa_targets_take_the_logged_bins_not_the_best():
+    """backup "sarsa": each dimension's target is the next dimension's value at the bin the data took,
+    the last one the later frame's value at its logged first bin."""
+    gamma = 0.9
+    target = torch.full((1, 12, V), -10.0)
+    logged = torch.tensor([[3 * i + 1 for i in range(12)]])
+    for i in range(12):
+        _set_bin(target, 0, i, int(logged[0, i]), 0.1 * i)      # the logged bin
+        _set_bin(target, 0, i, 200, 5.0)                          # a better bin the data did not take
+    next_first = torch.full((1, V), -10.0)
+    next_first[0, LAYOUT.dim_slice(0).start + 9] = 0.3           # the later frame's logged first bin
+    next_first[0, LAYOUT.dim_slice(0).start + 100] = 6.0          # its best one
+    args = (LAYOUT, torch.tensor([0.0]), torch.tensor([False]), torch.tensor([4]), gamma)
+    got = bellman_targets(target, next_first, *args, monte_carlo_bound=False, sarsa=(logged, torch.tensor([9])))
+    expected = [sig(0.1 * (i + 1)) for i in range(11)] + [gamma * sig(0.3)]
+    assert got[0].tolist() == pytest.approx(expected, abs=1e-6)
+    best = bellman_targets(target, next_first, *args, monte_carlo_bound=False)
+    assert best[0].tolist() == pytest.approx([sig(5.0)] * 11 + [gamma * sig(6.0)], abs=1e-6)
+
+
 def test_n_step_targets_back_up_n_frames_or_to_the_episodes_end():
     """n = 3, gamma 0.9. Frame A: 5 frames before a success's end (bootstraps from 3 frames on);
     B: 2 before it (the window holds the end: gamma^2 r, nothing after a terminal state);

@@ -336,6 +336,8 @@ def test_n_step_items_look_n_frames_ahead_within_their_episode(tmp_path):
     following = [min(i + 1, 4 if i < 5 else 9) for i in range(10)]  # the next frame, or the last itself
     assert all(torch.equal(one_step[i]["next_image"], torch.from_numpy(data.image(j).copy()))
                for i, j in enumerate(following))
+    assert all(torch.equal(one_step[i]["next_executed_tokens"], one_step[j]["executed_tokens"])
+               for i, j in enumerate(following))
     with pytest.raises(ValueError, match="n_step must be at least 1"):
         MoreDataset(data.root, n_step=0)
 
@@ -345,6 +347,16 @@ def test_n_step_rl_training_steps(tmp_path):
     cfg = _config(steps=3, objective="rl", truncation_bootstrap=True, n_step=4)
     history = Trainer(cfg, data, tmp_path / "run", ModelConfig(**TINY), progress=False).fit()
     assert len(history) == 3 and all(np.isfinite(h["loss"]) for h in history)
+
+
+def test_sarsa_backups_train_on_the_later_frames_logged_bins(tmp_path):
+    data = SyntheticDataset(40, seed=1)
+    assert torch.equal(data[3]["next_executed_tokens"], data[4]["executed_tokens"])  # the frame after
+    cfg = _config(steps=3, objective="rl", backup="sarsa")
+    history = Trainer(cfg, data, tmp_path / "run", ModelConfig(**TINY), progress=False).fit()
+    assert len(history) == 3 and all(np.isfinite(h["loss"]) for h in history)
+    with pytest.raises(ValueError, match="backup"):
+        _config(backup="expected")
 
 
 def test_held_out_episodes_are_never_trained_and_feed_the_q_diagnostics(tmp_path):

@@ -168,8 +168,24 @@ def test_the_log_says_what_of_an_instruction_the_policy_reads(graph, capfd):
     executor, vla, pubs, got = graph(ReadingPolicy())
     pubs["instruction"].publish(String(data="What action should the robot take to go to the red ball?"))
     spin_for(executor, 0.5)
-    assert ("too long for the model, read as 'the to go to the red ball'; words it does not know: what, action"
-            in capfd.readouterr().err)
+    err = capfd.readouterr().err
+    assert "read as 'go to the red ball normally with a trotting gait'" in err  # more_ros.model.normalise
+    assert "too long for the model, read as 'the to go to the red ball'; words it does not know: what, action" in err
+
+
+@pytest.mark.parametrize("normalise", [True, False])
+def test_normalise_instructions_is_a_node_parameter(graph, capfd, normalise):
+    class InstructionPolicy(ScriptedPolicy):
+        def act(self, image, instruction):
+            self.instruction = instruction
+            return super().act(image, instruction)
+
+    executor, vla, pubs, got = graph(InstructionPolicy(), normalise_instructions=normalise)
+    pubs["instruction"].publish(String(data="Can you squeeze under the bar?"))
+    _stream_images(executor, pubs["image"], 0.6)
+    said = "crawl under the bar normally with a trotting gait"
+    assert vla.session.policy.instruction == (said if normalise else "Can you squeeze under the bar?")
+    assert ("read as typed (normalisation off)" in capfd.readouterr().err) != normalise
 
 
 def test_session_replaces_instruction():

@@ -142,7 +142,8 @@ class MoreDataset(_TorchDataset):
     - ``action_tokens``: int64 (12,) bins of ``action`` (more_ros.command.encode)
     - ``executed_tokens``: int64 (12,) bins of the command that drove the robot: ``action_tokens``
       but in DAgger episodes, where ``action`` is the expert's label; ``executed_known``: bool
-      scalar, whether that is known (False for relabelled frames of datasets without the column)
+      scalar, whether that is known (False for relabelled frames of datasets without the column);
+      ``next_executed_tokens``: the same of the ``next_image`` frame
     - ``reward``: float32 scalar, 1.0 only on the success step
     - ``done``: bool scalar, the episode's last frame; ``success``: bool scalar, the episode's
     - ``truncated``: bool scalar, the last frame of an episode that ended by its time limit or
@@ -275,6 +276,8 @@ class MoreDataset(_TorchDataset):
             "action_tokens": torch.from_numpy(self.action_tokens[index].copy()),
             "executed_tokens": torch.from_numpy(np.asarray(self.executed_tokens[index], dtype=np.int64).copy()),
             "executed_known": torch.tensor(bool(self.executed_known[index])),
+            "next_executed_tokens": torch.from_numpy(
+                np.asarray(self.executed_tokens[index + ahead], dtype=np.int64).copy()),
             "reward": torch.tensor(self.rewards[index], dtype=torch.float32),
             "done": torch.tensor(bool(self.dones[index])),
             "success": torch.tensor(bool(self.successes[index])),

@@ -21,8 +21,10 @@ reads every instruction as typed.
 """
 from __future__ import annotations
 
+import argparse
+import json
 import re
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 from more_ros.model.colours import COLOUR_SRGB
 from more_ros.model.rephrase import DEFAULT_GAIT, DEFAULT_SPEED
@@ -85,17 +87,14 @@ _STYLE_RES = [(re.compile(rf"\b{pattern}\b"), phrase) for pattern, phrase in STY
 class InstructionReading:
     """What the policy is given for an instruction (``text``) and how it was read."""
     text: str
-    task: str | None = None  # None: the instruction as it was typed (``note`` says why)
+    normalised: bool = False  # False: ``text`` is the instruction as typed (``note`` says why)
+    task: str | None = None  # the task its words point to, where they point to one
     colour: str | None = None
     target: str | None = None  # prop, tunnel shape or letter
     speed: str | None = None  # the speed word it names (None: the default)
     gait: str | None = None
     styles: tuple[str, ...] = ()
     note: str = ""
-
-    @property
-    def normalised(self) -> bool:
-        return self.task is not None
 
 
 def words_of(text: str) -> list[str]:
@@ -111,18 +110,15 @@ def normalise_instruction(text: str) -> InstructionReading:
     for pattern, _ in _STYLE_RES:  # "quick steps" says how to step, not how fast to go
         spoken = pattern.sub(" ", spoken)
     words = spoken.split()
+    task, why = _task_of(words)
 
     def refuse(why: str) -> InstructionReading:
-        return InstructionReading(as_typed, note=why)
+        return InstructionReading(as_typed, task=task, note=why)
 
-    tasks = [task for task, nouns in TASK_NOUNS.items() if nouns & set(words)]
-    if not tasks and LETTER_HOLDERS & set(words) and _letter(words) is not None:
-        tasks = ["distinguish"]  # "the box marked c"
-    if len(tasks) > 1:
-        return refuse(f"names more than one task ({', '.join(tasks)})")
-    avoid = bool(AVOID_WORDS & set(words))
-    if NEGATIONS & set(words) and not avoid:
-        return refuse(f"a negation ({', '.join(sorted(NEGATIONS & set(words)))})")
+    if task is None:
+        return refuse(why)
+    if NEGATIONS & set(words) and task != "go_avoid":  # "not the red ball"; "don't hit the obstacle" is Go avoid
+        return refuse(f"has a negation ({', '.join(sorted(NEGATIONS & set(words)))})")
     speeds = _named(words, SPEEDS)
     pace_is_speed = any(w in ("pace", "paces") and i > 0 and words[i - 1] in PACE_ADJECTIVES
                         for i, w in enumerate(words))
@@ -130,26 +126,20 @@ def normalise_instruction(text: str) -> InstructionReading:
     if len(speeds) > 1 or len(gaits) > 1:
         return refuse(f"names more than one {'speed' if len(speeds) > 1 else 'gait'} "
                       f"({', '.join(speeds if len(speeds) > 1 else gaits)})")
-    colours = list(dict.fromkeys(w for w in words if w in COLOURS))
-    task = tasks[0] if tasks else None
-    if task is None:
-        props = set(PROPS[w] for w in words if w in PROPS)
-        if not props:
-            return refuse("names no task or target")
-        if len(props) > 1:
-            return refuse(f"names more than one target ({', '.join(sorted(props))})")
-        task, target = ("go_avoid" if avoid else "go_to"), props.pop()
+    if task in ("go_to", "go_avoid"):
+        targets = {PROPS[w] for w in words if w in PROPS}
     elif task == "go_through":
-        shapes = set(SHAPES[w] for w in words if w in SHAPES)
-        if len(shapes) != 1:
-            return refuse("names no tunnel shape" if not shapes else "names more than one tunnel shape")
-        target = shapes.pop()
+        targets = {SHAPES[w] for w in words if w in SHAPES}
     elif task == "distinguish":
-        target = _letter(words)
-        if target is None:
-            return refuse("names no letter")
+        targets = {letter} if (letter := _letter(words)) else set()
     else:
-        target = None
+        targets = {None}
+    if len(targets) != 1:
+        what = "tunnel shape" if task == "go_through" else "letter" if task == "distinguish" else "target"
+        named = ", ".join(sorted(targets))
+        return refuse(f"names more than one {what} ({named})" if targets else f"names no {what}")
+    target = targets.pop()
+    colours = list(dict.fromkeys(w for w in words if w in COLOURS))
     if task == "unload" and len(colours) > 1:  # "the red ball into the blue traybox": the traybox's colour
         colours = [_colour_nearest(words, TASK_NOUNS["unload"])]
     needs_colour = "{colour}" in CANONICAL[task]
@@ -163,8 +153,22 @@ def normalise_instruction(text: str) -> InstructionReading:
         said = f"{said} {speed} {' '.join(styles)}"
     else:
         said = " ".join([said, CLAUSE.format(speed=speed, gait=gait), *styles])
-    return InstructionReading(said, task, colour, target, speeds[0] if speeds else None,
+    return InstructionReading(said, True, task, colour, target, speeds[0] if speeds else None,
                               gaits[0] if gaits else None, styles)
+
+
+def _task_of(words: list[str]) -> tuple[str | None, str]:
+    """The task ``words`` point to (None where they point to none or to two), and why not."""
+    tasks = [task for task, nouns in TASK_NOUNS.items() if nouns & set(words)]
+    if not tasks and LETTER_HOLDERS & set(words) and _letter(words) is not None:
+        tasks = ["distinguish"]  # "the box marked c"
+    if len(tasks) > 1:
+        return None, f"names more than one task ({', '.join(tasks)})"
+    if tasks:
+        return tasks[0], ""
+    if not any(w in PROPS for w in words):
+        return None, "names no task or target"
+    return ("go_avoid" if AVOID_WORDS & set(words) else "go_to"), ""
 
 
 def _named(words: list[str], table: dict[str, set[str]], skip: set[str] = frozenset()) -> list[str]:
@@ -191,3 +195,22 @@ def _colour_nearest(words: list[str], nouns: set[str]) -> str:
     """Of the colours in ``words``, the one nearest a word of ``nouns``."""
     at = [i for i, w in enumerate(words) if w in nouns]
     return min((abs(i - j), w) for i, w in enumerate(words) if w in COLOURS for j in at)[1]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.description = ("How vla_node reads an instruction (normalise_instructions true, its default): the "
+                          "words the model is given, or, where the words leave a doubt, the instruction as typed "
+                          "and why.")
+    parser.add_argument("instruction", nargs="+", help="the instruction (quote it, or give its words)")
+    parser.add_argument("--json", action="store_true", help="print the whole reading as one JSON object")
+
+
+def run(args) -> int:
+    reading = normalise_instruction(" ".join(args.instruction))
+    if args.json:
+        print(json.dumps(asdict(reading)))
+    elif reading.normalised:
+        print(f"read as: {reading.text!r}  (task {reading.task})")
+    else:
+        print(f"read as typed: {reading.text!r}  (the instruction {reading.note})")
+    return 0

@@ -116,7 +116,8 @@ class VlaNode(Node):
             return
         self.session.set_instruction(text)
         reading = self.session.reading
-        said = f"; read as {reading.text!r}" if reading.normalised else f"; read as typed ({reading.note})"
+        said = "" if reading.normalised and reading.text == text else \
+            f"; read as {reading.text!r}" if reading.normalised else f"; read as typed ({reading.note})"
         self.get_logger().info(f"instruction: {text!r}{said}{self._reading(reading.text)}")
         self.next_due_ns = None
         # The first step acts on the current view if that is younger than one period, else on the next image.

@@ -83,7 +83,7 @@ def advantage_weighted_imitation_loss(logits: torch.Tensor, action_ids: torch.Te
 def bellman_targets(target_logits: torch.Tensor, target_next_first: torch.Tensor, layout: PromptLayout,
                     last_reward: torch.Tensor, success: torch.Tensor, steps_to_end: torch.Tensor, gamma: float,
                     monte_carlo_bound: bool = True, truncated: torch.Tensor | None = None,
-                    n_step: int = 1) -> torch.Tensor:
+                    n_step: int = 1, sarsa: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
     """Targets (B, 12) of eq. 7 from the EMA target network's logits.
 
       i < 12:  max_{a^{i+1}} Q'(s_t, a^{1:i}, a^{i+1})                      (next dimension, same state)
@@ -101,9 +101,19 @@ def bellman_targets(target_logits: torch.Tensor, target_next_first: torch.Tensor
     observed, so a time-limit end is not a property of the state). None: every end is terminal.
     With the Monte Carlo bound (Q-Transformer), every target is at least gamma^s * success, the
     return of the logged episode from this step.
+    ``sarsa`` = (this frame's executed bins (B, 12), the later frame's executed first bin (B,)):
+    each max is replaced by the value of the bin the data took there (SARSA), so the Q-function
+    learnt is the behaviour policy's, Q^beta (one-step RL's critic), and every dimension's value of
+    the logged action estimates the same return: no chain of maxes.
     """
-    q_next_dim = torch.sigmoid(layout.action_logits(target_logits).float())[:, 1:].amax(-1)   # (B, 11)
-    q_next_state = torch.sigmoid(target_next_first[..., layout.dim_slice(0)].float()).amax(-1)  # (B,)
+    q_dims = torch.sigmoid(layout.action_logits(target_logits).float())[:, 1:]                 # (B, 11, 256)
+    q_first = torch.sigmoid(target_next_first[..., layout.dim_slice(0)].float())               # (B, 256)
+    if sarsa is None:
+        q_next_dim, q_next_state = q_dims.amax(-1), q_first.amax(-1)
+    else:
+        bins, next_first_bin = sarsa
+        q_next_dim = q_dims.gather(-1, bins[:, 1:].unsqueeze(-1)).squeeze(-1)                  # (B, 11)
+        q_next_state = q_first.gather(-1, next_first_bin.view(-1, 1)).squeeze(-1)              # (B,)
     s = steps_to_end.float()
     ends = steps_to_end < n_step                     # the window reaches the episode's last frame
     k = torch.where(ends, s + 1.0, float(n_step))

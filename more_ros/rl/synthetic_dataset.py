@@ -63,21 +63,25 @@ class SyntheticDataset(Dataset):
         img[mask] = COLOURS[self.colour[episode]]
         return img
 
+    def bins(self, episode: int, frame: int) -> np.ndarray:
+        """The logged action's bins: a sub-optimal episode's random ones, else the expert's."""
+        if self.suboptimal[episode]:
+            return self.random_bins[episode, frame]
+        return command.encode(self.expert_command(episode, frame))
+
     def __getitem__(self, index: int) -> dict:
         if not 0 <= index < len(self):
             raise IndexError(index)
         episode, frame = divmod(int(index), EPISODE_FRAMES)
         last = frame == EPISODE_FRAMES - 1
-        if self.suboptimal[episode]:
-            bins = self.random_bins[episode, frame]
-        else:
-            bins = command.encode(self.expert_command(episode, frame))
+        later = frame if last else min(frame + self.n_step, EPISODE_FRAMES - 1)
+        bins = self.bins(episode, frame)
         success = not self.suboptimal[episode]
         image = torch.from_numpy(self.render(episode, frame))
         return {
             "image": image,
-            "next_image": image if last else torch.from_numpy(
-                self.render(episode, min(frame + self.n_step, EPISODE_FRAMES - 1))),
+            "next_image": image if last else torch.from_numpy(self.render(episode, later)),
+            "next_executed_tokens": torch.tensor(self.bins(episode, later), dtype=torch.int64),
             "instruction": f"go to the {self.colour[episode]} {self.shape[episode]}",
             "action": torch.tensor(command.decode(bins), dtype=torch.float32),
             "action_tokens": torch.tensor(bins, dtype=torch.int64),

@@ -68,6 +68,7 @@ from more_ros.rl.synthetic_dataset import SyntheticDataset
 
 SECTION = "more_train"
 OBJECTIVES = ("rl", "il", "critic_weighted")
+BACKUPS = ("max", "sarsa")  # rl.losses.bellman_targets
 CHECKPOINT_RE = re.compile(r"step_(\d+)\.safetensors$")
 
 
@@ -97,6 +98,9 @@ class TrainConfig:
     truncation_bootstrap: bool = False
     # the last dimension's backup spans this many frames (n-step return; 1: eq. 7's one-step backup)
     n_step: int = 1
+    # "max": eq. 7's targets (the best bin of the next dimension / next state); "sarsa": the bin the
+    # data took there, so the Q-function learnt is the behaviour policy's (not the paper's method)
+    backup: str = "max"
     # > 0: the objective "rl" adds bc_weight x the imitation cross-entropy of the expert-labelled
     # frames' tokens (never a sub-optimal policy's). A combined objective ("MoRE + BC"), not the
     # paper's pure form.
@@ -164,6 +168,8 @@ class TrainConfig:
             if self.awr_temperature <= 0 or self.awr_max_weight < 1:
                 raise ValueError(f"awr_temperature={self.awr_temperature} must be > 0 and "
                                  f"awr_max_weight={self.awr_max_weight} >= 1")
+        if self.backup not in BACKUPS:
+            raise ValueError(f"backup {self.backup!r} must be one of {', '.join(BACKUPS)}")
         if self.data_filter not in ("all", "expert"):
             raise ValueError(f"data_filter {self.data_filter!r} must be 'all' or 'expert'")
         if self.lr_schedule not in ("constant", "cosine"):
@@ -310,6 +316,7 @@ def collate(items: list[dict], image_size: int) -> dict:
         "success": stack("success").bool().reshape(-1),
         "expert": torch.tensor([it["quality"] in EXPERT_LABELLED for it in items]),
         "executed_tokens": stack("executed_tokens").long(),
+        "next_executed_tokens": stack("next_executed_tokens").long(),
         "steps_to_end": stack("steps_to_end").long().reshape(-1),
         "last_reward": stack("last_reward").float().reshape(-1),
         "episode_truncated": stack("episode_truncated").bool().reshape(-1),
@@ -470,9 +477,10 @@ class Trainer:
             next_first = functional_call(self.model, self.target, (next_patches, prefix), {"unseen": unseen})[:, 0]
         w = self.weights
         truncated = batch["episode_truncated"].to(dev) if self.cfg.truncation_bootstrap else None
+        sarsa = (bins, batch["next_executed_tokens"][:, 0].to(dev)) if self.cfg.backup == "sarsa" else None
         targets = bellman_targets(target_logits, next_first, layout, batch["last_reward"].to(dev),
                                   batch["success"].to(dev), batch["steps_to_end"].to(dev), w.gamma,
-                                  w.monte_carlo_bound, truncated=truncated, n_step=self.cfg.n_step)
+                                  w.monte_carlo_bound, truncated=truncated, n_step=self.cfg.n_step, sarsa=sarsa)
         out.update(conservative_q_loss(logits, bins, targets, layout))
         out["loss"] = (out["bellman"] + w.alpha * out["conservative"] + w.invalid_weight * out["invalid"]
                        + w.beta * out["moe"])
