@@ -17,3 +17,7 @@ vla_node:
     # bins either way (the last action is the guess each decode checks).
     inference_engine: onnx
     terminal_confirmations: 3  # consecutive T = 1 steps that end an episode (1: the first one)
+    # true: an instruction is said again in the training templates' words before the model reads it
+    # ("Can you squeeze under the bar?" -> "crawl under the bar normally with a trotting gait";
+    # more_ros/model/normalise.py, `more-ros read`), unless its words leave a doubt; false: as typed
+    normalise_instructions: true

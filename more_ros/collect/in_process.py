@@ -18,14 +18,17 @@ from sim_bridge.suite import Suite
 
 
 def learner_driver(checkpoint: str):
-    """A MoRE checkpoint as the VLA node runs it (a VlaSession), on one CPU thread."""
+    """A MoRE checkpoint as the VLA node runs it (a VlaSession), on one CPU thread, reading the
+    instructions as typed: the DAgger rounds of `make checkpoint` were collected so before vla_node
+    normalised them, and the recipe keeps making the weights it shipped (the training suites'
+    instructions are the templates' words but for their phrasings, which DAgger is there to see)."""
     import torch  # only DAgger collections need torch and the model
 
     from more_ros.model.policy import MorePolicy
     from more_ros.model.vla_session import VlaSession
 
     torch.set_num_threads(1)  # one per worker process: the workers already fill the cores
-    return VlaSession(MorePolicy.from_checkpoint(checkpoint))
+    return VlaSession(MorePolicy.from_checkpoint(checkpoint), normalise_instructions=False)
 
 
 def collect_in_process(plan: list[dict], bag_path: Path, suite_path: str, image_size: int, report=None,
