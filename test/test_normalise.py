@@ -70,6 +70,8 @@ def test_a_persons_wording_said_as_the_templates_say_it(typed, said):
     ("go to the red blue ball", "more than one colour"),
     ("go to the ball", "no colour"),
     ("crawl through the red triangle tunnel", "more than one task"),
+    ("go to the red ball, then crawl under the bar", "names a ball beside the crawl words"),
+    ("unload the cube into the red traybox", "names a cube beside the unload words"),
     ("go through the green tunnel", "no tunnel shape"),
     ("go to the box with the letter", "no letter"),
     ("go to the red ball slowly and quickly", "more than one speed"),

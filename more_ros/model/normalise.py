@@ -57,11 +57,11 @@ AVOID_WORDS = {"avoid", "avoiding", "obstacle", "obstacles", "dodge", "dodging",
 NEGATIONS = {"not", "dont", "never", "instead", "except", "rather", "nor"}
 # Words after which a one-letter word is the letter a box shows ("the box marked a").
 LETTER_CUES = {"letter", "marked", "labelled", "labeled", "showing", "shows", "says", "say", "reads", "reading",
-               "written", "printed", "bearing", "bears", "has", "with", "displays", "displaying"}
+               "written", "printed", "bearing", "bears", "has", "displays", "displaying"}
 LETTER_HOLDERS = {"box", "boxes", "crate", "sign", "card", "panel"}
 SPEEDS = {
     "slowly": {"slowly", "slow", "slower", "gently", "gentle", "carefully", "careful", "cautiously", "leisurely",
-               "unhurried", "easy"},
+               "unhurried"},
     "normally": {"normally", "normal", "regular", "usual", "moderate", "moderately", "steady", "steadily"},
     "quickly": {"quickly", "quick", "quicker", "fast", "faster", "rapidly", "rapid", "swiftly", "swift", "briskly",
                 "brisk", "hurry", "hurriedly", "speedily", "run", "running", "sprint", "rush", "dash"},
@@ -164,6 +164,9 @@ def _task_of(words: list[str]) -> tuple[str | None, str]:
         tasks = ["distinguish"]  # "the box marked c"
     if len(tasks) > 1:
         return None, f"names more than one task ({', '.join(tasks)})"
+    props = sorted({PROPS[w] for w in words if w in PROPS} - ({"ball"} if tasks == ["unload"] else set()))
+    if tasks and props:  # "go to the red ball, then crawl under the bar": two tasks
+        return None, f"names a {props[0]} beside the {tasks[0]} words"
     if tasks:
         return tasks[0], ""
     if not any(w in PROPS for w in words):
