@@ -49,7 +49,7 @@ SHAPES = {"rectangle": "rectangle", "rectangular": "rectangle", "triangle": "tri
 TASK_NOUNS = {
     "go_through": {"tunnel", "tunnels", "arch", "archway", *SHAPES},
     "unload": {"traybox", "trayboxes", "tray", "trays", "bin", "basket", "unload", "unloading"},
-    "crawl": {"bar", "bars", "beam", "crawl", "crawling", "crouch", "crouching", "limbo"},
+    "crawl": {"bar", "bars", "beam", "barrier", "hurdle", "crawl", "crawling", "crouch", "crouching", "limbo"},
     "distinguish": {"letter", "letters", "distinguish"},
 }
 AVOID_WORDS = {"avoid", "avoiding", "obstacle", "obstacles", "dodge", "dodging", "around", "bump", "bumping", "hit",
