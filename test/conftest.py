@@ -7,6 +7,9 @@ os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 # hear each other's /joint_torques.
 os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+# Loopback UDP only: twice a full run hung at its last tests with Fast DDS's shared-memory transport
+# busy in its own threads (participant creation; eProsima/Fast-DDS#3490 describes the like).
+os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
 
 import pytest  # noqa: E402
 

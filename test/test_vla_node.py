@@ -43,6 +43,8 @@ def spin_for(executor, seconds):
 
 @pytest.fixture
 def graph(ros_context):
+    built = []  # (executor, nodes): destroyed after the test, so no DDS entity outlives it
+
     def build(policy, **parameters):
         vla = VlaNode(policy=policy, context=ros_context,
                       parameter_overrides=[Parameter(k, value=v) for k, v in parameters.items()])
@@ -58,9 +60,14 @@ def graph(ros_context):
         executor.add_node(vla)
         executor.add_node(user)
         spin_for(executor, 0.5)  # discovery
+        built.append((executor, (vla, user)))
         return executor, vla, pubs, got
 
     yield build
+    for executor, nodes in built:
+        executor.shutdown()
+        for node in nodes:
+            node.destroy_node()
 
 
 def _image(h=48, w=64):
