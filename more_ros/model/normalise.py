@@ -27,7 +27,7 @@ import re
 from dataclasses import asdict, dataclass
 
 from more_ros.model.colours import COLOUR_SRGB
-from more_ros.model.rephrase import DEFAULT_GAIT, DEFAULT_SPEED
+from more_ros.model.rephrase import DEFAULT_GAIT, DEFAULT_SPEED, GAIT_NOUNS
 
 # task -> its instruction as suite_train.yaml's first template says it, without the clause
 CANONICAL = {
@@ -66,8 +66,8 @@ SPEEDS = {
     "quickly": {"quickly", "quick", "quicker", "fast", "faster", "rapidly", "rapid", "swiftly", "swift", "briskly",
                 "brisk", "hurry", "hurriedly", "speedily", "run", "running", "sprint", "rush", "dash"},
 }
-GAITS = {"trotting": {"trot", "trots", "trotting"}, "pacing": {"pace", "paces", "pacing"},
-         "bounding": {"bound", "bounds", "bounding"}, "pronking": {"pronk", "pronks", "pronking"}}
+# gait word -> its forms: "trotting", "trot", "trots" (the nouns are rephrase's)
+GAITS = {word: {word, noun, noun + "s"} for word, noun in GAIT_NOUNS.items()}
 # "at a slow pace", "at your own pace": the word pace after these says how fast, not the pacing gait
 PACE_ADJECTIVES = set().union(*SPEEDS.values()) | {"own", "good", "comfortable", "relaxed", "walking"}
 # A style phrase in the words a person may use -> its more_ros.command.STYLE_PHRASES key.
