@@ -160,6 +160,34 @@ def test_critic_advantage_is_the_logged_actions_q_against_the_best_first_bin():
     assert found.tolist() == pytest.approx([0.9 - sig(3), -0.5], rel=1e-5)
 
 
+def test_per_dimension_advantage_is_what_each_bin_adds_to_the_bins_before_it():
+    logits = torch.zeros(1, 12, V)                   # every Q = 0.5
+    bins = torch.full((1, 12), 4, dtype=torch.long)
+    _set_bin(logits, 0, 0, 4, 1.0)                   # Q(s, a^1) = sig(1)
+    _set_bin(logits, 0, 0, 9, 2.0)                   # the first dimension's best bin: sig(2)
+    _set_bin(logits, 0, 1, 4, -1.0)                  # a^2 loses against a^1's value
+    _set_bin(logits, 0, 1, 5, 4.0)                   # a bin not taken does not count past the first
+    _set_bin(logits, 0, 11, 4, 3.0)                  # T's bin adds to Q(s, a^{1:11}) = 0.5
+    found = critic_advantages(logits, bins, LAYOUT, per_dimension=True)[0].tolist()
+    expected = [sig(1) - sig(2), sig(-1) - sig(1), 0.5 - sig(-1)] + [0.0] * 8 + [sig(3) - 0.5]
+    assert found == pytest.approx(expected, abs=1e-6)
+    with pytest.raises(ValueError, match="per-dimension"):
+        critic_advantages(logits, bins, LAYOUT, returns=torch.tensor([1.0]), per_dimension=True)
+
+
+def test_per_token_advantage_weights_weigh_each_tokens_cross_entropy():
+    logits = torch.randn(2, 12, V)
+    ids = LAYOUT.action_ids(torch.randint(0, 256, (2, 12)))
+    advantages = torch.zeros(2, 12)
+    advantages[1, 3] = -0.3
+    loss, w = advantage_weighted_imitation_loss(logits, ids, advantages, 0.1, 8.0)
+    assert w.shape == (2, 12)
+    raw = torch.exp(advantages / 0.1)
+    assert w.flatten().tolist() == pytest.approx((raw / raw.mean()).flatten().tolist(), rel=1e-5)
+    per_token = torch.stack([torch.nn.functional.cross_entropy(logits[i], ids[i], reduction="none") for i in range(2)])
+    assert loss.item() == pytest.approx((w * per_token).mean().item(), rel=1e-5)
+
+
 def test_advantage_weights_divide_by_their_mean_and_are_capped():
     logits = torch.randn(3, 12, V)
     ids = LAYOUT.action_ids(torch.randint(0, 256, (3, 12)))

@@ -35,10 +35,15 @@ class LossWeights:
     monte_carlo_bound: bool = True
 
 
+def token_cross_entropy(logits: torch.Tensor, action_ids: torch.Tensor) -> torch.Tensor:
+    """(B, 12) the cross-entropy of each action token over the whole vocabulary."""
+    ce = F.cross_entropy(logits.reshape(-1, logits.shape[-1]).float(), action_ids.reshape(-1), reduction="none")
+    return ce.view(logits.shape[0], -1)
+
+
 def frame_cross_entropy(logits: torch.Tensor, action_ids: torch.Tensor) -> torch.Tensor:
     """(B,) each frame's mean cross-entropy of its action tokens over the whole vocabulary."""
-    ce = F.cross_entropy(logits.reshape(-1, logits.shape[-1]).float(), action_ids.reshape(-1), reduction="none")
-    return ce.view(logits.shape[0], -1).mean(-1)
+    return token_cross_entropy(logits, action_ids).mean(-1)
 
 
 def imitation_loss(logits: torch.Tensor, action_ids: torch.Tensor) -> torch.Tensor:
@@ -53,27 +58,39 @@ def logged_return(success: torch.Tensor, steps_to_end: torch.Tensor, gamma: floa
 
 @torch.no_grad()
 def critic_advantages(critic_logits: torch.Tensor, action_bins: torch.Tensor, layout: PromptLayout,
-                      returns: torch.Tensor | None = None) -> torch.Tensor:
+                      returns: torch.Tensor | None = None, per_dimension: bool = False) -> torch.Tensor:
     """(B,) A(s, a) = Q(s, a) - V(s) from a trained Q-function's logits, teacher forced with ``action_bins``.
 
     Q(s, a) is the last dimension's Q of the logged action (all 12 bins chosen); V(s) the first
     dimension's best bin, which by the chain of maxes of eq. 7 is max_a Q(s, a). So A <= 0 where
     the critic is consistent, and 0 where the logged action is its greedy one. With ``returns``
     (B,) the logged return takes Q(s, a)'s place (AWR's advantage, the critic as its baseline).
+
+    ``per_dimension``: (B, 12), what each logged bin adds given the bins before it,
+    A_i = Q(s, a^{1:i}) - Q(s, a^{1:i-1}), and A_1 = Q(s, a^1) - max_b Q(s, b). Under SARSA
+    backups Q(s, a^{1:i-1}) is the behaviour's mean over a^i of Q(s, a^{1:i}), so A_i is the
+    bin's advantage over what the data did there; under eq. 7's maxes it is <= 0 as above.
     """
     q = torch.sigmoid(layout.action_logits(critic_logits).float())               # (B, 12, 256)
+    if per_dimension:
+        if returns is not None:
+            raise ValueError("per-dimension advantages take the critic's Q, not the logged return")
+        taken = q.gather(-1, action_bins[..., None]).squeeze(-1)                  # (B, 12)
+        before = torch.cat([q[:, :1].amax(-1), taken[:, :-1]], dim=1)
+        return taken - before
     q_taken = q[:, -1].gather(-1, action_bins[:, -1:]).squeeze(-1) if returns is None else returns.float()
     return q_taken - q[:, 0].amax(-1)
 
 
 def advantage_weighted_imitation_loss(logits: torch.Tensor, action_ids: torch.Tensor, advantages: torch.Tensor,
                                       temperature: float, max_weight: float) -> tuple[torch.Tensor, torch.Tensor]:
-    """Cross-entropy of the logged actions, frame i weighted by exp(A_i / temperature) (AWR, CRR).
+    """Cross-entropy of the logged actions, frame i weighted by exp(A_i / temperature) (AWR, CRR);
+    with advantages (B, 12), token i, d by exp(A_id / temperature).
 
     The weights are divided by their batch mean, so that the step size is imitation's whatever the
     advantages' level, then capped at ``max_weight`` (one frame cannot carry a batch). -> (loss, weights).
     """
-    ce = frame_cross_entropy(logits, action_ids)
+    ce = token_cross_entropy(logits, action_ids) if advantages.dim() == 2 else frame_cross_entropy(logits, action_ids)
     weights = torch.exp((advantages - advantages.max()) / temperature)   # shifted: no overflow; the mean cancels it
     weights = (weights / weights.mean()).clamp(max=max_weight)
     return (weights * ce).mean(), weights

@@ -68,6 +68,7 @@ from more_ros.rl.synthetic_dataset import SyntheticDataset
 
 SECTION = "more_train"
 OBJECTIVES = ("rl", "il", "critic_weighted")
+AWR_ADVANTAGES = ("q", "return", "per_dimension")
 BACKUPS = ("max", "sarsa")  # rl.losses.bellman_targets
 CHECKPOINT_RE = re.compile(r"step_(\d+)\.safetensors$")
 
@@ -113,7 +114,8 @@ class TrainConfig:
     awr_max_weight: float = 8.0
     # "q": A = Q(s, a) - V(s), both the critic's; "return": the logged return success * gamma^steps_to_end
     # in Q(s, a)'s place (AWR; a relabelled frame's label gets its episode's return, as if it had been
-    # executed)
+    # executed); "per_dimension": each token weighted by what its bin adds to the Q of the bins
+    # before it (losses.critic_advantages; with a SARSA critic, the advantage over the data's bin)
     awr_advantage: str = "q"
     # Q diagnostics (more_ros.rl.diagnostics) every diagnostic_every steps (0: never) on up to
     # diagnostic_frames frames of the held-out episodes: those whose index % holdout_every is
@@ -163,8 +165,8 @@ class TrainConfig:
         if self.objective == "critic_weighted":
             if not self.critic:
                 raise ValueError("objective 'critic_weighted' needs critic: the policy file of an 'rl' run")
-            if self.awr_advantage not in ("q", "return"):
-                raise ValueError(f"awr_advantage {self.awr_advantage!r} must be 'q' or 'return'")
+            if self.awr_advantage not in AWR_ADVANTAGES:
+                raise ValueError(f"awr_advantage {self.awr_advantage!r} must be one of {', '.join(AWR_ADVANTAGES)}")
             if self.awr_temperature <= 0 or self.awr_max_weight < 1:
                 raise ValueError(f"awr_temperature={self.awr_temperature} must be > 0 and "
                                  f"awr_max_weight={self.awr_max_weight} >= 1")
@@ -458,7 +460,8 @@ class Trainer:
             if self.cfg.awr_advantage == "return":
                 returns = with_labels(logged_return(batch["success"].to(dev), batch["steps_to_end"].to(dev),
                                                     self.weights.gamma))
-            advantages = critic_advantages(critic_logits, row_bins, layout, returns)
+            advantages = critic_advantages(critic_logits, row_bins, layout, returns,
+                                           per_dimension=self.cfg.awr_advantage == "per_dimension")
             out["awr"], weights = advantage_weighted_imitation_loss(
                 logits_all, rows[2], advantages, self.cfg.awr_temperature, self.cfg.awr_max_weight)
             out["loss"] = out["awr"] + self.weights.beta * out["moe"]
