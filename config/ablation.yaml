@@ -27,12 +27,14 @@ recipe:
       rows: {more: table2_more, wo_rl: table2_wo_rl, wo_moe: table2_wo_moe, wo_suboptimal: table2_wo_suboptimal,
              quart_like: table2_quart_like, more_pure: table2_more_pure, more_bc03: table2_more_bc03,
              more_bc01: table2_more_bc01, more_critic: table2_more_critic, more_awr: table2_more_awr,
-             il_all: table2_il_all, more_sarsa: table2_more_sarsa}
+             il_all: table2_il_all, more_sarsa: table2_more_sarsa,
+             more_critic_dims: table2_more_critic_dims}
       labels: {more: MoRE + BC, wo_rl: w/o RL, wo_moe: w/o MoE, wo_suboptimal: w/o sub-optimal,
                quart_like: QUART-like, more_pure: MoRE (pure RL), more_bc03: MoRE + BC (bc_weight 0.3),
                more_bc01: MoRE + BC (bc_weight 0.1), more_critic: MoRE critic-weighted (one-step RL),
                more_awr: MoRE critic-weighted by return (AWR), il_all: imitation of expert + sub-optimal,
-               more_sarsa: MoRE (pure RL) with SARSA backups (one-step RL)}
+               more_sarsa: MoRE (pure RL) with SARSA backups (one-step RL),
+               more_critic_dims: MoRE critic-weighted per dimension, SARSA critic (one-step RL)}
     stages:
       # the same collection as config/recipe.yaml's finetune_bags: one DATA dir serves both
       - {name: finetune_bags, collect: {suite: suite_train.yaml, episodes: 1440, suboptimal_fraction: 0.3}}
@@ -96,3 +98,13 @@ recipe:
                                                raw_instructions: true}}
       - {name: table2_more_sarsa_heldout, eval: {checkpoint: table2_more_sarsa, suite: suite_heldout.yaml,
                                                  raw_instructions: true}}
+      # critic-weighted imitation with that critic, each token weighted by what its bin adds to the
+      # Q of the bins before it (the advantage over the data's bin there; not the paper's method).
+      # T = 0.2: the advantages' standard deviation over 40 training batches, as for the other rows
+      - {name: table2_more_critic_dims, train: {config: train_critic_weighted.yaml, data: table2_ds, steps: 4000,
+                                                critic: table2_more_sarsa,
+                                                set: {<<: *budget, awr_advantage: per_dimension, awr_temperature: 0.2}}}
+      - {name: table2_more_critic_dims_train, eval: {checkpoint: table2_more_critic_dims, suite: suite_train.yaml,
+                                                     raw_instructions: true}}
+      - {name: table2_more_critic_dims_heldout, eval: {checkpoint: table2_more_critic_dims, suite: suite_heldout.yaml,
+                                                       raw_instructions: true}}

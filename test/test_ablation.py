@@ -15,14 +15,14 @@ from more_ros.rl.trainer import add_arguments, train_config
 
 ROOT = Path(__file__).resolve().parents[1]
 ROWS = ("more", "wo_rl", "wo_moe", "wo_suboptimal", "quart_like", "more_pure", "more_bc03", "more_bc01",
-        "more_critic", "more_awr", "il_all", "more_sarsa")
+        "more_critic", "more_awr", "il_all", "more_sarsa", "more_critic_dims")
 
 
 def test_the_rows_differ_only_where_the_papers_rows_differ():
     recipe = Recipe.load("ablation.yaml")
     runner = Runner(recipe, Path("d"), Path("r"))
     trains = {s.name: s for s in recipe.stages if s.kind == "train"}
-    assert len(trains) == 12
+    assert len(trains) == 13
     # the same data, steps, schedule and held-out episodes for every row (the bc_weight sweep's
     # rows set their cross-entropy weight on top, the control of critic weighting its data filter)
     assert {s.spec["data"] for s in trains.values()} == {"table2_ds"}
@@ -45,7 +45,8 @@ def test_the_rows_differ_only_where_the_papers_rows_differ():
                 "table2_more_bc03": ("more", "rl", "all"), "table2_more_bc01": ("more", "rl", "all"),
                 "table2_more_critic": ("more", "critic_weighted", "all"),
                 "table2_more_awr": ("more", "critic_weighted", "all"), "table2_il_all": ("more", "il", "all"),
-                "table2_more_sarsa": ("more", "rl", "all")}
+                "table2_more_sarsa": ("more", "rl", "all"),
+                "table2_more_critic_dims": ("more", "critic_weighted", "all")}
     for name, (variant, objective, data_filter) in expected.items():
         c = configs[name]
         assert (c.variant, c.objective, c.data_filter) == (variant, objective, data_filter), name
@@ -60,12 +61,14 @@ def test_the_rows_differ_only_where_the_papers_rows_differ():
     sarsa, pure = configs["table2_more_sarsa"], configs["table2_more_pure"]  # the pure row but for its backups
     assert (sarsa.backup, pure.backup) == ("sarsa", "max")
     assert all(getattr(sarsa, f) == getattr(pure, f) for f in fields)
-    # the critic-weighted rows read the pure row's Q-function, from the stage that made it
-    for name, advantage in (("table2_more_critic", "q"), ("table2_more_awr", "return")):
+    # the critic-weighted rows read the pure row's or the SARSA row's Q-function, from the stage that made it
+    for name, advantage, source in (("table2_more_critic", "q", "table2_more_pure"),
+                                    ("table2_more_awr", "return", "table2_more_pure"),
+                                    ("table2_more_critic_dims", "per_dimension", "table2_more_sarsa")):
         critic = trains[name]
-        assert critic.spec["critic"] == "table2_more_pure" and "table2_more_pure" in critic.inputs
+        assert critic.spec["critic"] == source and source in critic.inputs
         argv = runner.argv(critic)
-        assert argv[argv.index("--critic") + 1] == str(runner.marker(trains["table2_more_pure"]))
+        assert argv[argv.index("--critic") + 1] == str(runner.marker(trains[source]))
         assert configs[name].awr_advantage == advantage
     # every row is evaluated on both suites, 25 episodes per task, as the model reads the instructions typed
     for name in trains:

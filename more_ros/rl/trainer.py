@@ -470,8 +470,8 @@ class Trainer:
             suboptimal = torch.cat([~expert, expert.new_zeros(int(extra.sum()))])
             if suboptimal.any():
                 out["awr_weight_suboptimal"] = weights[suboptimal].mean()
-            # the share of the batch that carries the step: (sum w)^2 / (n sum w^2)
-            out["awr_effective_share"] = weights.sum().pow(2) / (len(weights) * weights.pow(2).sum())
+            # the share of the batch (of its tokens, per dimension) that carries the step: (sum w)^2 / (n sum w^2)
+            out["awr_effective_share"] = weights.sum().pow(2) / (weights.numel() * weights.pow(2).sum())
             return out
         with torch.no_grad(), self.autocast:
             target_logits = functional_call(self.model, self.target, (patches, prefix, action_ids),
