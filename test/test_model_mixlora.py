@@ -385,6 +385,21 @@ def test_glyph_affinity_marks_the_patches_of_the_named_letter_only():
         ModelConfig(glyph_affinity=True, backbone_dir="/somewhere")
 
 
+def test_the_glyph_features_pooling_and_named_letter_test_are_exact_rewrites():
+    """grid_max_pool is adaptive max pooling, in ops an ONNX graph has; names_letter is embed's test."""
+    import torch.nn.functional as F
+
+    from more_ros.model.letters import MATCH_SIZES_PX, grid_max_pool
+
+    for size in (*MATCH_SIZES_PX, 120, 13, 8):  # the sizes that divide by the grid and those that do not
+        x = torch.randn(2, 3, size, size)
+        assert torch.equal(grid_max_pool(x, 8), F.adaptive_max_pool2d(x, 8)), size
+    model = MoreModel(ModelConfig(**TINY, glyph_affinity=True)).eval()
+    ids = model.layout.prefix_ids(["crawl under the bar", "go to the letter b"])
+    assert [model.names_letter(ids[i:i + 1]) for i in range(2)] == [False, True] and model.names_letter(ids)
+    assert not MoreModel(ModelConfig(**TINY)).names_letter(ids)  # no glyph features at all
+
+
 def test_a_model_built_on_a_device_draws_its_backbone_there_and_the_cpu_build_is_unchanged():
     on_cpu = MoreModel(ModelConfig(**TINY), device="cpu")
     assert on_cpu.backbone_identity == MoreModel(ModelConfig(**TINY)).backbone_identity  # same seeded weights

@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from more_ros.model import onnx_decoder
-from more_ros.model.onnx_decoder import GRAPHS
+from more_ros.model.onnx_decoder import GRAPHS, graphs_of
 from more_ros.model.more import ModelConfig, MoreModel
 from more_ros.model.policy import MorePolicy
 
@@ -68,6 +68,12 @@ def test_a_graph_is_exported_once_per_model_and_a_failed_export_leaves_nothing(c
     with pytest.raises(KeyboardInterrupt):
         MorePolicy(tiny_model(1), engine="onnx")  # other weights: another graph
     assert sorted(cache.iterdir()) == exported
+
+
+def test_the_glyph_features_guess_pass_is_exported_only_for_a_model_that_has_them():
+    assert graphs_of(tiny_model(0)) == GRAPHS == ("guess", "guess_glyphs", "recheck")
+    torch.manual_seed(0)
+    assert graphs_of(MoreModel(ModelConfig(**{**TINY, "glyph_affinity": False}))) == ("guess", "recheck")
 
 
 def test_an_unknown_engine_is_refused_by_name():

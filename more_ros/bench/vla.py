@@ -172,9 +172,8 @@ def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, 
     torch_ms = timed.get("torch", ms)
     decoder_ms = None
     if policy.onnx_decoder is not None:
-        with torch.inference_mode():
-            embeds = policy.model.embed(*policy.model_inputs(image[None], [INSTRUCTION]))
-        decoder_ms = 1000.0 * median_seconds(lambda: policy.onnx_decoder(embeds, None), repeats)
+        inputs = policy.model_inputs(image[None], [INSTRUCTION])
+        decoder_ms = 1000.0 * median_seconds(lambda: policy.onnx_decoder(*inputs, None), repeats)
 
     model = policy.model
     patches = patchify(torch.from_numpy(image)[None], model.cfg.patch_size)
@@ -194,7 +193,7 @@ def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, 
     variants = interleaved_ms({name: (lambda each: lambda: each.act(image, INSTRUCTION))(each)
                                for name, each in compared.items()}, repeats)
     roof = roofline.measure(stepwise, image, INSTRUCTION, repeats)  # the phases as eager torch runs them
-    train = train_samples_per_s(train_steps, train_batch, model.cfg)
+    train = train_samples_per_s(train_steps, train_batch, model.cfg) if train_steps > 0 else {}
     result = {
         "engine": engine,
         "ms_per_action": round(ms, 2),
@@ -217,9 +216,9 @@ def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, 
         "kv_cache_speedup": round(cache["no_cache"] / cache["cache"], 2),
         "moe_overhead_ratio": round(variants["more"] / variants["dense"], 3),
         "fusion_speedup": round(variants["more_unfused"] / variants["more"], 2),
-        "train_samples_per_s": round(train["loader"], 2),
-        "train_samples_per_s_inline": round(train["inline"], 2),  # the old path, same run
-        "train_speedup": round(train["loader"] / train["inline"], 2),
+        "train_samples_per_s": round(train["loader"], 2) if train else None,  # None: --train-steps 0
+        "train_samples_per_s_inline": round(train["inline"], 2) if train else None,  # the old path, same run
+        "train_speedup": round(train["loader"] / train["inline"], 2) if train else None,
         # opt-in bf16 autocast on a CPU with bf16 instructions (None without them), same run
         "train_samples_per_s_bf16": round(train["bf16"], 2) if "bf16" in train else None,
         "train_bf16_speedup": round(train["bf16"] / train["inline"], 2) if "bf16" in train else None,
@@ -272,7 +271,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="inference engine timed as ms_per_action (eager torch is timed beside it)")
     parser.add_argument("--repeats", type=int, default=30, help="timed repeats per figure (median)")
     parser.add_argument("--checkpoint", help="a MoRE checkpoint (default: DEFAULT_CHECKPOINT if it exists)")
-    parser.add_argument("--train-steps", type=int, default=10, help="training steps timed for train_samples_per_s")
+    parser.add_argument("--train-steps", type=int, default=10,
+                        help="training steps timed for train_samples_per_s (0: the training figures are not measured)")
 
 
 def run(args) -> int:

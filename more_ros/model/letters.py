@@ -37,6 +37,7 @@ MATCH_SIZES_PX = (96, 72, 54, 42)
 # the other boxes 0.04 (0.05).
 LETTER_TEMPERATURE = 0.02
 LETTER_LEVEL, LETTER_LEVEL_WIDTH = 0.6, 0.05
+EXP_FLOOR = -80.0  # exp(-80) = 1.8e-35: above float32's subnormals (below 1.2e-38)
 
 
 def glyph_templates(size_px: int = TEMPLATE_PX) -> torch.Tensor:
@@ -55,6 +56,21 @@ def box_means(x: torch.Tensor, k: int) -> torch.Tensor:
     """
     s = F.pad(x.double().cumsum(2).cumsum(3), (1, 0, 1, 0))
     return ((s[..., k:, k:] - s[..., :-k, k:] - s[..., k:, :-k] + s[..., :-k, :-k]) / (k * k)).to(x.dtype)
+
+
+def _pool_windows(n: int, grid: int) -> torch.Tensor:
+    """(grid, k) the indices of adaptive pooling's windows [floor(i n / grid), ceil((i + 1) n / grid)),
+    each padded to the longest with its own last index (which leaves a max unchanged)."""
+    bounds = [((i * n) // grid, -(-(i + 1) * n // grid)) for i in range(grid)]
+    k = max(end - start for start, end in bounds)
+    return torch.tensor([[min(start + j, end - 1) for j in range(k)] for start, end in bounds])
+
+
+def grid_max_pool(x: torch.Tensor, grid: int) -> torch.Tensor:
+    """F.adaptive_max_pool2d(x, grid) for x (B, C, H, W), in gathers and maxes (the same numbers),
+    which an ONNX graph has where it has no adaptive pooling (onnx_decoder exports this)."""
+    rows, cols = _pool_windows(x.shape[-2], grid), _pool_windows(x.shape[-1], grid)
+    return x[..., rows, :].amax(-2)[..., cols].amax(-1)
 
 
 def named_letter_score(ink: torch.Tensor, templates: torch.Tensor, letter: torch.Tensor, grid: int,
@@ -76,11 +92,18 @@ def named_letter_score(ink: torch.Tensor, templates: torch.Tensor, letter: torch
         mean, mean_sq = box_means(torch.cat([image, image.square()], 1), k).split(1, dim=1)
         spread = (mean_sq - mean.square()).clamp_min(0.0).sqrt() * k  # the window's centred norm
         corr = F.conv2d(image, templates) / (spread + flat_floor * k)  # (B, 26, h, w)
+        best_corr = corr.amax(1, keepdim=True)
         logits = corr / LETTER_TEMPERATURE  # the named letter's softmax share, without the other 25 shares
-        which = (logits.gather(1, pick.expand(-1, 1, *corr.shape[2:])) - logits.logsumexp(1, keepdim=True)).exp()
-        lettered = torch.sigmoid((corr.amax(1, keepdim=True) - LETTER_LEVEL) / LETTER_LEVEL_WIDTH)
+        peak = best_corr / LETTER_TEMPERATURE  # logits.amax(1): a positive divisor keeps the max
+        # logsumexp written out, its exponents clamped at EXP_FLOOR: most shares are far below
+        # e^-80, and exp of them makes subnormal floats, which the CPU computes about 10x slower
+        # (2.7 ms of the 96-px size's 3 ms); a share under e^-80 adds nothing to a float32 sum of
+        # at least 1, so the sum is the same and a named letter's share under e^-80 reads e^-80
+        logsumexp = peak + (logits - peak).clamp_min(EXP_FLOOR).exp().sum(1, keepdim=True).log()
+        which = (logits.gather(1, pick.expand(-1, 1, *corr.shape[2:])) - logsumexp).clamp_min(EXP_FLOOR).exp()
+        lettered = torch.sigmoid((best_corr - LETTER_LEVEL) / LETTER_LEVEL_WIDTH)
         score = F.pad(which * lettered, (k // 2, k - 1 - k // 2, k // 2, k - 1 - k // 2))
-        pooled = F.adaptive_max_pool2d(score, grid)
+        pooled = grid_max_pool(score, grid)
         best = pooled if best is None else torch.maximum(best, pooled)
     return best.flatten(1)
 

@@ -393,12 +393,14 @@ class MoreModel(nn.Module):
         return [m.last_router_probs for m in self.moe_layers()]
 
     def embed(self, patches: torch.Tensor | None, ids: torch.Tensor,
-              unseen: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
+              unseen: tuple[torch.Tensor, torch.Tensor] | None = None, glyphs: bool | None = None) -> torch.Tensor:
         """Image patches go where the placeholders are: the first num_patches positions.
 
         ``unseen`` (mask (B, P) bool, vectors (B, P, d)) over the first P positions (the prefix):
         the masked ones take the given vectors instead of their token's embedding
-        (PromptLayout.unseen_word_noise).
+        (PromptLayout.unseen_word_noise). ``glyphs``: whether the glyph features are computed
+        (None: where an instruction names a letter, ``names_letter``; a static graph is traced
+        one way or the other, and rows that name no letter get zeros either way).
         """
         if self.layout.newline_id is not None:  # Fuyu's own layout: as FuyuForCausalLM places the patches
             if unseen is not None:
@@ -426,9 +428,15 @@ class MoreModel(nn.Module):
             vision = vision + self.patch_position.to(vision.dtype)
         if self.glyph_affinity is not None:
             letter, named = self._named_letter(text_ids)
-            if bool(named.any()):  # the feature is zero where no letter is named: skip the matching
+            if bool(named.any()) if glyphs is None else glyphs:  # zero where no letter is named: skip the matching
                 vision = vision + self.glyph_affinity(patches, letter, named).to(vision.dtype)
         return torch.cat([vision, text], dim=1)
+
+    def names_letter(self, ids: torch.Tensor) -> bool:
+        """Whether ``embed`` computes glyph features for these prefix ids (B, P): some row names a letter."""
+        if self.glyph_affinity is None or self.layout.newline_id is not None:
+            return False
+        return bool(self._named_letter(ids[:, self.cfg.num_patches:])[1].any())
 
     def _named_letter(self, text_ids: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The letter each instruction names (B,) as an index into LETTERS, and whether it names one.

@@ -1,13 +1,14 @@
-"""MoRE's guess-and-check decode (more.speculative_decode) in ONNX Runtime: two graphs, the
-guess pass (the prefix and a guess of the action tokens, each dimension's argmax, the prefix's
-keys and values) and the recheck pass (the action tokens again against those keys), so that a
-right guess costs one call (MorePolicy(engine="onnx")).
+"""MoRE's guess-and-check decode (more.speculative_decode) in ONNX Runtime: the guess pass (the
+embedding of the image patches and the instruction, the prefix and a guess of the action
+tokens, each dimension's argmax, the prefix's keys and values) and the recheck pass (the action
+tokens again against those keys), so that a right guess costs one call (MorePolicy(engine="onnx")).
 
 Why: at the small model's size a decode step is about 130 small ops, and torch's eager
 dispatch costs several microseconds per op whatever its work; ONNX Runtime runs the same graph
-with far less per op (docs/experiments.md, "VLA inference in ONNX Runtime"). The embedding stays
-in torch: whether the glyph features run depends on the instruction, which a static graph cannot
-branch on.
+with far less per op (docs/experiments.md, "VLA inference in ONNX Runtime"). The glyph features
+(some 200 ops at four image sizes) are in the guess pass too: whether they run depends on the
+instruction, which a static graph cannot branch on, so the guess pass is exported twice, with
+them ("guess_glyphs", for instructions that name a letter) and without ("guess").
 
 The graphs are exported (torch.onnx, dynamo) on first use of a model and cached under
 ``cache_dir()`` by a key of its weights, configuration and the library versions, so a later
@@ -32,7 +33,7 @@ import torch
 from more_ros import command
 from more_ros.model.more import KVCache, MoreModel, speculative_decode, weights_fingerprint
 
-GRAPH_VERSION = 2  # bump when the exported computation changes
+GRAPH_VERSION = 3  # bump when the exported computation changes
 
 
 def cache_dir() -> Path:
@@ -43,13 +44,15 @@ def cache_dir() -> Path:
 
 
 class _GuessPass(torch.nn.Module):
-    """embeds (B, P, d), guess (B, 12) -> bins (B, 12), then the prefix's keys and values per layer."""
+    """patches (B, N, p * p * 3), prefix ids (B, P), guess (B, 12) -> bins (B, 12), then the
+    prefix's keys and values per layer; ``glyphs``: with the glyph features or without."""
 
-    def __init__(self, model: MoreModel):
+    def __init__(self, model: MoreModel, glyphs: bool):
         super().__init__()
-        self.model = model
+        self.model, self.glyphs = model, glyphs
 
-    def forward(self, embeds: torch.Tensor, guess: torch.Tensor):
+    def forward(self, patches: torch.Tensor, ids: torch.Tensor, guess: torch.Tensor):
+        embeds = self.model.embed(patches, ids, glyphs=self.glyphs)
         cache = self.model._cache(embeds)
         bins = self.model.guess_pass(embeds, guess, cache)
         p = embeds.shape[1]
@@ -69,7 +72,12 @@ class _RecheckPass(torch.nn.Module):
         return self.model.recheck_pass(guess, cache, keys_values[0].shape[2])
 
 
-GRAPHS = ("guess", "recheck")
+GRAPHS = ("guess", "guess_glyphs", "recheck")
+
+
+def graphs_of(model: MoreModel) -> tuple[str, ...]:
+    """The graphs ``model`` runs: the glyph features' guess pass only where it has them."""
+    return tuple(g for g in GRAPHS if g != "guess_glyphs" or model.glyph_affinity is not None)
 
 
 def graph_key(model: MoreModel) -> str:
@@ -89,9 +97,12 @@ def export(model: MoreModel, path: Path, graph: str, batch: int, prefix_len: int
     inline, to ``path``. Static shapes: a dynamic batch made the export take 3x as long."""
     path.parent.mkdir(parents=True, exist_ok=True)
     guess = torch.zeros(batch, command.NUM_DIMS, dtype=torch.long)
-    if graph == "guess":
-        module, inputs = _GuessPass(model), (torch.zeros(batch, prefix_len, model.cfg.hidden_size), guess)
-        input_names, output_names = ["embeds", "guess"], ["bins", *kv_names(model)]
+    if graph in ("guess", "guess_glyphs"):
+        cfg = model.cfg
+        patches = torch.zeros(batch, cfg.num_patches, cfg.patch_size * cfg.patch_size * 3)
+        ids = model.layout.prefix_ids(["go to the letter a"] * batch)  # any instruction: the shapes are fixed
+        module, inputs = _GuessPass(model, graph == "guess_glyphs"), (patches, ids, guess)
+        input_names, output_names = ["patches", "ids", "guess"], ["bins", *kv_names(model)]
     else:
         # one tensor each: inputs that are one object are traced as one input
         kv = [torch.zeros(batch, model.num_heads, prefix_len, model.head_dim) for _ in range(2 * len(model.layers))]
@@ -113,10 +124,11 @@ def export(model: MoreModel, path: Path, graph: str, batch: int, prefix_len: int
 
 
 class OnnxDecoder:
-    """embeds (B, P, d) float32 and a draft (B, 12) or None -> (bins (B, 12) int64, passes), the
-    bins MoreModel.decode_embeds gives.
+    """patches (B, N, p * p * 3) float32, prefix ids (B, P) and a draft (B, 12) or None ->
+    (bins (B, 12) int64, passes), the bins MoreModel.decode gives.
 
-    Two graphs per batch size, exported when a batch of that size first comes (vla_node: 1)."""
+    Three graphs per batch size (two without glyph features), exported when a batch of that
+    size first comes (vla_node: 1)."""
 
     def __init__(self, model: MoreModel, threads: int | None = None, directory: Path | None = None):
         if model.cfg.backbone_dir:  # its prefix has a padding mask (PromptLayout.attended), not exported
@@ -142,7 +154,7 @@ class OnnxDecoder:
     def graphs(self, batch: int) -> dict[str, ort.InferenceSession]:
         if batch not in self.sessions:
             sessions = {}
-            for graph in GRAPHS:
+            for graph in graphs_of(self.model):
                 path = self.path(graph, batch)
                 if not path.is_file():
                     print(f"more_ros: exporting this model's {graph} pass to ONNX (first use here, about 10 s): "
@@ -152,17 +164,20 @@ class OnnxDecoder:
             self.sessions[batch] = sessions
         return self.sessions[batch]
 
-    def __call__(self, embeds: torch.Tensor, draft: torch.Tensor | None = None) -> tuple[torch.Tensor, int]:
-        x = np.ascontiguousarray(embeds.detach().float().cpu().numpy())
-        sessions = self.graphs(x.shape[0])
+    def __call__(self, patches: torch.Tensor, ids: torch.Tensor,
+                 draft: torch.Tensor | None = None) -> tuple[torch.Tensor, int]:
+        inputs = {"patches": np.ascontiguousarray(patches.detach().float().cpu().numpy()),
+                  "ids": np.ascontiguousarray(ids.cpu().numpy())}
+        sessions = self.graphs(inputs["patches"].shape[0])
+        guess_graph = sessions["guess_glyphs" if self.model.names_letter(ids) else "guess"]
         keys_values: dict[str, np.ndarray] = {}
 
         def guess_pass(guess: torch.Tensor) -> torch.Tensor:
-            bins, *kv = sessions["guess"].run(None, {"embeds": x, "guess": guess.numpy()})
+            bins, *kv = guess_graph.run(None, {**inputs, "guess": guess.numpy()})
             keys_values.update(zip(self.kv_names, kv))
             return torch.from_numpy(bins)
 
         def recheck_pass(guess: torch.Tensor) -> torch.Tensor:
             return torch.from_numpy(sessions["recheck"].run(None, {"guess": guess.numpy(), **keys_values})[0])
 
-        return speculative_decode(guess_pass, recheck_pass, draft, x.shape[0])
+        return speculative_decode(guess_pass, recheck_pass, draft, inputs["patches"].shape[0])

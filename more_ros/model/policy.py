@@ -85,14 +85,15 @@ class MorePolicy:
     def act_bins(self, images, instructions: list[str]) -> np.ndarray:
         """uint8 images (B, H, W, 3) + B instructions -> bins (B, 12)."""
         patches, ids = self.model_inputs(images, instructions)
-        embeds = self.model.embed(patches, ids)
-        draft = self.draft if self.draft is not None and self.draft.shape[0] == embeds.shape[0] else None
-        if self.onnx_decoder is not None:  # without a draft every pass's bins are the next guess
-            bins, self.last_passes = self.onnx_decoder(embeds, draft if self.speculative else None)
-        elif self.speculative and draft is not None:
-            bins, self.last_passes = self.model.decode_speculative(embeds, draft, self.model.layout.attended(ids))
-        else:  # no guess yet, or asked for: step by step
-            bins, self.last_passes = self.model.decode_embeds(embeds, self.model.layout.attended(ids)), command.NUM_DIMS
+        draft = self.draft if self.draft is not None and self.draft.shape[0] == patches.shape[0] else None
+        if self.onnx_decoder is not None:  # embedding and decode; with no draft each pass's bins are the next guess
+            bins, self.last_passes = self.onnx_decoder(patches, ids, draft if self.speculative else None)
+        else:
+            embeds, attended = self.model.embed(patches, ids), self.model.layout.attended(ids)
+            if self.speculative and draft is not None:
+                bins, self.last_passes = self.model.decode_speculative(embeds, draft, attended)
+            else:  # no guess yet, or asked for: step by step
+                bins, self.last_passes = self.model.decode_embeds(embeds, attended), command.NUM_DIMS
         self.draft = bins
         return bins.cpu().numpy()
 
