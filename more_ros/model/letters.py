@@ -37,7 +37,6 @@ MATCH_SIZES_PX = (96, 72, 54, 42)
 # the other boxes 0.04 (0.05).
 LETTER_TEMPERATURE = 0.02
 LETTER_LEVEL, LETTER_LEVEL_WIDTH = 0.6, 0.05
-EXP_FLOOR = -80.0  # exp(-80) = 1.8e-35: above float32's subnormals (below 1.2e-38)
 
 
 def glyph_templates(size_px: int = TEMPLATE_PX) -> torch.Tensor:
@@ -85,6 +84,7 @@ def named_letter_score(ink: torch.Tensor, templates: torch.Tensor, letter: torch
     """
     k = templates.shape[-1]
     pick = letter[:, None, None, None]
+    exporting = torch.onnx.is_in_onnx_export()  # ops ONNX Runtime has, or runs fast, in the same numbers
     best = None
     for size in MATCH_SIZES_PX:
         image = F.interpolate(ink, size=(size, size), mode="bilinear", align_corners=False,
@@ -94,16 +94,16 @@ def named_letter_score(ink: torch.Tensor, templates: torch.Tensor, letter: torch
         corr = F.conv2d(image, templates) / (spread + flat_floor * k)  # (B, 26, h, w)
         best_corr = corr.amax(1, keepdim=True)
         logits = corr / LETTER_TEMPERATURE  # the named letter's softmax share, without the other 25 shares
-        peak = best_corr / LETTER_TEMPERATURE  # logits.amax(1): a positive divisor keeps the max
-        # logsumexp written out, its exponents clamped at EXP_FLOOR: most shares are far below
-        # e^-80, and exp of them makes subnormal floats, which the CPU computes about 10x slower
-        # (2.7 ms of the 96-px size's 3 ms); a share under e^-80 adds nothing to a float32 sum of
-        # at least 1, so the sum is the same and a named letter's share under e^-80 reads e^-80
-        logsumexp = peak + (logits - peak).clamp_min(EXP_FLOOR).exp().sum(1, keepdim=True).log()
-        which = (logits.gather(1, pick.expand(-1, 1, *corr.shape[2:])) - logsumexp).clamp_min(EXP_FLOOR).exp()
+        if exporting:  # torch's logsumexp written out (the same numbers): ONNX Runtime's own over the
+            # channels took half of the exported features' time
+            peak = best_corr / LETTER_TEMPERATURE  # logits.amax(1): a positive divisor keeps the max
+            logsumexp = peak + (logits - peak).exp().sum(1, keepdim=True).log()
+        else:
+            logsumexp = logits.logsumexp(1, keepdim=True)
+        which = (logits.gather(1, pick.expand(-1, 1, *corr.shape[2:])) - logsumexp).exp()
         lettered = torch.sigmoid((best_corr - LETTER_LEVEL) / LETTER_LEVEL_WIDTH)
         score = F.pad(which * lettered, (k // 2, k - 1 - k // 2, k // 2, k - 1 - k // 2))
-        pooled = grid_max_pool(score, grid)
+        pooled = grid_max_pool(score, grid) if exporting else F.adaptive_max_pool2d(score, grid)
         best = pooled if best is None else torch.maximum(best, pooled)
     return best.flatten(1)
 

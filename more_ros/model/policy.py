@@ -3,11 +3,12 @@
     policy = MorePolicy.from_checkpoint(DEFAULT_CHECKPOINT)
     command12 = policy.act(image_uint8_hxwx3, "go to the red cube")
 
-``engine="onnx"`` runs the decode in ONNX Runtime (more_ros.model.onnx_decoder: the same bins,
-fewer microseconds per op); "torch" runs it eagerly. Either way the last action's bins are the
-guess that this action's decode checks (more.speculative_decode, ``speculative=True``): the
-greedy bins whatever the guess, in one pass over the prefix when it is right. Images of another
-size are resized (PIL, bilinear) to the model's input; anything but uint8 RGB is refused with a
+``engine="onnx"`` runs the embedding (glyph features included) and the decode in ONNX Runtime
+(more_ros.model.onnx_decoder: the same bins, fewer microseconds per op); "torch" runs them
+eagerly. Either way the last action's bins are the guess that this action's decode checks
+(more.speculative_decode, ``speculative=True``): the greedy bins whatever the guess, in one pass
+over the prefix when it is right. Images of another size are resized (PIL, bilinear) to the
+model's input; anything but uint8 RGB is refused with a
 ValueError. An empty instruction is allowed; an overlong one is truncated with a warning.
 """
 from __future__ import annotations
