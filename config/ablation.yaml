@@ -28,13 +28,14 @@ recipe:
              quart_like: table2_quart_like, more_pure: table2_more_pure, more_bc03: table2_more_bc03,
              more_bc01: table2_more_bc01, more_critic: table2_more_critic, more_awr: table2_more_awr,
              il_all: table2_il_all, more_sarsa: table2_more_sarsa,
-             more_critic_dims: table2_more_critic_dims}
+             more_critic_dims: table2_more_critic_dims, il_success: table2_il_success}
       labels: {more: MoRE + BC, wo_rl: w/o RL, wo_moe: w/o MoE, wo_suboptimal: w/o sub-optimal,
                quart_like: QUART-like, more_pure: MoRE (pure RL), more_bc03: MoRE + BC (bc_weight 0.3),
                more_bc01: MoRE + BC (bc_weight 0.1), more_critic: MoRE critic-weighted (one-step RL),
                more_awr: MoRE critic-weighted by return (AWR), il_all: imitation of expert + sub-optimal,
                more_sarsa: MoRE (pure RL) with SARSA backups (one-step RL),
-               more_critic_dims: MoRE critic-weighted per dimension, SARSA critic (one-step RL)}
+               more_critic_dims: MoRE critic-weighted per dimension, SARSA critic (one-step RL),
+               il_success: imitation of the successful episodes (filtered BC)}
     stages:
       # the same collection as config/recipe.yaml's finetune_bags: one DATA dir serves both
       - {name: finetune_bags, collect: {suite: suite_train.yaml, episodes: 1440, suboptimal_fraction: 0.3}}
@@ -108,3 +109,12 @@ recipe:
                                                      raw_instructions: true}}
       - {name: table2_more_critic_dims_heldout, eval: {checkpoint: table2_more_critic_dims, suite: suite_heldout.yaml,
                                                        raw_instructions: true}}
+      # what an oracle filter of the data gives imitation: every episode that reached its goal,
+      # expert or sub-optimal (filtered behaviour cloning, %BC; no Q-function, not RL): the most a
+      # method that only sorts the logged actions by their outcome could take from this data
+      - {name: table2_il_success, train: {config: train_wo_rl.yaml, data: table2_ds, steps: 4000,
+                                          set: {<<: *budget, data_filter: success}}}
+      - {name: table2_il_success_train, eval: {checkpoint: table2_il_success, suite: suite_train.yaml,
+                                               raw_instructions: true}}
+      - {name: table2_il_success_heldout, eval: {checkpoint: table2_il_success, suite: suite_heldout.yaml,
+                                                 raw_instructions: true}}

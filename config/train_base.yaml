@@ -6,7 +6,7 @@ more_train:
     model_config: model_small.yaml
     variant: more            # more (MixLoRA) | dense (one LoRA) | full (full fine-tuning)
     objective: rl            # rl | il | critic_weighted
-    data_filter: all         # all | expert
+    data_filter: all         # all | expert | success (the episodes that reached their goal)
     steps: 3000
     batch_size: 16           # per process
     lr: 0.0003

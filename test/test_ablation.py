@@ -15,14 +15,15 @@ from more_ros.rl.trainer import add_arguments, train_config
 
 ROOT = Path(__file__).resolve().parents[1]
 ROWS = ("more", "wo_rl", "wo_moe", "wo_suboptimal", "quart_like", "more_pure", "more_bc03", "more_bc01",
-        "more_critic", "more_awr", "il_all", "more_sarsa", "more_critic_dims")
+        "more_critic", "more_awr", "il_all", "more_sarsa", "more_critic_dims",
+        "il_success")
 
 
 def test_the_rows_differ_only_where_the_papers_rows_differ():
     recipe = Recipe.load("ablation.yaml")
     runner = Runner(recipe, Path("d"), Path("r"))
     trains = {s.name: s for s in recipe.stages if s.kind == "train"}
-    assert len(trains) == 13
+    assert len(trains) == 14
     # the same data, steps, schedule and held-out episodes for every row (the bc_weight sweep's
     # rows set their cross-entropy weight on top, the control of critic weighting its data filter)
     assert {s.spec["data"] for s in trains.values()} == {"table2_ds"}
@@ -46,7 +47,8 @@ def test_the_rows_differ_only_where_the_papers_rows_differ():
                 "table2_more_critic": ("more", "critic_weighted", "all"),
                 "table2_more_awr": ("more", "critic_weighted", "all"), "table2_il_all": ("more", "il", "all"),
                 "table2_more_sarsa": ("more", "rl", "all"),
-                "table2_more_critic_dims": ("more", "critic_weighted", "all")}
+                "table2_more_critic_dims": ("more", "critic_weighted", "all"),
+                "table2_il_success": ("more", "il", "success")}
     for name, (variant, objective, data_filter) in expected.items():
         c = configs[name]
         assert (c.variant, c.objective, c.data_filter) == (variant, objective, data_filter), name

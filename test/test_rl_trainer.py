@@ -76,6 +76,24 @@ def test_relabelled_frames_train_rl_only_with_their_executed_command():
     assert training_indices(recorded, "all", "rl") == [0, 1, 2, 3]
 
 
+def test_the_success_filter_keeps_the_episodes_that_reached_their_goal_whoever_drove():
+    class Frames:
+        qualities = ["expert", "suboptimal", "suboptimal", "relabelled", "unknown"]
+        successes = [True, True, False, False, True]
+        executed_known = [True] * 5
+
+        def __len__(self):
+            return 5
+    assert training_indices(Frames(), "success", "il") == [0, 1]  # an unknown source: no filter keeps it
+    assert training_indices(Frames(), "success", "rl") == [0, 1]
+    ds = SyntheticDataset(20, seed=0)
+    kept = training_indices(ds, "success", "il")
+    assert kept and all(bool(ds[i]["success"]) for i in kept)
+    assert {i for i in range(len(ds)) if bool(ds[i]["success"])} == set(kept)
+    with pytest.raises(ValueError, match="data_filter 'good'"):
+        TrainConfig(data_filter="good")
+
+
 def test_gait_balance_draws_every_gait_equally_often(monkeypatch):
     class Frames:  # six trotting frames, two pacing: trot, trot, trot, pace, twice
         action_tokens = np.stack([cmd.encode(cmd.make_command(g)) for g in ["trot"] * 3 + ["pace"]] * 2)

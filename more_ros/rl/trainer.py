@@ -69,6 +69,7 @@ from more_ros.rl.synthetic_dataset import SyntheticDataset
 SECTION = "more_train"
 OBJECTIVES = ("rl", "il", "critic_weighted")
 AWR_ADVANTAGES = ("q", "return", "per_dimension")
+DATA_FILTERS = ("all", "expert", "success")
 BACKUPS = ("max", "sarsa")  # rl.losses.bellman_targets
 CHECKPOINT_RE = re.compile(r"step_(\d+)\.safetensors$")
 
@@ -78,7 +79,7 @@ class TrainConfig:
     model_config: str = "model_small.yaml"  # file in config/ (or a path)
     variant: str = "more"                   # overrides the model config's variant
     objective: str = "rl"                   # "rl" (paper eq. 8) | "il" (cross-entropy, "w/o RL") | "critic_weighted"
-    data_filter: str = "all"                # "all" | "expert" ("w/o sub-optimal data")
+    data_filter: str = "all"                # "all" | "expert" ("w/o sub-optimal data") | "success" (%BC)
     steps: int = 3000
     batch_size: int = 16                    # per process
     lr: float = 3e-4
@@ -172,8 +173,8 @@ class TrainConfig:
                                  f"awr_max_weight={self.awr_max_weight} >= 1")
         if self.backup not in BACKUPS:
             raise ValueError(f"backup {self.backup!r} must be one of {', '.join(BACKUPS)}")
-        if self.data_filter not in ("all", "expert"):
-            raise ValueError(f"data_filter {self.data_filter!r} must be 'all' or 'expert'")
+        if self.data_filter not in DATA_FILTERS:
+            raise ValueError(f"data_filter {self.data_filter!r} must be one of {', '.join(DATA_FILTERS)}")
         if self.lr_schedule not in ("constant", "cosine"):
             raise ValueError(f"lr_schedule {self.lr_schedule!r} must be 'constant' or 'cosine'")
         unknown = [w for w in self.colour_fit_words if w not in COLOUR_SRGB]
@@ -239,7 +240,9 @@ def training_indices(dataset, data_filter: str, objective: str, holdout_every: i
     """The frames a run trains on.
 
     data_filter "expert" keeps the frames whose action an expert chose (expert and
-    relabelled episodes); "all" keeps every frame. The RL objective never takes
+    relabelled episodes); "success" the frames of episodes that reached their goal, whoever
+    drove (imitation of them is filtered behaviour cloning, "%BC"); "all" keeps every frame.
+    The RL objective never takes
     relabelled frames whose executed command is unknown (nor does critic-weighted
     imitation, which learns executed actions): their recorded action is
     the expert's label, not the action that produced the next state, so without the
@@ -254,9 +257,14 @@ def training_indices(dataset, data_filter: str, objective: str, holdout_every: i
     if known is None:
         known = [q != "relabelled" for q in qualities]
     keep = {"expert", "relabelled"} if data_filter == "expert" else set(QUALITIES)
+    reached = np.ones(len(qualities), dtype=bool)
+    if data_filter == "success":
+        reached = getattr(dataset, "successes", None)  # the episode's outcome, on each of its frames
+        if reached is None:
+            reached = [bool(dataset[i]["success"]) for i in range(len(dataset))]
     out = held_out(dataset, holdout_every)
     return [i for i, q in enumerate(qualities)
-            if q in keep and not out[i] and (objective == "il" or known[i])]
+            if q in keep and reached[i] and not out[i] and (objective == "il" or known[i])]
 
 
 def gait_weights(dataset, indices: list[int], balance: float) -> np.ndarray | None:
