@@ -112,8 +112,9 @@ recipe:
       # what an oracle filter of the data gives imitation: every episode that reached its goal,
       # expert or sub-optimal (filtered behaviour cloning, %BC; no Q-function, not RL): the most a
       # method that only sorts the logged actions by their outcome could take from this data
+      # (--tiny: its toy episodes never reach their goal, so the toy run imitates them all)
       - {name: table2_il_success, train: {config: train_wo_rl.yaml, data: table2_ds, steps: 4000,
-                                          set: {<<: *budget, data_filter: success}}}
+                                          set: {<<: *budget, data_filter: success}, tiny_set: {data_filter: all}}}
       - {name: table2_il_success_train, eval: {checkpoint: table2_il_success, suite: suite_train.yaml,
                                                raw_instructions: true}}
       - {name: table2_il_success_heldout, eval: {checkpoint: table2_il_success, suite: suite_heldout.yaml,

@@ -11,7 +11,8 @@ A recipe is a list of stages, each making one output from the outputs of earlier
 - ``convert``: ``more-ros bag2dataset`` of the named collections into DATA/NAME;
 - ``train``: ``more-ros train`` into RUNS/NAME (``init_from: STAGE``: start from that run;
   ``critic: STAGE``: that run's Q-function weighs the imitation (objective critic_weighted);
-  ``set: {KEY: VALUE}``: ``--set`` overrides of the config);
+  ``set: {KEY: VALUE}``: ``--set`` overrides of the config; ``tiny_set``: more of them, for
+  ``--tiny`` only);
 - ``eval``: ``more-ros eval --direct`` of a train stage's model on a suite into EVAL/NAME
   (``seed_base: N``; ``raw_instructions: true``: the instructions as typed, not normalised).
 
@@ -184,7 +185,10 @@ class Runner:
         steps = self.recipe.tiny.get("steps", 2) if self.tiny else spec.get("steps")
         if steps is not None:
             argv += ["--steps", str(int(steps))]
-        for key, value in (spec.get("set") or {}).items():
+        settings = dict(spec.get("set") or {})
+        if self.tiny:  # what a toy-scale run cannot have (no toy episode reaches its goal, say)
+            settings.update(spec.get("tiny_set") or {})
+        for key, value in settings.items():
             argv += ["--set", f"{key}={json.dumps(value)}"]  # JSON is YAML: the trainer reads it back exactly
         if self.tiny:
             argv += ["--batch-size", str(int(self.recipe.tiny.get("batch_size", 4))), "--no-progress"]

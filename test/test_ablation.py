@@ -49,6 +49,9 @@ def test_the_rows_differ_only_where_the_papers_rows_differ():
                 "table2_more_sarsa": ("more", "rl", "all"),
                 "table2_more_critic_dims": ("more", "critic_weighted", "all"),
                 "table2_il_success": ("more", "il", "success")}
+    # the toy run keeps every frame of the filtered row (no toy episode reaches its goal), the real run does not
+    tiny = Runner(recipe, Path("d"), Path("r"), tiny=True)
+    assert train_config(parser.parse_args(tiny.argv(trains["table2_il_success"])[1:])).data_filter == "all"
     for name, (variant, objective, data_filter) in expected.items():
         c = configs[name]
         assert (c.variant, c.objective, c.data_filter) == (variant, objective, data_filter), name
