@@ -34,7 +34,7 @@ recipe:
                more_bc01: MoRE + BC (bc_weight 0.1), more_critic: MoRE critic-weighted (one-step RL),
                more_awr: MoRE critic-weighted by return (AWR), il_all: imitation of expert + sub-optimal,
                more_sarsa: MoRE (pure RL) with SARSA backups (one-step RL),
-               more_critic_dims: MoRE critic-weighted per dimension, SARSA critic (one-step RL),
+               more_critic_dims: MoRE critic-weighted per dimension on the SARSA critic (one-step RL),
                il_success: imitation of the successful episodes (filtered BC)}
     stages:
       # the same collection as config/recipe.yaml's finetune_bags: one DATA dir serves both
