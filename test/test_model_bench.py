@@ -26,6 +26,8 @@ def test_bench_vla_prints_one_json_object(capsys):
             result["train_samples_per_s_bf16"] / result["train_samples_per_s_inline"], rel=0.02)
     assert result["machine"]["cpu_count"] >= 1 and set(result["machine"]["cpu_flags"]) <= set(CPU_FLAGS)
     assert result["engine"] == "onnx"  # vla_node's engine, eager torch timed beside it
+    assert set(result["onnx_graph_ms"]) == {"guess", "guess_glyphs", "recheck"}  # the shipped model names letters
+    assert all(ms > 0 for ms in result["onnx_graph_ms"].values())
     assert result["engine_speedup"] == pytest.approx(result["ms_per_action_torch"] / result["ms_per_action"], rel=0.02)
     assert result["speculative_speedup"] == pytest.approx(
         result["ms_per_action_stepwise"] / result["ms_per_action_torch"], rel=0.02)

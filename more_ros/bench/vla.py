@@ -17,7 +17,8 @@ after idle time is slower: paced_slowdown is its ratio to back to back). ``roofl
 (more_ros.bench.roofline): FLOPs per action (of the step-by-step decode, the least an action
 needs; a recheck pass adds about the decode steps' FLOPs), this machine's matmul GFLOP/s at the
 model's shapes in the same run, ``compute_bound_ms``, ``roofline_ratio`` = ms_per_action /
-compute_bound_ms, and where the time goes (phases as eager torch runs them step by step).
+compute_bound_ms, and where the time goes (phases as eager torch runs them step by step);
+``onnx_graph_ms``: one call of each of the ONNX engine's graphs, where the engine's time goes.
 kv_cache_speedup: decode without the KV cache over with it. moe_overhead_ratio: "more"
 over "dense" (single LoRA), same backbone, timed interleaved, both with their adapters fused
 for inference (lora.py); fusion_speedup: the same MoRE policy unfused over fused. Every figure
@@ -47,6 +48,7 @@ import torch
 from PIL import Image
 from transformers import FuyuConfig, FuyuForCausalLM
 
+from more_ros import command
 from more_ros.bench import interleaved_seconds, machine, median_seconds, report, roofline
 from more_ros.data.convert import convert
 from more_ros.data.dataset import MoreDataset
@@ -77,6 +79,18 @@ def in_turn(policy: MorePolicy, images: list[np.ndarray], texts: list[str]):
     """A call that acts on the next recorded frame each time (cycling), as a policy acts in an episode."""
     frames = itertools.cycle(zip(images, texts))
     return lambda: policy.act(*next(frames))
+
+
+def onnx_graph_ms(decoder, patches: torch.Tensor, ids: torch.Tensor, repeats: int) -> dict[str, float]:
+    """Median ms of one call of each of the ONNX engine's graphs on these inputs (any guess)."""
+    sessions = decoder.graphs(patches.shape[0])
+    feeds = {"patches": patches.numpy(), "ids": ids.numpy(),
+             "guess": np.zeros((patches.shape[0], command.NUM_DIMS), dtype=np.int64)}
+    keys_values = dict(zip(decoder.kv_names, sessions["guess"].run(None, feeds)[1:]))
+    calls = {name: (lambda session: lambda: session.run(None, feeds))(sessions[name])
+             for name in ("guess", "guess_glyphs") if name in sessions}
+    calls["recheck"] = lambda: sessions["recheck"].run(None, {"guess": feeds["guess"], **keys_values})
+    return {name: round(ms, 2) for name, ms in interleaved_ms(calls, repeats).items()}
 
 
 def interleaved_ms(fns: dict, repeats: int) -> dict[str, float]:
@@ -170,10 +184,11 @@ def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, 
     ms = timed["engine"]
     paced = paced_ms(calls["engine"], repeats, PACED_RATE_HZ)
     torch_ms = timed.get("torch", ms)
-    decoder_ms = None
+    decoder_ms, graph_ms = None, None
     if policy.onnx_decoder is not None:
         inputs = policy.model_inputs(image[None], [INSTRUCTION])
         decoder_ms = 1000.0 * median_seconds(lambda: policy.onnx_decoder(*inputs, None), repeats)
+        graph_ms = onnx_graph_ms(policy.onnx_decoder, *inputs, repeats)
 
     model = policy.model
     patches = patchify(torch.from_numpy(image)[None], model.cfg.patch_size)
@@ -209,6 +224,9 @@ def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, 
         "paced_slowdown": round(paced / ms, 2),
         # the engine's decode of one image with no guess (passes until its bins repeat themselves)
         "onnx_decoder_ms_unguessed": None if decoder_ms is None else round(decoder_ms, 2),
+        # each ONNX graph's call alone: where the engine's time goes (one guess pass per action,
+        # with the glyph features where the instruction names a letter, and a recheck per wrong guess)
+        "onnx_graph_ms": graph_ms,
         "compute_bound_ms": roof["compute_bound_ms"],
         "roofline_ratio": round(ms / roof["compute_bound_ms"], 2),
         "bound_ratio": round(ms / roof["bound_ms"], 2),  # against compute and the decode steps' weight reads
