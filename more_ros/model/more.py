@@ -428,7 +428,9 @@ class MoreModel(nn.Module):
             vision = vision + self.patch_position.to(vision.dtype)
         if self.glyph_affinity is not None:
             letter, named = self._named_letter(text_ids)
-            if bool(named.any()) if glyphs is None else glyphs:  # zero where no letter is named: skip the matching
+            if glyphs is None:  # the feature is zero where no letter is named: skip the matching
+                glyphs = bool(named.any())
+            if glyphs:
                 vision = vision + self.glyph_affinity(patches, letter, named).to(vision.dtype)
         return torch.cat([vision, text], dim=1)
 
