@@ -119,3 +119,19 @@ recipe:
                                                raw_instructions: true}}
       - {name: table2_il_success_heldout, eval: {checkpoint: table2_il_success, suite: suite_heldout.yaml,
                                                  raw_instructions: true}}
+      # critic-weighted by the episode's outcome: two temperatures, the one kept chosen on the selection
+      # seeds (seed_base 200000) before the evaluation seeds are run
+      - {name: sel_more_success_t01, train: {config: train_critic_weighted.yaml, data: table2_ds, steps: 4000,
+                                             critic: table2_more_sarsa,
+                                             set: {<<: *budget, awr_advantage: success, awr_temperature: 0.1}}}
+      - {name: sel_more_success_t01_train, eval: {checkpoint: sel_more_success_t01, suite: suite_train.yaml,
+                                                  raw_instructions: true, seed_base: 200000}}
+      - {name: sel_more_success_t01_heldout, eval: {checkpoint: sel_more_success_t01, suite: suite_heldout.yaml,
+                                                    raw_instructions: true, seed_base: 200000}}
+      - {name: sel_more_success_t03, train: {config: train_critic_weighted.yaml, data: table2_ds, steps: 4000,
+                                             critic: table2_more_sarsa,
+                                             set: {<<: *budget, awr_advantage: success, awr_temperature: 0.3}}}
+      - {name: sel_more_success_t03_train, eval: {checkpoint: sel_more_success_t03, suite: suite_train.yaml,
+                                                  raw_instructions: true, seed_base: 200000}}
+      - {name: sel_more_success_t03_heldout, eval: {checkpoint: sel_more_success_t03, suite: suite_heldout.yaml,
+                                                    raw_instructions: true, seed_base: 200000}}

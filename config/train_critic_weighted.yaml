@@ -14,5 +14,7 @@ more_train:
     # figure (measured on the Table II data with the Table II critic: 0.16 -> 0.2; with
     # awr_advantage "return" 0.35 -> 0.4); the trainer logs it as advantage_std
     awr_temperature: 0.2
-    awr_advantage: q         # q: Q(s, a) - V(s) | return: the logged return - V(s) (AWR)
+    # q: Q(s, a) - V(s) | return: the logged return - V(s) (AWR) | success: the episode's outcome,
+    # undiscounted, - V(s) | per_dimension: per token, what its bin adds to the Q of the bins before it
+    awr_advantage: q
     awr_max_weight: 8.0      # a frame's weight at most 8 batch means

@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 
 from more_ros import cli
-from more_ros.config import ConfigError
-from more_ros.eval.table2 import differences, standard_error
-from more_ros.recipe import Recipe, Runner
+from more_ros.config import ConfigError, find, load_params
+from more_ros.eval.table2 import differences, standard_error, table_evals
+from more_ros.recipe import SECTION, Recipe, Runner
 from more_ros.rl.trainer import add_arguments, train_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -23,7 +23,7 @@ def test_the_rows_differ_only_where_the_papers_rows_differ():
     recipe = Recipe.load("ablation.yaml")
     runner = Runner(recipe, Path("d"), Path("r"))
     trains = {s.name: s for s in recipe.stages if s.kind == "train"}
-    assert len(trains) == 14
+    assert len(trains) == 16
     # the same data, steps, schedule and held-out episodes for every row (the bc_weight sweep's
     # rows set their cross-entropy weight on top, the control of critic weighting its data filter)
     assert {s.spec["data"] for s in trains.values()} == {"table2_ds"}
@@ -48,7 +48,9 @@ def test_the_rows_differ_only_where_the_papers_rows_differ():
                 "table2_more_awr": ("more", "critic_weighted", "all"), "table2_il_all": ("more", "il", "all"),
                 "table2_more_sarsa": ("more", "rl", "all"),
                 "table2_more_critic_dims": ("more", "critic_weighted", "all"),
-                "table2_il_success": ("more", "il", "success")}
+                "table2_il_success": ("more", "il", "success"),
+                "sel_more_success_t01": ("more", "critic_weighted", "all"),
+                "sel_more_success_t03": ("more", "critic_weighted", "all")}
     # the toy run keeps every frame of the filtered row (no toy episode reaches its goal), the real run does not
     tiny = Runner(recipe, Path("d"), Path("r"), tiny=True)
     assert train_config(parser.parse_args(tiny.argv(trains["table2_il_success"])[1:])).data_filter == "all"
@@ -69,16 +71,25 @@ def test_the_rows_differ_only_where_the_papers_rows_differ():
     # the critic-weighted rows read the pure row's or the SARSA row's Q-function, from the stage that made it
     for name, advantage, source in (("table2_more_critic", "q", "table2_more_pure"),
                                     ("table2_more_awr", "return", "table2_more_pure"),
-                                    ("table2_more_critic_dims", "per_dimension", "table2_more_sarsa")):
+                                    ("table2_more_critic_dims", "per_dimension", "table2_more_sarsa"),
+                                    ("sel_more_success_t01", "success", "table2_more_sarsa"),
+                                    ("sel_more_success_t03", "success", "table2_more_sarsa")):
         critic = trains[name]
         assert critic.spec["critic"] == source and source in critic.inputs
         argv = runner.argv(critic)
         assert argv[argv.index("--critic") + 1] == str(runner.marker(trains[source]))
         assert configs[name].awr_advantage == advantage
-    # every row is evaluated on both suites, 25 episodes per task, as the model reads the instructions typed
+    # every row is evaluated on both suites, 25 episodes per task, as the model reads the instructions typed,
+    # on the evaluation seeds; a candidate (not a row) on the selection seeds only
+    rows = set(load_params(find("ablation.yaml"), SECTION)["table"]["rows"].values())
+    assert rows <= set(trains)
     for name in trains:
         evals = [s for s in recipe.stages if s.kind == "eval" and s.spec["checkpoint"] == name]
-        assert sorted(s.spec["suite"] for s in evals) == ["suite_heldout.yaml", "suite_train.yaml"]
+        selection = [s for s in evals if s.spec.get("seed_base") == 200000]
+        assert sorted(s.spec["suite"] for s in table_evals(recipe, name)) == (
+            ["suite_heldout.yaml", "suite_train.yaml"] if name in rows else [])
+        assert sorted(s.spec["suite"] for s in selection) == (
+            ["suite_heldout.yaml", "suite_train.yaml"] if name.startswith("sel_") else [])
         assert all(runner.argv(s)[runner.argv(s).index("--episodes") + 1] == "25" for s in evals)
         assert all("--raw-instructions" in runner.argv(s) for s in evals)
 

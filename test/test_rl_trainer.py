@@ -457,6 +457,12 @@ def test_critic_weighted_imitation_weighs_each_logged_action_by_a_frozen_critic(
     returns = (batch["success"].float() * cfg.gamma ** batch["steps_to_end"].float())[frames]
     by_return = critic_advantages(critic_logits, torch.stack([b for _, b in rows]), layout, returns)
     assert float(awr.losses(batch)["advantage"]) == pytest.approx(float(by_return.mean()), rel=1e-4)
+    # the outcome's form: the episode's success, undiscounted, in the same place
+    by_outcome = Trainer(replace(cfg, awr_advantage="success"), data, tmp_path / "outcome", model_cfg, progress=False)
+    outcome = critic_advantages(critic_logits, torch.stack([b for _, b in rows]), layout,
+                                batch["success"].float()[frames])
+    assert float(by_outcome.losses(batch)["advantage"]) == pytest.approx(float(outcome.mean()), rel=1e-4)
+    assert not torch.allclose(outcome, by_return)  # the synthetic episodes end frames after these
     before = {n: t.clone() for n, t in trainer.critic.trainable_state().items()}
     trainer.fit()
     assert all(torch.equal(before[n], t) for n, t in trainer.critic.trainable_state().items())  # frozen

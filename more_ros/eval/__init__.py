@@ -2,6 +2,9 @@
 
 # The paper's column order (Table I), for every table and figure of task results.
 TASK_ORDER = ("distinguish", "go_to", "go_avoid", "go_through", "crawl", "unload")
+# The evaluation seeds: task scene seeds EVAL_SEED_BASE + 0..episodes-1, never in any training data
+# the recipes collect; a selection among candidates uses another base (200000).
+EVAL_SEED_BASE = 100_000
 
 
 def task_rank(task: str) -> tuple[int, str]:

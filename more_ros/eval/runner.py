@@ -30,7 +30,7 @@ from tqdm import tqdm
 from more_ros.config import config_path, find, load_params
 from more_ros.control.controller import GaitController
 from more_ros.episode import run_episode
-from more_ros.eval import TASK_ORDER, compliance, task_rank
+from more_ros.eval import EVAL_SEED_BASE, TASK_ORDER, compliance, task_rank
 from more_ros.eval.direct import DecisionBatcher, VlaRolloutPolicy
 from more_ros.eval.ending import count_failures, episode_ending, failure_kind
 from more_ros.eval.media import episode_video, plot_success
@@ -53,7 +53,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--videos", action="store_true", help="write one camera video per episode")
     parser.add_argument("--json", action="store_true", help="print the result JSON on stdout (table to stderr)")
     parser.add_argument("--out", default="", help="output folder (default runs/eval/<suite>-<graph|direct>)")
-    parser.add_argument("--seed-base", type=int, default=100_000, help="first scene seed of each task")
+    parser.add_argument("--seed-base", type=int, default=EVAL_SEED_BASE, help="first scene seed of each task")
     parser.add_argument("--image-size", type=int, default=120, help="camera resolution fed to the policy")
     parser.add_argument("--threads", type=int, default=2, help="torch threads for inference (per worker)")
     parser.add_argument("--engine", choices=["torch", "onnx"], default="torch",

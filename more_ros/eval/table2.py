@@ -20,7 +20,7 @@ import textwrap
 from pathlib import Path
 
 from more_ros.config import ConfigError, find, load_params
-from more_ros.eval import TASK_ORDER
+from more_ros.eval import EVAL_SEED_BASE, TASK_ORDER
 from more_ros.eval.media import save_figure
 from more_ros.model import checkpoint as ckpt
 from more_ros.recipe import SECTION, Recipe, Runner
@@ -58,7 +58,7 @@ def collect_rows(recipe_path: str | Path, runner: Runner) -> dict:
         diag = last_diagnostics(runner.output(stage) / "metrics.csv")
         if diag:
             entry["diagnostics"] = diag
-        for ev in (s for s in runner.recipe.stages if s.kind == "eval" and s.spec["checkpoint"] == stage_name):
+        for ev in table_evals(runner.recipe, stage_name):
             path = runner.marker(ev)
             if not path.exists():
                 continue
@@ -70,6 +70,13 @@ def collect_rows(recipe_path: str | Path, runner: Runner) -> dict:
                 "eval": str(path)}
         rows[row] = entry
     return rows
+
+
+def table_evals(recipe, stage_name: str) -> list:
+    """The eval stages of a train stage's model that the table reports: the evaluation seeds'.
+    An eval with its own ``seed_base`` is a selection among candidates, kept out of the table."""
+    return [s for s in recipe.stages
+            if s.kind == "eval" and s.spec["checkpoint"] == stage_name and "seed_base" not in s.spec]
 
 
 DIAGNOSTICS = ("diag_agree", "diag_agree_vx", "diag_agree_wz", "diag_q_mc_spearman", "diag_action_gap_median",
@@ -209,11 +216,10 @@ def run(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     per_task = sorted({r[s]["episodes"] // max(len(r[s]["tasks"]), 1) for r in rows.values() for s in suites
                        if s in r})
-    seed_bases = sorted({s.spec.get("seed_base", 100000) for s in recipe.stages if s.kind == "eval"})
     result = {"rows": rows,
               "differences_from_more": differences(rows, suites),
               "episodes_per_task": per_task[0] if len(per_task) == 1 else per_task,
-              "seeds": f"scene seeds {', '.join(map(str, seed_bases))} + 0..episodes_per_task-1 per task "
+              "seeds": f"scene seeds {EVAL_SEED_BASE} + 0..episodes_per_task-1 per task "
                        "(evaluation seeds, never in the training data); every row trained with seed 0",
               "command": "make ablation"}
     table = markdown(rows, suites)

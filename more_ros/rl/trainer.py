@@ -68,7 +68,7 @@ from more_ros.rl.synthetic_dataset import SyntheticDataset
 
 SECTION = "more_train"
 OBJECTIVES = ("rl", "il", "critic_weighted")
-AWR_ADVANTAGES = ("q", "return", "per_dimension")
+AWR_ADVANTAGES = ("q", "return", "success", "per_dimension")
 DATA_FILTERS = ("all", "expert", "success")
 BACKUPS = ("max", "sarsa")  # rl.losses.bellman_targets
 CHECKPOINT_RE = re.compile(r"step_(\d+)\.safetensors$")
@@ -115,7 +115,9 @@ class TrainConfig:
     awr_max_weight: float = 8.0
     # "q": A = Q(s, a) - V(s), both the critic's; "return": the logged return success * gamma^steps_to_end
     # in Q(s, a)'s place (AWR; a relabelled frame's label gets its episode's return, as if it had been
-    # executed); "per_dimension": each token weighted by what its bin adds to the Q of the bins
+    # executed); "success": the episode's outcome undiscounted (1 reached the goal, 0 not) in its place,
+    # so that a frame far from a successful end is not weighed as a failure (gamma^steps_to_end is
+    # 0.13 at 100 frames); "per_dimension": each token weighted by what its bin adds to the Q of the bins
     # before it (losses.critic_advantages; with a SARSA critic, the advantage over the data's bin)
     awr_advantage: str = "q"
     # Q diagnostics (more_ros.rl.diagnostics) every diagnostic_every steps (0: never) on up to
@@ -465,9 +467,9 @@ class Trainer:
             with torch.no_grad(), self.autocast:
                 critic_logits = self.critic(rows[0], with_labels(clean), rows[2])
             returns = None
-            if self.cfg.awr_advantage == "return":
-                returns = with_labels(logged_return(batch["success"].to(dev), batch["steps_to_end"].to(dev),
-                                                    self.weights.gamma))
+            if self.cfg.awr_advantage in ("return", "success"):
+                gamma = self.weights.gamma if self.cfg.awr_advantage == "return" else 1.0
+                returns = with_labels(logged_return(batch["success"].to(dev), batch["steps_to_end"].to(dev), gamma))
             advantages = critic_advantages(critic_logits, row_bins, layout, returns,
                                            per_dimension=self.cfg.awr_advantage == "per_dimension")
             out["awr"], weights = advantage_weighted_imitation_loss(
