@@ -25,6 +25,34 @@ TEARDOWN_DEADLINE_S = 3.0
 SHUTDOWN_RACE_S = 1.0
 
 
+# The executor that spins a node process and an in-process graph (environment MORE_ROS_EXECUTOR):
+# "events", rclpy's EventsExecutor (C++, rclpy.experimental in Jazzy), or "single", its
+# SingleThreadedExecutor, which rebuilds its wait set of every entity in Python on each wake-up
+# (the 500 Hz sim and gait controller wake 1,000-2,000 times a second; docs/experiments.md,
+# "The executor of the node processes").
+EXECUTORS = ("events", "single")
+EXECUTOR_ENV = "MORE_ROS_EXECUTOR"
+SPIN_PERIOD_S = 0.1  # the longest a node process goes without looking at its context
+
+
+def executor_kind() -> str:
+    import os  # here, not at the top: see the module's docstring
+
+    kind = os.environ.get(EXECUTOR_ENV, "") or EXECUTORS[0]
+    if kind not in EXECUTORS:
+        raise ValueError(f"{EXECUTOR_ENV}={kind!r}: expected one of {', '.join(EXECUTORS)}")
+    return kind
+
+
+def make_executor(context=None):
+    """A new executor of the kind ``executor_kind()`` names, on ``context`` (None: rclpy's default)."""
+    if executor_kind() == "events":
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=context)
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor(context=context)
+
+
 def _stopping(rclpy) -> bool:
     """Whether the context is down, or goes down within SHUTDOWN_RACE_S."""
     import time  # here, not at the top: see the module's docstring
@@ -43,11 +71,17 @@ def spin(node_class, args=None) -> None:
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import uninstall_signal_handlers
 
+    executor_kind()  # a bad MORE_ROS_EXECUTOR fails before rclpy starts
     rclpy.init(args=args)
     node = None
     try:
         node = node_class()
-        rclpy.spin(node)
+        executor = make_executor()
+        executor.add_node(node)
+        # spin_once in a loop, not spin(): the EventsExecutor's spin() keeps the GIL, so that
+        # neither Python's signal handling nor another thread would run again
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=SPIN_PERIOD_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:

@@ -1,4 +1,4 @@
-"""gait_controller_node over real DDS, in one in-process SingleThreadedExecutor."""
+"""gait_controller_node over real DDS, in one in-process executor (either kind that node_main makes)."""
 import math
 import time
 
@@ -15,6 +15,7 @@ from more_ros import command as cmd
 from more_ros import go2, topics
 from more_ros.config import config_path, load_params
 from more_ros.control.controller import NODE_NAME
+from more_ros.node_main import EXECUTOR_ENV, EXECUTORS, executor_kind
 from more_ros.nodes.gait_controller_node import PARAMETERS, RELIABLE, GaitControllerNode
 from more_ros.nodes.graph import GaitGraph
 
@@ -28,7 +29,9 @@ def test_declared_parameters_match_the_config_file(ros_context):
     node.destroy_node()
 
 
-def test_walks_to_a_goal_through_the_nodes(ros_context):
+@pytest.mark.parametrize("executor", EXECUTORS)
+def test_walks_to_a_goal_through_the_nodes(ros_context, executor, monkeypatch):
+    monkeypatch.setenv(EXECUTOR_ENV, executor)
     goal = np.array([2.0, 0.8])
     pose = {}
 
@@ -44,6 +47,7 @@ def test_walks_to_a_goal_through_the_nodes(ros_context):
                                 wz=float(np.clip(2.0 * heading_error, -1.0, 1.0)))
 
     graph = GaitGraph(ros_context, steer)
+    assert ("Events" in type(graph.executor).__name__) == (executor == "events")
 
     def on_odom(msg):
         p, o = msg.pose.pose.position, msg.pose.pose.orientation
@@ -62,6 +66,14 @@ def test_walks_to_a_goal_through_the_nodes(ros_context):
         assert progress >= 1.0
     finally:
         graph.close()
+
+
+def test_an_unknown_executor_is_refused_by_name(monkeypatch):
+    monkeypatch.setenv(EXECUTOR_ENV, "multi")
+    with pytest.raises(ValueError, match="MORE_ROS_EXECUTOR='multi'"):
+        executor_kind()
+    monkeypatch.setenv(EXECUTOR_ENV, "")
+    assert executor_kind() == "events"
 
 
 def test_stale_command_stops_and_invalid_commands_are_dropped(ros_context):

@@ -1,9 +1,11 @@
 """The node graph in one process: the harness that evaluation, collection and benchmarks share.
 
-Lockstep runs put every node in one ``SingleThreadedExecutor`` of one rclpy
-context: the nodes still talk over DDS exactly as separate processes would,
-and a single executor is the fast one here (a ``MultiThreadedExecutor`` was
-measured about 1000x slower for the 500 Hz lockstep loop).
+Lockstep runs put every node in one single-threaded executor of one rclpy
+context (``node_main.make_executor``: rclpy's EventsExecutor unless
+MORE_ROS_EXECUTOR says otherwise): the nodes still talk over DDS exactly as
+separate processes would, and one thread is the fast way here (a
+``MultiThreadedExecutor`` was measured about 1000x slower for the 500 Hz
+lockstep loop, the EventsExecutor 1.6-1.9x faster than the SingleThreadedExecutor).
 
     with InProcessGraph.start() as graph:               # own context, private DDS domain
         sim = graph.add(SimNode(context=graph.context, parameter_overrides=params(mode="lockstep")))
@@ -20,12 +22,12 @@ import os
 import time
 
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float32MultiArray
 
 from more_ros import msgs, topics
+from more_ros.node_main import make_executor
 from more_ros.nodes.gait_controller_node import RELIABLE, GaitControllerNode
 from sim_bridge.sim_node import SimNode
 
@@ -54,7 +56,7 @@ class InProcessGraph:
         self.context = context
         self.owns_context = owns_context
         self.nodes: list[Node] = []
-        self.executor = SingleThreadedExecutor(context=context)
+        self.executor = make_executor(context)
 
     @classmethod
     def start(cls, domain_id: int | None = None) -> "InProcessGraph":
