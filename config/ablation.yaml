@@ -28,14 +28,16 @@ recipe:
              quart_like: table2_quart_like, more_pure: table2_more_pure, more_bc03: table2_more_bc03,
              more_bc01: table2_more_bc01, more_critic: table2_more_critic, more_awr: table2_more_awr,
              il_all: table2_il_all, more_sarsa: table2_more_sarsa,
-             more_critic_dims: table2_more_critic_dims, il_success: table2_il_success}
+             more_critic_dims: table2_more_critic_dims, il_success: table2_il_success,
+             more_outcome: sel_more_success_t03}
       labels: {more: MoRE + BC, wo_rl: w/o RL, wo_moe: w/o MoE, wo_suboptimal: w/o sub-optimal,
                quart_like: QUART-like, more_pure: MoRE (pure RL), more_bc03: MoRE + BC (bc_weight 0.3),
                more_bc01: MoRE + BC (bc_weight 0.1), more_critic: MoRE critic-weighted (one-step RL),
                more_awr: MoRE critic-weighted by return (AWR), il_all: imitation of expert + sub-optimal,
                more_sarsa: MoRE (pure RL) with SARSA backups (one-step RL),
                more_critic_dims: MoRE critic-weighted per dimension on the SARSA critic (one-step RL),
-               il_success: imitation of the successful episodes (filtered BC)}
+               il_success: imitation of the successful episodes (filtered BC),
+               more_outcome: MoRE critic-weighted by outcome (AWR; one-step RL)}
     stages:
       # the same collection as config/recipe.yaml's finetune_bags: one DATA dir serves both
       - {name: finetune_bags, collect: {suite: suite_train.yaml, episodes: 1440, suboptimal_fraction: 0.3}}
@@ -135,3 +137,8 @@ recipe:
                                                   raw_instructions: true, seed_base: 200000}}
       - {name: sel_more_success_t03_heldout, eval: {checkpoint: sel_more_success_t03, suite: suite_heldout.yaml,
                                                     raw_instructions: true, seed_base: 200000}}
+      # the candidate chosen (T 0.3: 0.567 / 0.280 on the selection seeds, T 0.1 0.520 / 0.253), a row
+      - {name: table2_more_outcome_train, eval: {checkpoint: sel_more_success_t03, suite: suite_train.yaml,
+                                                 raw_instructions: true}}
+      - {name: table2_more_outcome_heldout, eval: {checkpoint: sel_more_success_t03, suite: suite_heldout.yaml,
+                                                   raw_instructions: true}}

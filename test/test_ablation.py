@@ -16,7 +16,7 @@ from more_ros.rl.trainer import add_arguments, train_config
 ROOT = Path(__file__).resolve().parents[1]
 ROWS = ("more", "wo_rl", "wo_moe", "wo_suboptimal", "quart_like", "more_pure", "more_bc03", "more_bc01",
         "more_critic", "more_awr", "il_all", "more_sarsa", "more_critic_dims",
-        "il_success")
+        "il_success", "more_outcome")
 
 
 def test_the_rows_differ_only_where_the_papers_rows_differ():
