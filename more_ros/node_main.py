@@ -47,9 +47,9 @@ def executor_kind() -> str:
 def make_executor(context=None):
     """A new executor of the kind ``executor_kind()`` names, on ``context`` (None: rclpy's default)."""
     if executor_kind() == "events":
-        from rclpy.experimental import EventsExecutor
+        from rclpy.experimental import EventsExecutor  # here, not at the top: see the module's docstring
         return EventsExecutor(context=context)
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.executors import SingleThreadedExecutor  # here, not at the top: as above
     return SingleThreadedExecutor(context=context)
 
 

@@ -14,6 +14,7 @@ from more_ros import command as cmd
 from more_ros import topics
 from more_ros.data import schema
 from more_ros.data.bagwriter import BagWriteError, RunWriter, SplitBagWriter
+from more_ros.node_main import make_executor
 
 
 def read_counts(path: Path) -> dict:
@@ -120,7 +121,6 @@ def _spin(executor, seconds):
 
 
 def test_recorder_node_records_every_topic_raw(ros_context, tmp_path):
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from rclpy.parameter import Parameter
 
@@ -130,7 +130,7 @@ def test_recorder_node_records_every_topic_raw(ros_context, tmp_path):
         Parameter("bag_path", value=str(tmp_path / "rec")), Parameter("max_rates_hz", value=[0.0])])
     source = Node("fake_sim", context=ros_context)
     pubs = _publishers(source)
-    executor = SingleThreadedExecutor(context=ros_context)
+    executor = make_executor(ros_context)
     executor.add_node(recorder)
     executor.add_node(source)
     deadline = time.monotonic() + 10
@@ -152,7 +152,6 @@ RECORDER_PROCESS = "from more_ros.nodes.recorder_node import main; main()"
 
 
 def test_killed_recorder_node_bag_reads_back_to_last_flush(ros_context, tmp_path):
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from ruamel.yaml import YAML
 
@@ -163,7 +162,7 @@ def test_killed_recorder_node_bag_reads_back_to_last_flush(ros_context, tmp_path
     try:
         source = Node("fake_sim", context=ros_context)
         pubs = _publishers(source)
-        executor = SingleThreadedExecutor(context=ros_context)
+        executor = make_executor(ros_context)
         executor.add_node(source)
         deadline = time.monotonic() + 20
         while time.monotonic() < deadline and any(p.get_subscription_count() == 0 for p, _ in pubs):

@@ -1,7 +1,7 @@
 """Malformed messages on every topic every node subscribes to: counted, logged sparsely, survived.
 
 Each test drives one node (sim_node, gait_controller_node, vla_node, expert_node, recorder_node)
-in one in-process SingleThreadedExecutor with seeded-random messages on each of the topics the node
+in one in-process executor (node_main.make_executor's) with seeded-random messages on each of the topics the node
 subscribes to (checked against ``node.subscriptions``, so rclpy's own /clock subscription under
 use_sim_time is fuzzed too). For volume, the bulk goes to the node's subscription callbacks
 directly, as the deserialized message objects (the serialized bytes for the recorder's raw
@@ -32,7 +32,6 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 from nav_msgs.msg import Odometry
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -44,6 +43,7 @@ from std_msgs.msg import Float32MultiArray, MultiArrayDimension, String
 from more_ros import command as cmd
 from more_ros import go2, msgs, topics
 from more_ros.faults import FaultLog
+from more_ros.node_main import make_executor
 
 pytestmark = pytest.mark.ros
 
@@ -461,7 +461,7 @@ class Drive:
 # ---------------------------------------------------------------- the nodes
 
 def _executor(ctx, node):
-    executor = SingleThreadedExecutor(context=ctx)
+    executor = make_executor(ctx)  # the kind the node processes spin
     executor.add_node(node)
     return executor
 
@@ -584,7 +584,9 @@ def test_gait_controller_node_survives_fuzz_then_walks(ros_context, fuzz, capfd)
             Parameter("image_width", value=32), Parameter("image_height", value=24)]))
         walk = cmd.make_command(vx=0.5)
         commander = drive.pubs[topics.COMMAND]
-        drive.user.create_timer(0.1, lambda: commander.publish(msgs.command_to_multiarray(walk)))
+        # every 20 ms of wall time: fresh (command_timeout_s 0.5) up to 25x real time, and the
+        # lockstep graph runs at several times real time
+        drive.user.create_timer(0.02, lambda: commander.publish(msgs.command_to_multiarray(walk)))
         graph.wait_linked([(sim.pub_joints, 1), (gait.pub, 1)])
         sim.reset(None, 0)
         assert graph.spin_until(lambda: sim.sim.time_s >= 3.0, timeout_s=60.0, period_s=0.05), \

@@ -13,7 +13,7 @@ Prints ONE JSON object on stdout (progress goes to stderr):
 * ``soak_falls``: falls in ``--soak-runs`` runs of 60 s of random in-range commands
   changing every 2 s (every dimension uniform over its range, T = 1 with p = 0.1);
 * ``ros_realtime_factor``: sim_node (lockstep) + gait_controller_node + a command publisher
-  in one in-process SingleThreadedExecutor, sim seconds per wall second.
+  in one in-process executor (node_main.make_executor), sim seconds per wall second.
 """
 from __future__ import annotations
 
@@ -166,7 +166,7 @@ def ros_realtime_factor(sim_seconds: float) -> tuple[float | None, str]:
     finally:
         context.try_shutdown()
     return round(factor, 3), (f"sim_node lockstep (64x64 camera at its default rate, /clock on) + "
-                              f"gait_controller_node + command publisher, one SingleThreadedExecutor, "
+                              f"gait_controller_node + command publisher, one {type(graph.executor).__name__}, "
                               f"{sim_seconds:g} sim s at vx 0.5{' (fell)' if fell else ''}")
 
 

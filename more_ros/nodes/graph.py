@@ -123,10 +123,10 @@ class GaitGraph(InProcessGraph):
     of wall time (None: send nothing). The controller runs on sim time
     (use_sim_time, from sim_node's /clock), so command staleness is judged in
     sim seconds; the publisher's wall timer keeps commands fresh up to a graph
-    speed of command_timeout_s / command_period_s (5x real time).
+    speed of command_timeout_s / command_period_s (25x real time).
     """
 
-    def __init__(self, context, command_fn, command_period_s: float = 0.1, sim_overrides=None,
+    def __init__(self, context, command_fn, command_period_s: float = 0.02, sim_overrides=None,
                  gait_overrides=None):
         super().__init__(context)
         sim_params = {"mode": "lockstep", "image_width": 64, "image_height": 64, **(sim_overrides or {})}
