@@ -29,7 +29,7 @@ recipe:
              more_bc01: table2_more_bc01, more_critic: table2_more_critic, more_awr: table2_more_awr,
              il_all: table2_il_all, more_sarsa: table2_more_sarsa,
              more_critic_dims: table2_more_critic_dims, il_success: table2_il_success,
-             more_outcome: sel_more_success_t03}
+             more_outcome: sel_more_success_t03, more_outcome_g1: sel_more_outcome_g1}
       labels: {more: MoRE + BC, wo_rl: w/o RL, wo_moe: w/o MoE, wo_suboptimal: w/o sub-optimal,
                quart_like: QUART-like, more_pure: MoRE (pure RL), more_bc03: MoRE + BC (bc_weight 0.3),
                more_bc01: MoRE + BC (bc_weight 0.1), more_critic: MoRE critic-weighted (one-step RL),
@@ -37,7 +37,8 @@ recipe:
                more_sarsa: MoRE (pure RL) with SARSA backups (one-step RL),
                more_critic_dims: MoRE critic-weighted per dimension on the SARSA critic (one-step RL),
                il_success: imitation of the successful episodes (filtered BC),
-               more_outcome: MoRE critic-weighted by outcome (AWR; one-step RL)}
+               more_outcome: MoRE critic-weighted by outcome (AWR; one-step RL),
+               more_outcome_g1: MoRE critic-weighted by outcome on an undiscounted critic (AWR; one-step RL)}
     stages:
       # the same collection as config/recipe.yaml's finetune_bags: one DATA dir serves both
       - {name: finetune_bags, collect: {suite: suite_train.yaml, episodes: 1440, suboptimal_fraction: 0.3}}
@@ -142,3 +143,21 @@ recipe:
                                                  raw_instructions: true}}
       - {name: table2_more_outcome_heldout, eval: {checkpoint: sel_more_success_t03, suite: suite_heldout.yaml,
                                                    raw_instructions: true}}
+      # the same weighting against a critic of the undiscounted outcome: the SARSA row's critic
+      # trained with gamma 1, whose V(s) is then the chance of reaching the goal from s (the
+      # discounted critic's V on a successful episode's frames falls from 0.53 in its last 10 to
+      # 0.22 at 50-150 frames out, against the outcome's 1); T 0.3, the outcome row's choice, not
+      # chosen again; evaluated on the selection seeds, then on the evaluation seeds as a row
+      - {name: table2_more_sarsa_g1, train: {config: train_more_pure.yaml, data: table2_ds, steps: 4000,
+                                             set: {<<: *budget, backup: sarsa, gamma: 1.0}}}
+      - {name: sel_more_outcome_g1, train: {config: train_critic_weighted.yaml, data: table2_ds, steps: 4000,
+                                            critic: table2_more_sarsa_g1,
+                                            set: {<<: *budget, awr_advantage: success, awr_temperature: 0.3}}}
+      - {name: sel_more_outcome_g1_train, eval: {checkpoint: sel_more_outcome_g1, suite: suite_train.yaml,
+                                                 raw_instructions: true, seed_base: 200000}}
+      - {name: sel_more_outcome_g1_heldout, eval: {checkpoint: sel_more_outcome_g1, suite: suite_heldout.yaml,
+                                                   raw_instructions: true, seed_base: 200000}}
+      - {name: table2_more_outcome_g1_train, eval: {checkpoint: sel_more_outcome_g1, suite: suite_train.yaml,
+                                                    raw_instructions: true}}
+      - {name: table2_more_outcome_g1_heldout, eval: {checkpoint: sel_more_outcome_g1, suite: suite_heldout.yaml,
+                                                      raw_instructions: true}}

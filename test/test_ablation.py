@@ -16,19 +16,19 @@ from more_ros.rl.trainer import add_arguments, train_config
 ROOT = Path(__file__).resolve().parents[1]
 ROWS = ("more", "wo_rl", "wo_moe", "wo_suboptimal", "quart_like", "more_pure", "more_bc03", "more_bc01",
         "more_critic", "more_awr", "il_all", "more_sarsa", "more_critic_dims",
-        "il_success", "more_outcome")
+        "il_success", "more_outcome", "more_outcome_g1")
 
 
 def test_the_rows_differ_only_where_the_papers_rows_differ():
     recipe = Recipe.load("ablation.yaml")
     runner = Runner(recipe, Path("d"), Path("r"))
     trains = {s.name: s for s in recipe.stages if s.kind == "train"}
-    assert len(trains) == 16
+    assert len(trains) == 18
     # the same data, steps, schedule and held-out episodes for every row (the bc_weight sweep's
     # rows set their cross-entropy weight on top, the control of critic weighting its data filter)
     assert {s.spec["data"] for s in trains.values()} == {"table2_ds"}
     assert len({s.spec["steps"] for s in trains.values()}) == 1
-    on_top = ("bc_weight", "data_filter", "awr_advantage", "awr_temperature", "backup")
+    on_top = ("bc_weight", "data_filter", "awr_advantage", "awr_temperature", "backup", "gamma")
     budgets = {json.dumps({k: v for k, v in s.spec["set"].items() if k not in on_top}, sort_keys=True)
                for s in trains.values()}
     assert len(budgets) == 1
@@ -50,7 +50,9 @@ def test_the_rows_differ_only_where_the_papers_rows_differ():
                 "table2_more_critic_dims": ("more", "critic_weighted", "all"),
                 "table2_il_success": ("more", "il", "success"),
                 "sel_more_success_t01": ("more", "critic_weighted", "all"),
-                "sel_more_success_t03": ("more", "critic_weighted", "all")}
+                "sel_more_success_t03": ("more", "critic_weighted", "all"),
+                "table2_more_sarsa_g1": ("more", "rl", "all"),
+                "sel_more_outcome_g1": ("more", "critic_weighted", "all")}
     # the toy run keeps every frame of the filtered row (no toy episode reaches its goal), the real run does not
     tiny = Runner(recipe, Path("d"), Path("r"), tiny=True)
     assert train_config(parser.parse_args(tiny.argv(trains["table2_il_success"])[1:])).data_filter == "all"
@@ -68,12 +70,16 @@ def test_the_rows_differ_only_where_the_papers_rows_differ():
     sarsa, pure = configs["table2_more_sarsa"], configs["table2_more_pure"]  # the pure row but for its backups
     assert (sarsa.backup, pure.backup) == ("sarsa", "max")
     assert all(getattr(sarsa, f) == getattr(pure, f) for f in fields)
+    undiscounted = configs["table2_more_sarsa_g1"]  # the SARSA row's critic but for its discount
+    assert (undiscounted.backup, undiscounted.gamma, sarsa.gamma) == ("sarsa", 1.0, 0.98)
+    assert all(getattr(undiscounted, f) == getattr(sarsa, f) for f in fields if f != "gamma")
     # the critic-weighted rows read the pure row's or the SARSA row's Q-function, from the stage that made it
     for name, advantage, source in (("table2_more_critic", "q", "table2_more_pure"),
                                     ("table2_more_awr", "return", "table2_more_pure"),
                                     ("table2_more_critic_dims", "per_dimension", "table2_more_sarsa"),
                                     ("sel_more_success_t01", "success", "table2_more_sarsa"),
-                                    ("sel_more_success_t03", "success", "table2_more_sarsa")):
+                                    ("sel_more_success_t03", "success", "table2_more_sarsa"),
+                                    ("sel_more_outcome_g1", "success", "table2_more_sarsa_g1")):
         critic = trains[name]
         assert critic.spec["critic"] == source and source in critic.inputs
         argv = runner.argv(critic)

@@ -17,7 +17,7 @@ def test_bench_vla_prints_one_json_object(capsys):
     for key in ("ms_per_action", "action_hz", "kv_cache_speedup", "moe_overhead_ratio", "fusion_speedup",
                 "train_samples_per_s", "train_samples_per_s_inline", "compute_bound_ms", "roofline_ratio",
                 "ms_per_action_torch", "engine_speedup", "onnx_decoder_ms_unguessed", "ms_per_action_stepwise",
-                "speculative_speedup", "ms_per_action_paced"):
+                "speculative_speedup", "ms_per_action_paced", "train_ffn_tail_speedup"):
         assert result[key] > 0, key
     assert 1 <= result["decode_passes_mean"] <= 12
     assert result["paced_slowdown"] == pytest.approx(result["ms_per_action_paced"] / result["ms_per_action"], rel=0.02)

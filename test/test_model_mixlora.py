@@ -79,6 +79,32 @@ def test_gradients_reach_only_adapters_and_routers():
             assert p.grad is None, name
 
 
+@pytest.mark.parametrize("variant", ["more", "dense", "full"])
+def test_the_training_forward_skips_the_last_ffn_where_no_loss_reads_with_the_same_result(variant):
+    """Only the action positions' last-layer FFN runs by default: the same logits, router
+    probabilities (the load-balancing loss) and gradients as running it at every position."""
+    model = MoreModel(ModelConfig(variant=variant, **TINY))
+    _randomise_lora_b(model)
+    patches, prefix, bins = _inputs(model, batch=3)
+    ids = model.layout.action_ids(bins)
+    results = []
+    for every_position in (True, False):
+        model.zero_grad()
+        logits = model(patches, prefix, ids, every_position=every_position)
+        probs = [p.detach().clone() for p in model.router_probs()]
+        logits.logsumexp(-1).mean().backward()
+        grads = {n: p.grad.clone() for n, p in model.named_parameters() if p.requires_grad}
+        results.append((logits.detach(), probs, grads))
+    (full, full_probs, full_grads), (tail, tail_probs, tail_grads) = results
+    assert torch.allclose(tail, full, atol=1e-5)
+    assert len(tail_probs) == len(full_probs) == (2 if variant == "more" else 0)
+    for a, b in zip(tail_probs, full_probs):
+        assert a.shape == b.shape and torch.allclose(a, b, atol=1e-6)
+    assert tail_grads.keys() == full_grads.keys()
+    for name in full_grads:
+        assert torch.allclose(tail_grads[name], full_grads[name], atol=1e-6, rtol=1e-4), name
+
+
 def test_top_k_routing_picks_k_experts_per_token():
     model = MoreModel(ModelConfig(variant="more", num_experts=6, top_k=2, **TINY)).eval()
     ffn = model.moe_layers()[0]
@@ -118,6 +144,33 @@ def test_moe_output_is_gate_weighted_sum_of_experts(top_k):
                 assert torch.allclose(ffn(x), expected, atol=1e-5)
                 one_at_a_time = torch.cat([ffn(x[t:t + 1]) for t in range(12)])  # decode steps
                 assert torch.allclose(one_at_a_time, expected, atol=1e-5)
+
+
+@pytest.mark.parametrize("top_k", [1, 2, 3])
+def test_the_written_out_backward_of_the_dense_in_rank_sum_matches_autograd(top_k):
+    """The relu^2 dense-in-rank path (its own backward) against the same sum through autograd and
+    against every expert with sparse gates (eq. 2 literally): outputs and every gradient."""
+    model = MoreModel(ModelConfig(variant="more", top_k=top_k, **TINY))
+    _randomise_lora_b(model)
+    ffn: MixLoRAFFN = model.moe_layers()[0]
+    x = torch.randn(40, 64, generator=torch.Generator().manual_seed(3))
+    upstream = torch.randn(40, 64, generator=torch.Generator().manual_seed(4))
+    results = {}
+    assert ffn.written_backward  # as a Fuyu backbone's relu^2 layer has it
+    for path, written, few_max in (("written", True, 0), ("autograd", False, 0), ("every", True, 100)):
+        ffn.written_backward, ffn.few_tokens_max = written, few_max
+        x_in = x.clone().requires_grad_()
+        ffn.zero_grad()
+        out = ffn(x_in)
+        (out * upstream).sum().backward()
+        results[path] = [out.detach(), x_in.grad] + [p.grad.clone() for p in ffn.parameters() if p.requires_grad]
+    for path in ("autograd", "every"):
+        for got, expected in zip(results["written"], results[path]):
+            assert torch.allclose(got, expected, atol=1e-5, rtol=1e-4), path
+    with torch.autocast("cpu", dtype=torch.bfloat16):  # bf16 training runs it too
+        out = ffn(x.clone().requires_grad_())
+    (out.float() * upstream).sum().backward()
+    assert all(p.grad.dtype == torch.float32 for p in ffn.parameters() if p.requires_grad)
 
 
 def test_a_decode_step_gathers_the_chosen_experts_when_their_cache_is_full(monkeypatch):

@@ -131,21 +131,27 @@ def bf16_is_fast() -> bool:
 
 def train_samples_per_s(steps: int, batch_size: int, model_cfg: ModelConfig) -> dict[str, float]:
     """Imitation training on the sample recording's PNG frames, as the default is trained:
-    batches built on the training thread with every next frame decoded (the old path) against
-    one DataLoader worker building them ahead and imitation decoding no next frame, and on a CPU
-    with bf16 instructions the loader's path under bf16 autocast (``mixed_precision: bf16``, not
-    the recipe's setting). Timed interleaved, a step of each in turn, after one warm-up step each."""
+    the old path (batches built on the training thread with every next frame decoded, the last
+    layer's FFN at every position, the MixLoRA sum's backward by autograd) against today's (one
+    DataLoader worker building the batches ahead, imitation decoding no next frame, the last FFN
+    only at the action positions, the written-out backward), today's with the FFN at every
+    position (what the FFN's tail alone gives), and on a CPU with bf16
+    instructions today's under bf16 autocast (``mixed_precision: bf16``, not the recipe's
+    setting). Timed interleaved, a step of each in turn, after one warm-up step each."""
     with tempfile.TemporaryDirectory() as tmp:
         convert([SAMPLE_BAG], Path(tmp) / "ds", progress=False)
         cfg = TrainConfig(objective="il", steps=steps + 1, batch_size=batch_size, checkpoint_every=10 ** 9,
                           log_every=10 ** 9)
-        runs = {"inline": (MoreDataset(Path(tmp) / "ds", model_cfg.image_size), cfg),
-                "loader": (MoreDataset(Path(tmp) / "ds", model_cfg.image_size, next_image=False),
-                           replace(cfg, data_workers=1))}
+        lean = MoreDataset(Path(tmp) / "ds", model_cfg.image_size, next_image=False)
+        runs = {"inline": (MoreDataset(Path(tmp) / "ds", model_cfg.image_size), replace(cfg, ffn_every_position=True)),
+                "loader": (lean, replace(cfg, data_workers=1)),
+                "loader_every_position": (lean, replace(cfg, data_workers=1, ffn_every_position=True))}
         if bf16_is_fast():
             runs["bf16"] = (runs["loader"][0], replace(cfg, data_workers=1, mixed_precision="bf16"))
         trainers = {name: Trainer(c, data, Path(tmp) / name, model_cfg, progress=False)
                     for name, (data, c) in runs.items()}
+        for ffn in trainers["inline"].model.moe_layers():
+            ffn.written_backward = False
         batches = {name: t.batches() for name, t in trainers.items()}
         seconds = {name: 0.0 for name in trainers}
         for step in range(steps + 1):
@@ -237,6 +243,8 @@ def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, 
         "train_samples_per_s": round(train["loader"], 2) if train else None,  # None: --train-steps 0
         "train_samples_per_s_inline": round(train["inline"], 2) if train else None,  # the old path, same run
         "train_speedup": round(train["loader"] / train["inline"], 2) if train else None,
+        # the last layer's FFN only at the action positions, against every position (both with the loader)
+        "train_ffn_tail_speedup": round(train["loader"] / train["loader_every_position"], 2) if train else None,
         # opt-in bf16 autocast on a CPU with bf16 instructions (None without them), same run
         "train_samples_per_s_bf16": round(train["bf16"], 2) if "bf16" in train else None,
         "train_bf16_speedup": round(train["bf16"] / train["inline"], 2) if "bf16" in train else None,

@@ -161,6 +161,46 @@ class _ReLUSquared(torch.autograd.Function):
         return grad * (r + r)
 
 
+class _DenseInRankReLU2(torch.autograd.Function):
+    """MixLoRAFFN's dense-in-rank training sum for Persimmon's relu^2, its backward written out.
+
+    (base (T, 4d), z = A_up x (T, N r), gates (T, K), pick (T, K, N r) one on slot k's expert's
+    rank rows, s B_up (N r, 4d), A_down (N r, 4d)) -> (sum_k G_k f(h_k) (T, 4d), sum_k G_k A_k f(h_k)
+    (T, N r)), h_k = base + s B_k A_k x. Autograd's version made a (T, K, 4d) temporary per op each
+    way; this one works on those in place and reads f(h) = relu(h)^2 from relu(h): 75-90 against
+    53-59 ms forward and backward on (1616, 2, 1024), one CPU thread, the same values to float rounding.
+    """
+
+    @staticmethod
+    def forward(ctx, base, z, gates, pick, up_b_scaled, down_a):
+        zp = z.unsqueeze(1) * pick                                  # each slot's expert's A x: (T, K, N r)
+        relu = torch.matmul(zp, up_b_scaled).add_(base.unsqueeze(1)).relu_()   # relu(h_k): (T, K, 4d)
+        act = relu * relu                                           # f(h_k)
+        mixed = act[:, 0] * gates[:, :1]
+        for k in range(1, act.shape[1]):
+            mixed.addcmul_(act[:, k], gates[:, k:k + 1])
+        down = act @ down_a.T                                       # A f(h_k), every expert's rows: (T, K, N r)
+        za = (down * pick).mul_(gates.unsqueeze(-1)).sum(1)
+        ctx.save_for_backward(zp, relu, act, down, gates, pick, up_b_scaled, down_a)
+        return mixed, za
+
+    @staticmethod
+    def backward(ctx, g_mixed, g_za):
+        zp, relu, act, down, gates, pick, up_b_scaled, down_a = ctx.saved_tensors
+        rank_rows, inner = zp.shape[-1], act.shape[-1]
+        # under autocast the forward's matmuls ran in its dtype; the backward runs outside it
+        up_b_scaled, down_a = up_b_scaled.to(act.dtype), down_a.to(act.dtype)
+        g_down = g_za.unsqueeze(1) * pick                          # d za / d down, before the gate
+        g_gates = (g_down * down).sum(-1) + torch.bmm(act, g_mixed.unsqueeze(-1)).squeeze(-1)
+        g_down.mul_(gates.unsqueeze(-1))
+        g_down_a = g_down.reshape(-1, rank_rows).T @ act.reshape(-1, inner)
+        g_h = (g_down @ down_a).addcmul_(g_mixed.unsqueeze(1), gates.unsqueeze(-1))  # d / d f(h_k)
+        g_h.mul_(relu).mul_(2.0)                                    # f'(h) = 2 relu(h)
+        g_up_b = zp.reshape(-1, rank_rows).T @ g_h.reshape(-1, inner)
+        g_z = ((g_h @ up_b_scaled.T) * pick).sum(1)
+        return g_h.sum(1), g_z, g_gates, None, g_up_b, g_down_a
+
+
 class MixLoRAFFN(nn.Module):
     """y = sum_k G(x)_k E_k(x),  E_k(x) = (W_down + dW_down^k) f((W_up + dW_up^k) x)   (eqs. 2, 6).
 
@@ -188,7 +228,11 @@ class MixLoRAFFN(nn.Module):
                  rank: int, alpha: float, router_init_std: float):
         super().__init__()
         self.up_base, self.down_base, self.act = mlp.dense_h_to_4h, mlp.dense_4h_to_h, mlp.act
-        self.train_act = _ReLUSquared.apply if isinstance(mlp.act, ReLUSquaredActivation) else mlp.act
+        relu_squared = isinstance(mlp.act, ReLUSquaredActivation)
+        self.train_act = _ReLUSquared.apply if relu_squared else mlp.act
+        # the dense-in-rank training sum through _DenseInRankReLU2 (relu^2 only); False: through
+        # autograd, as before 2026-12-25 (the training benchmark's baseline)
+        self.written_backward = relu_squared
         self.router = TopKRouter(hidden_size, num_experts, top_k, router_init_std)
         self.num_experts, self.rank, self.scale = num_experts, rank, alpha / rank
         inner = self.up_base.out_features
@@ -224,13 +268,22 @@ class MixLoRAFFN(nn.Module):
                 chosen_max=CHOSEN_CACHE_BYTES // entry_bytes, split=(inner, n * r, n), top_k=k,
                 act_=_relu_squared_ if isinstance(self.act, ReLUSquaredActivation) else self.act)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, tail: int | None = None) -> torch.Tensor:
+        """x (..., d) -> (..., d). ``tail``: x is (B, T, d) and only its last ``tail`` positions' outputs
+        are computed, (B, tail, d); the router still reads all T, so ``last_router_probs`` (for the
+        load-balancing loss) is what the whole sequence gives (MoreModel.decoder's tail)."""
+        if self.fused is not None and not torch.is_grad_enabled():
+            x = x if tail is None else x[:, -tail:]
+            shape = x.shape
+            return self._fused_forward(x.reshape(-1, shape[-1])).reshape(shape)
+        gates, experts, self.last_router_probs = self.router(x.reshape(-1, x.shape[-1]))  # (B T, K)
+        if tail is not None:
+            b, k = x.shape[0], gates.shape[-1]
+            gates, experts = (g.view(b, -1, k)[:, -tail:].reshape(-1, k) for g in (gates, experts))
+            x = x[:, -tail:]
         shape = x.shape
         x = x.reshape(-1, shape[-1])                                  # (T, d)
-        if self.fused is not None and not torch.is_grad_enabled():
-            return self._fused_forward(x).reshape(shape)
-        base, z, logits = self.up_base(x), F.linear(x, self.up_a), F.linear(x, self.router.weight)
-        gates, experts, self.last_router_probs = self.router.route(logits)  # (T, K)
+        base, z = self.up_base(x), F.linear(x, self.up_a)
         if x.shape[0] <= self.few_tokens_max:
             mixed, za = self._every_expert(base, z, gates, experts)
         else:
@@ -295,6 +348,8 @@ class MixLoRAFFN(nn.Module):
 
     def _dense_in_rank(self, base, z, gates, experts):
         pick = (experts.unsqueeze(-1) == self.row_expert).to(base.dtype)             # (T, K, N*r)
+        if self.written_backward:
+            return _DenseInRankReLU2.apply(base, z, gates, pick, self.scale * self.up_b, self.down_a)
         up = (z.unsqueeze(1) * pick) @ self.up_b                                     # B_k A_k x per slot
         a = self.train_act(torch.add(base.unsqueeze(1), up, alpha=self.scale))       # f(h_k): (T, K, 4d)
         mixed = (a * gates.unsqueeze(-1)).sum(1)  # sum_k G_k f(h_k); a (1 x K) @ (K x 4d) bmm per token was 2x slower

@@ -474,8 +474,12 @@ class MoreModel(nn.Module):
         return torch.cat([rot * cos + rotated * sin, rest], dim=-1)
 
     def decoder(self, h: torch.Tensor, start: int = 0, cache: KVCache | None = None,
-                attended: torch.Tensor | None = None) -> torch.Tensor:
+                attended: torch.Tensor | None = None, tail: int | None = None) -> torch.Tensor:
         """Hidden states (B, T, d) at positions [start, start+T) -> final-normed states.
+
+        ``tail``: only the last ``tail`` positions' states are wanted (B, tail, d), as the training
+        forward reads them; the last layer's FFN then runs on those alone (no later layer reads the
+        others), and its router still on every position, so the load-balancing loss is unchanged.
 
         With ``cache``: keys/values are written at those positions and the
         queries attend to everything cached before them (causal); a chunk of several tokens
@@ -520,7 +524,12 @@ class MoreModel(nn.Module):
             else:
                 out = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
             h = h + attn.dense(out.transpose(1, 2).reshape(b, t, d))
-            h = h + layer.mlp(layer.post_attention_layernorm(h))
+            if tail is not None and i == len(self.layers) - 1:
+                x = layer.post_attention_layernorm(h)
+                ffn = layer.mlp(x, tail=tail) if isinstance(layer.mlp, MixLoRAFFN) else layer.mlp(x[:, -tail:])
+                h = h[:, -tail:] + ffn
+            else:
+                h = h + layer.mlp(layer.post_attention_layernorm(h))
         return self.backbone.model.language_model.final_layernorm(h)
 
     def lm_head(self, h: torch.Tensor, vocab: slice | None = None) -> torch.Tensor:
@@ -529,16 +538,19 @@ class MoreModel(nn.Module):
 
     # -- training forward -----------------------------------------------------------
     def forward(self, patches: torch.Tensor, prefix_ids: torch.Tensor, action_ids: torch.Tensor | None = None,
-                unseen: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
+                unseen: tuple[torch.Tensor, torch.Tensor] | None = None, every_position: bool = False) -> torch.Tensor:
         """Teacher-forced logits over the vocabulary at the action positions.
 
         With ``action_ids`` (B, 12): (B, 12, V), row i predicting dimension i from
         a^1..a^(i-1) (paper eq. 4). Without: (B, 1, V), the first dimension's logits.
         ``unseen``: prefix positions with replaced embeddings (see ``embed``).
+        ``every_position``: the last layer's FFN runs at every position, not only at the action
+        positions (``decoder``'s tail): the same logits, more work; the benchmark's baseline.
         """
         ids = prefix_ids if action_ids is None else torch.cat([prefix_ids, action_ids[:, :-1]], dim=1)
-        h = self.decoder(self.embed(patches, ids, unseen), attended=self.layout.attended(ids))
         n = 1 if action_ids is None else command.NUM_DIMS
+        h = self.decoder(self.embed(patches, ids, unseen), attended=self.layout.attended(ids),
+                         tail=None if every_position else n)
         return self.lm_head(h[:, -n:])
 
     # -- decoding -------------------------------------------------------------------

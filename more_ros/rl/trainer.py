@@ -136,6 +136,9 @@ class TrainConfig:
     # A batch is a function of the step alone (Trainer.batch), so the result is the same either way.
     data_workers: int = 0
     prefetch_batches: int = 2               # per worker
+    # True: the last layer's FFN runs at every position, as before 2026-12-25; False: only at the
+    # action positions, which the loss reads (MoreModel.decoder's tail): the same losses, less work.
+    ffn_every_position: bool = False
     # Unseen-word noise (PromptLayout.unseen_word_noise): per text token, the chance that it is
     # replaced by, and that one is inserted before it, a word with a fresh random embedding.
     unseen_word_replace: float = 0.0
@@ -450,7 +453,7 @@ class Trainer:
                     torch.cat([action_ids, layout.action_ids(labels[extra])]),
                     None if unseen is None else tuple(torch.cat([u, u[extra]]) for u in unseen))
         with self.autocast:
-            logits_all = self.net(*rows[:3], unseen=rows[3])
+            logits_all = self.net(*rows[:3], unseen=rows[3], every_position=self.cfg.ffn_every_position)
         logits, label_logits = logits_all[:len(bins)], logits_all[len(bins):]
         out = {"il": imitation_loss(logits, action_ids),
                "moe": switch_load_balancing_loss(self.model.router_probs()).to(dev),
@@ -465,7 +468,8 @@ class Trainer:
             # the critic reads the recorded instruction, not this step's rewording or noise
             clean = self.critic.layout.prefix_ids(batch["instruction"]).to(dev)
             with torch.no_grad(), self.autocast:
-                critic_logits = self.critic(rows[0], with_labels(clean), rows[2])
+                critic_logits = self.critic(rows[0], with_labels(clean), rows[2],
+                                            every_position=self.cfg.ffn_every_position)
             returns = None
             if self.cfg.awr_advantage in ("return", "success"):
                 gamma = self.weights.gamma if self.cfg.awr_advantage == "return" else 1.0
@@ -484,10 +488,10 @@ class Trainer:
             out["awr_effective_share"] = weights.sum().pow(2) / (weights.numel() * weights.pow(2).sum())
             return out
         with torch.no_grad(), self.autocast:
-            target_logits = functional_call(self.model, self.target, (patches, prefix, action_ids),
-                                            {"unseen": unseen})
+            options = {"unseen": unseen, "every_position": self.cfg.ffn_every_position}
+            target_logits = functional_call(self.model, self.target, (patches, prefix, action_ids), options)
             next_patches = patchify(batch["next_image"], p).to(dev)
-            next_first = functional_call(self.model, self.target, (next_patches, prefix), {"unseen": unseen})[:, 0]
+            next_first = functional_call(self.model, self.target, (next_patches, prefix), options)[:, 0]
         w = self.weights
         truncated = batch["episode_truncated"].to(dev) if self.cfg.truncation_bootstrap else None
         sarsa = (bins, batch["next_executed_tokens"][:, 0].to(dev)) if self.cfg.backup == "sarsa" else None
