@@ -17,8 +17,9 @@
 # actions unweighted; the last row is the pure row with SARSA backups (one-step RL's critic, acting
 # greedy on it). Every row:
 # 4,000 steps of batch 16, lr warm-up 200 steps then cosine to 1e-5 (QUART-like peaks at 1e-4).
-# Measured on 2 CPU cores: collection 14 min, imitation about 300 steps per min, the RL
-# objective about 160 (three forward passes a step), an evaluation about 2.5 min per suite.
+# Measured on 2 CPU cores: collection 14 min, an evaluation 1-2.5 min per suite; on 2026-12-25
+# (the training step 1.3-1.5x faster than before) the RL objective about 190 steps per min (three
+# forward passes a step), critic-weighted imitation about 240; imitation about 300 before it.
 recipe:
   ros__parameters:
     tiny: {episodes: 2, max_episode_s: 1.5, steps: 2, batch_size: 4, workers: 1, eval_episodes: 1,

@@ -1,5 +1,6 @@
 """Trainer: learns on synthetic data, resumes after a kill, runs under torchrun (DDP, gloo)."""
 import argparse
+import importlib.util
 import json
 import os
 import subprocess
@@ -16,7 +17,7 @@ from more_ros.data.convert import convert
 from more_ros.data.dataset import MoreDataset
 from more_ros.data.synthetic_bags import write_synthetic_bag
 from more_ros.model import checkpoint as ckpt
-from more_ros.model.more import ModelConfig
+from more_ros.model.more import ModelConfig, MoreModel
 from more_ros.model.policy import MorePolicy
 from more_ros.model.tokens import patchify
 from more_ros.rl import trainer as trainer_module
@@ -25,6 +26,7 @@ from more_ros.rl.synthetic_dataset import SyntheticDataset
 from more_ros import command as cmd
 from more_ros.rl.trainer import StepBatches, TrainConfig, Trainer, collate, gait_weights, training_indices
 
+ROOT = Path(__file__).resolve().parents[1]
 TINY = dict(hidden_size=64, num_layers=2, num_heads=2, intermediate_size=256, max_text_tokens=32)
 
 
@@ -476,6 +478,27 @@ def test_critic_weighted_imitation_weighs_each_logged_action_by_a_frozen_critic(
     with pytest.raises(ckpt.CheckpointError, match="objective 'rl'"):
         Trainer(replace(cfg, critic=str(tmp_path / "il" / "model.safetensors")), data, tmp_path / "p2", model_cfg,
                 progress=False)
+
+
+def test_the_outcome_weights_script_groups_a_datasets_frames_by_source_and_outcome(tmp_path, capsys):
+    """scripts/awr_weights.py on a converted dataset and an untrained critic: every frame counted
+    once per grouping, the weight shares of complementary groups sum to one."""
+    spec = importlib.util.spec_from_file_location("awr_weights", ROOT / "scripts" / "awr_weights.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    assert script.roc_auc(np.array([0.1, 0.2, 0.3, 0.4]), np.array([False, False, True, True])) == 1.0
+    assert script.roc_auc(np.array([0.5, 0.5, 0.5]), np.array([True, False, False])) == 0.5
+    assert np.isnan(script.roc_auc(np.array([0.1, 0.2]), np.array([True, True])))
+    data = converted(tmp_path, episodes=3, frames=6)
+    (tmp_path / "critic").mkdir()
+    ckpt.save_model(MoreModel(ModelConfig(**TINY)), tmp_path / "critic" / "model.safetensors")
+    assert script.main([str(data), str(tmp_path / "critic"), "--every", "1", "--holdout-every", "1000"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["frames"] == 18
+    groups = result["groups"]
+    moving = [g for name, g in groups.items() if name.startswith(("standing,", "moving,"))]
+    assert sum(g["frames"] for g in moving) == 18
+    assert sum(g["share"] for g in moving) == pytest.approx(1.0, abs=0.01)
 
 
 def test_a_float_parameter_written_without_a_dot_is_a_number(tmp_path):
