@@ -1,9 +1,9 @@
 """What outcome-weighted imitation (`awr_advantage: success`) makes of a dataset with a given critic.
 
 For every ``--every``-th training frame (the episodes that `holdout_every: 40` keeps for training)
-it computes the critic's V(s) (its first dimension's best bin, as losses.critic_advantages), the
-advantage A = outcome - V(s) and the weight exp(A / T) over the mean (capped at 8, as the trainer
-does per batch), and prints, per group of frames, their count, mean V, mean A, mean weight and
+it computes the advantage A = outcome - V(s) (losses.critic_advantages, V the critic's first
+dimension's best bin) and the weight exp(A / T) over the mean, capped at 8 (losses.advantage_weights,
+as the trainer does per batch), and prints, per group of frames, their count, mean V, mean A, mean weight and
 share of the total weight: by source (expert or sub-optimal) and outcome, by frames to the
 episode's end, standing (|vx|, |vy|, |wz| < 0.05) or moving, and by the episode's policy. The
 area under the ROC curve of V for success against failure frames says how well the critic tells
@@ -23,8 +23,12 @@ from more_ros import command
 from more_ros.data.dataset import MoreDataset
 from more_ros.model import checkpoint as ckpt
 from more_ros.model.tokens import patchify
+from more_ros.rl.diagnostics import average_ranks
+from more_ros.rl.losses import advantage_weights, critic_advantages
+from more_ros.rl.trainer import TrainConfig
 
 STAND_SPEED = 0.05  # |vx|, |vy| (m/s) and |wz| (rad/s) under this: a standing command
+MAX_WEIGHT = TrainConfig.awr_max_weight  # the trainer's cap, as the row was trained
 
 
 def roc_auc(scores: np.ndarray, positive: np.ndarray) -> float:
@@ -32,17 +36,13 @@ def roc_auc(scores: np.ndarray, positive: np.ndarray) -> float:
     n_pos, n_neg = int(positive.sum()), int((~positive).sum())
     if not (n_pos and n_neg):
         return float("nan")
-    order = np.argsort(scores, kind="stable")
-    ranks = np.empty(len(scores))
-    ranks[order] = np.arange(1, len(scores) + 1)
-    for value in np.unique(scores):  # average ranks over ties
-        tied = scores == value
-        ranks[tied] = ranks[tied].mean()
+    ranks = average_ranks(np.asarray(scores, float)) + 1
     return float((ranks[positive].sum() - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg))
 
 
-def critic_values(critic, dataset: MoreDataset, frames: np.ndarray, batch: int = 64) -> np.ndarray:
-    layout, values = critic.layout, []
+def outcome_advantages(critic, dataset: MoreDataset, frames: np.ndarray, batch: int = 64) -> np.ndarray:
+    """A = the episode's outcome - V(s) per frame, as the trainer's ``awr_advantage: success``."""
+    layout, advantages = critic.layout, []
     with torch.no_grad():
         for start in range(0, len(frames), batch):
             items = [dataset[int(i)] for i in frames[start:start + batch]]
@@ -50,8 +50,9 @@ def critic_values(critic, dataset: MoreDataset, frames: np.ndarray, batch: int =
             bins = torch.stack([it["executed_tokens"] for it in items])
             logits = critic(patchify(images, critic.cfg.patch_size),
                             layout.prefix_ids([it["instruction"] for it in items]), layout.action_ids(bins))
-            values.append(torch.sigmoid(layout.action_logits(logits).float())[:, 0].amax(-1))
-    return torch.cat(values).numpy()
+            outcome = torch.stack([it["success"] for it in items]).float()
+            advantages.append(critic_advantages(logits, bins, layout, returns=outcome))
+    return torch.cat(advantages).numpy()
 
 
 def main(argv=None) -> int:
@@ -69,18 +70,16 @@ def main(argv=None) -> int:
     data = MoreDataset(args.dataset, critic.cfg.image_size, next_image=False)
     frames = np.array([i for i in range(0, len(data), args.every)
                        if data.episode_index[i] % args.holdout_every != args.holdout_every - 1])
-    value = critic_values(critic, data, frames)
-    episode_success = {e["episode_index"]: bool(e.get("success")) for e in data.episodes}
+    advantage = outcome_advantages(critic, data, frames)
     policy_of = {e["episode_index"]: e.get("policy") or "unknown" for e in data.episodes}
-    success = np.array([episode_success[int(data.episode_index[i])] for i in frames])
+    success = data.successes[frames]  # every frame carries its episode's outcome
+    value = success - advantage
     policy = np.array([policy_of[int(data.episode_index[i])] for i in frames])
     quality = np.array([data.qualities[i] for i in frames])
     to_end = data.steps_to_end[frames]
     speeds = np.abs(command.decode(data.executed_tokens[frames])[:, :3])
     stand = (speeds < STAND_SPEED).all(axis=1)
-    advantage = success - value
-    weight = np.exp((advantage - advantage.max()) / args.temperature)
-    weight = np.minimum(weight / weight.mean(), 8.0)
+    weight = advantage_weights(torch.from_numpy(advantage), args.temperature, MAX_WEIGHT).numpy()
     groups = {}
 
     def group(name, mask):

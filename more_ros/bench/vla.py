@@ -135,9 +135,9 @@ def train_samples_per_s(steps: int, batch_size: int, model_cfg: ModelConfig) -> 
     layer's FFN at every position, the MixLoRA sum's backward by autograd) against today's (one
     DataLoader worker building the batches ahead, imitation decoding no next frame, the last FFN
     only at the action positions, the written-out backward), today's with the FFN at every
-    position (what the FFN's tail alone gives), and on a CPU with bf16
-    instructions today's under bf16 autocast (``mixed_precision: bf16``, not the recipe's
-    setting). Timed interleaved, a step of each in turn, after one warm-up step each."""
+    position (what the FFN's tail alone gives), and on a CPU with bf16 instructions today's
+    under bf16 autocast (``mixed_precision: bf16``, not the recipe's setting). Timed
+    interleaved, a step of each in turn, after one warm-up step each."""
     with tempfile.TemporaryDirectory() as tmp:
         convert([SAMPLE_BAG], Path(tmp) / "ds", progress=False)
         cfg = TrainConfig(objective="il", steps=steps + 1, batch_size=batch_size, checkpoint_every=10 ** 9,

@@ -91,9 +91,14 @@ def advantage_weighted_imitation_loss(logits: torch.Tensor, action_ids: torch.Te
     advantages' level, then capped at ``max_weight`` (one frame cannot carry a batch). -> (loss, weights).
     """
     ce = token_cross_entropy(logits, action_ids) if advantages.dim() == 2 else frame_cross_entropy(logits, action_ids)
-    weights = torch.exp((advantages - advantages.max()) / temperature)   # shifted: no overflow; the mean cancels it
-    weights = (weights / weights.mean()).clamp(max=max_weight)
+    weights = advantage_weights(advantages, temperature, max_weight)
     return (weights * ce).mean(), weights
+
+
+def advantage_weights(advantages: torch.Tensor, temperature: float, max_weight: float) -> torch.Tensor:
+    """exp(A / temperature) over its mean, capped at ``max_weight`` (advantage_weighted_imitation_loss)."""
+    weights = torch.exp((advantages - advantages.max()) / temperature)   # shifted: no overflow; the mean cancels it
+    return (weights / weights.mean()).clamp(max=max_weight)
 
 
 @torch.no_grad()
