@@ -24,6 +24,8 @@ def test_bench_vla_prints_one_json_object(capsys):
     if result["train_samples_per_s_bf16"] is not None:  # a CPU with bf16 instructions
         assert result["train_bf16_speedup"] == pytest.approx(
             result["train_samples_per_s_bf16"] / result["train_samples_per_s_inline"], rel=0.02)
+    assert set(result["train_peak_rss_mb"]) >= {"inline", "loader", "loader_every_position"}  # a process each
+    assert all(mb > 0 for mb in result["train_peak_rss_mb"].values())
     assert result["machine"]["cpu_count"] >= 1 and set(result["machine"]["cpu_flags"]) <= set(CPU_FLAGS)
     assert result["engine"] == "onnx"  # vla_node's engine, eager torch timed beside it
     assert set(result["onnx_graph_ms"]) == {"guess", "guess_glyphs", "recheck"}  # the shipped model names letters

@@ -147,9 +147,10 @@ def test_moe_output_is_gate_weighted_sum_of_experts(top_k):
 
 
 @pytest.mark.parametrize("top_k", [1, 2, 3])
-def test_the_written_out_backward_of_the_dense_in_rank_sum_matches_autograd(top_k):
-    """The relu^2 dense-in-rank path (its own backward) against the same sum through autograd and
-    against every expert with sparse gates (eq. 2 literally): outputs and every gradient."""
+def test_the_grouped_sum_and_its_written_out_backward_match_autograd(top_k):
+    """The relu^2 training sum grouped by expert (its own backward) against the dense-in-rank sum
+    through autograd and against every expert with sparse gates (eq. 2 literally): outputs and
+    every gradient; then with an expert that no token chose."""
     model = MoreModel(ModelConfig(variant="more", top_k=top_k, **TINY))
     _randomise_lora_b(model)
     ffn: MixLoRAFFN = model.moe_layers()[0]
@@ -171,6 +172,24 @@ def test_the_written_out_backward_of_the_dense_in_rank_sum_matches_autograd(top_
         out = ffn(x.clone().requires_grad_())
     (out.float() * upstream).sum().backward()
     assert all(p.grad.dtype == torch.float32 for p in ffn.parameters() if p.requires_grad)
+
+    gen = torch.Generator().manual_seed(5)
+    n, r, inner = ffn.num_experts, ffn.rank, ffn.up_base.out_features
+    experts = torch.stack([torch.randperm(n - 1, generator=gen)[:top_k] + 1 for _ in range(40)])  # never 0
+    inputs = [torch.randn(40, inner, generator=gen), torch.randn(40, n * r, generator=gen),
+              torch.rand(40, top_k, generator=gen)]
+    weights = [torch.randn(40, inner, generator=gen), torch.randn(40, n * r, generator=gen)]
+    sums = {}
+    for written in (True, False):
+        ffn.written_backward = written
+        ffn.zero_grad()
+        leaves = [t.clone().requires_grad_() for t in inputs]
+        mixed, za = ffn._dense_in_rank(*leaves, experts)
+        ((mixed * weights[0]).sum() + (za * weights[1]).sum()).backward()
+        sums[written] = [mixed, za] + [t.grad for t in leaves] + [ffn.up_b.grad, ffn.down_a.grad]
+    for got, expected in zip(sums[True], sums[False]):
+        assert torch.allclose(got, expected, atol=1e-5, rtol=1e-4)
+    assert not sums[True][-1][:r].any()  # expert 0's A_down: no gradient
 
 
 def test_a_decode_step_gathers_the_chosen_experts_when_their_cache_is_full(monkeypatch):
@@ -425,6 +444,14 @@ def test_glyph_affinity_marks_the_patches_of_the_named_letter_only():
     (bx, bc), (ex, ec) = wheres["distinguish letter b slowly"], wheres["find the box marked e"]
     assert bx < -0.1 and ex > 0.1 and bc > 0.3 and ec > 0.3
     assert torch.all(outputs["crawl under the bar"] == 0)  # no one-letter word: no feature
+    # every letter's scores at once (a DataLoader worker's table) give each letter's own
+    table = model.glyph_affinity.letter_table(patches)
+    assert table.shape == (1, len(LETTERS), layout.num_patches)
+    for i in range(len(LETTERS)):
+        letter = torch.tensor([i])
+        with torch.no_grad():
+            alone, from_table = (model.glyph_affinity.features(patches, letter, t) for t in (None, table))
+        assert all(torch.allclose(a, b, atol=1e-6) for a, b in zip(alone, from_table)), LETTERS[i]
     # "a" and "i" name a letter where no other one-letter word does, or after "letter"
     named_letters = {"go to the red ball with a trotting gait": "a", "walk to a box marked c": "c",
                      "with a pace, go to the letter d": "d", "go to the letter a with a trotting gait": "a",

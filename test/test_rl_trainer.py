@@ -283,6 +283,35 @@ def test_dataloader_workers_train_exactly_as_the_training_thread_and_resume(tmp_
     assert all(torch.equal(a[n], b[n]) for n in a)
 
 
+@pytest.mark.parametrize("objective", ["il", "rl"])
+def test_workers_match_the_glyph_features_ahead_with_the_same_losses(tmp_path, objective, monkeypatch):
+    """With glyph affinity on, batches built by a worker with a core of its own carry every letter's
+    scores (the next frame's too, for the RL objective), which the step reads for the letter its
+    instruction names: the losses of the step's own matching. A worker without a core of its own
+    leaves the matching to the step."""
+    convert([ROOT / "bags" / "sample"], tmp_path / "ds", workers=1, progress=False)
+    data = MoreDataset(tmp_path / "ds", image_size=120, next_image=objective == "rl")  # a Distinguish episode
+    model_cfg = ModelConfig(**TINY, glyph_affinity=True)
+    cfg = _config(objective=objective, steps=3, batch_size=3, log_every=1, rephrase=0.5)
+    inline = Trainer(cfg, data, tmp_path / "inline", model_cfg, progress=False)
+    monkeypatch.setattr(trainer_module, "_usable_cores", lambda: 1)  # one thread (the fixture) on one core
+    assert "letter_table" not in next(Trainer(replace(cfg, data_workers=1), data, tmp_path / "shared", model_cfg,
+                                              progress=False).batches())
+    monkeypatch.setattr(trainer_module, "_usable_cores", lambda: 2)
+    ahead = Trainer(replace(cfg, data_workers=1), data, tmp_path / "ahead", model_cfg, progress=False)
+    batch = next(ahead.batches())
+    assert batch["letter_table"].shape == (3, 26, model_cfg.num_patches)
+    assert ("next_letter_table" in batch) == (objective == "rl")
+    assert "letter_table" not in inline.batch(0)
+    assert any(inline.model.names_letter(inline.model.layout.prefix_ids([t])) for t in batch["instruction"])
+    blank = {**batch, "letter_table": torch.zeros_like(batch["letter_table"])}  # the step does read it
+    losses = [{k: float(v.detach()) for k, v in t.losses(b).items()}
+              for t, b in ((inline, inline.batch(0)), (ahead, batch), (ahead, blank))]
+    assert losses[0].keys() == losses[1].keys()
+    assert all(losses[0][k] == pytest.approx(losses[1][k], rel=1e-5, abs=1e-6) for k in losses[0])
+    assert losses[2]["loss"] != pytest.approx(losses[1]["loss"], rel=1e-5)
+
+
 def test_imitation_never_decodes_the_next_frame(tmp_path):
     root = converted(tmp_path, episodes=1, frames=4)
     both, one = MoreDataset(root), MoreDataset(root, next_image=False)

@@ -36,7 +36,9 @@ import argparse
 import copy
 import io
 import itertools
+import multiprocessing
 import os
+import resource
 import tempfile
 import time
 from dataclasses import replace
@@ -129,39 +131,74 @@ def bf16_is_fast() -> bool:
     return torch.backends.mkldnn.is_available() and torch.ops.mkldnn._is_mkldnn_bf16_supported()
 
 
-def train_samples_per_s(steps: int, batch_size: int, model_cfg: ModelConfig) -> dict[str, float]:
+def train_samples_per_s(steps: int, batch_size: int, model_cfg: ModelConfig) -> dict:
     """Imitation training on the sample recording's PNG frames, as the default is trained:
     the old path (batches built on the training thread with every next frame decoded, the last
-    layer's FFN at every position, the MixLoRA sum's backward by autograd) against today's (one
-    DataLoader worker building the batches ahead, imitation decoding no next frame, the last FFN
-    only at the action positions, the written-out backward), today's with the FFN at every
-    position (what the FFN's tail alone gives), and on a CPU with bf16 instructions today's
-    under bf16 autocast (``mixed_precision: bf16``, not the recipe's setting). Timed
-    interleaved, a step of each in turn, after one warm-up step each."""
+    layer's FFN at every position, the MixLoRA sum dense in rank through autograd, the allocator
+    returning freed memory to the system) against today's (one DataLoader worker building the
+    batches ahead, imitation decoding no next frame, the last FFN only at the action positions,
+    the sum grouped by expert with its backward written out, freed memory kept), today's with the
+    FFN at every position (what the FFN's tail alone gives), and on a CPU with bf16 instructions
+    today's under bf16 autocast (``mixed_precision: bf16``, not the recipe's setting). Each runs
+    in its own process (the allocator's setting is the process's), timed in lock step, a step of
+    each in turn, after one warm-up step each. Also each process's peak RSS (MB)."""
+    cfg = TrainConfig(objective="il", steps=steps + 1, batch_size=batch_size, checkpoint_every=10 ** 9,
+                      log_every=10 ** 9, data_workers=1)
+    old = replace(cfg, data_workers=0, ffn_every_position=True, keep_freed_memory=False)
+    runs = {"inline": (old, True, False), "loader": (cfg, False, True),
+            "loader_every_position": (replace(cfg, ffn_every_position=True), False, True)}
+    if bf16_is_fast():
+        runs["bf16"] = (replace(cfg, mixed_precision="bf16"), False, True)
+    spawn = multiprocessing.get_context("spawn")  # a fresh allocator per process, no forked torch threads
     with tempfile.TemporaryDirectory() as tmp:
         convert([SAMPLE_BAG], Path(tmp) / "ds", progress=False)
-        cfg = TrainConfig(objective="il", steps=steps + 1, batch_size=batch_size, checkpoint_every=10 ** 9,
-                          log_every=10 ** 9)
-        lean = MoreDataset(Path(tmp) / "ds", model_cfg.image_size, next_image=False)
-        runs = {"inline": (MoreDataset(Path(tmp) / "ds", model_cfg.image_size), replace(cfg, ffn_every_position=True)),
-                "loader": (lean, replace(cfg, data_workers=1)),
-                "loader_every_position": (lean, replace(cfg, data_workers=1, ffn_every_position=True))}
-        if bf16_is_fast():
-            runs["bf16"] = (runs["loader"][0], replace(cfg, data_workers=1, mixed_precision="bf16"))
-        trainers = {name: Trainer(c, data, Path(tmp) / name, model_cfg, progress=False)
-                    for name, (data, c) in runs.items()}
-        for ffn in trainers["inline"].model.moe_layers():
-            ffn.written_backward = False
-        batches = {name: t.batches() for name, t in trainers.items()}
-        seconds = {name: 0.0 for name in trainers}
-        for step in range(steps + 1):
-            for name, trainer in trainers.items():
-                start = time.perf_counter()
-                trainer.train_step(next(batches[name]))
-                if step > 0:
-                    seconds[name] += time.perf_counter() - start
-        del batches  # the worker goes with its iterator
-        return {name: steps * batch_size / s for name, s in seconds.items()}
+        workers = {}
+        for name, (run_cfg, next_image, written) in runs.items():
+            ours, theirs = spawn.Pipe()
+            process = spawn.Process(target=_train_steps, args=(theirs, Path(tmp) / "ds", Path(tmp) / name, run_cfg,
+                                                               model_cfg, next_image, written, torch.get_num_threads()))
+            process.start()
+            workers[name] = (process, ours)
+        seconds = {name: 0.0 for name in workers}
+        try:
+            for _, conn in workers.values():
+                conn.recv()  # built
+            for step in range(steps + 1):
+                for name, (_, conn) in workers.items():
+                    conn.send(True)
+                    took = conn.recv()
+                    if step > 0:
+                        seconds[name] += took
+            peak = {}
+            for name, (process, conn) in workers.items():
+                conn.send(False)
+                peak[name] = conn.recv()
+        finally:
+            for process, _ in workers.values():
+                process.join(timeout=30)
+                if process.is_alive():
+                    process.kill()
+    result = {name: steps * batch_size / s for name, s in seconds.items()}
+    return {**result, "peak_rss_mb": peak}
+
+
+def _train_steps(conn, dataset_dir: Path, out_dir: Path, cfg: TrainConfig, model_cfg: ModelConfig,
+                 next_image: bool, written_backward: bool, threads: int) -> None:
+    """train_samples_per_s's process: one step per True received, its seconds sent back; on False,
+    its peak RSS (MB)."""
+    torch.set_num_threads(threads)
+    trainer = Trainer(cfg, MoreDataset(dataset_dir, model_cfg.image_size, next_image=next_image), out_dir,
+                      model_cfg, progress=False)
+    for ffn in trainer.model.moe_layers():
+        ffn.written_backward = ffn.written_backward and written_backward
+    batches = trainer.batches()
+    conn.send("built")
+    while conn.recv():
+        start = time.perf_counter()
+        trainer.train_step(next(batches))
+        conn.send(time.perf_counter() - start)
+    del batches  # the DataLoader worker goes with its iterator
+    conn.send(round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1))
 
 
 def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, train_steps: int = 10,
@@ -248,6 +285,8 @@ def measure(threads: int = 2, repeats: int = 30, checkpoint: str | None = None, 
         # opt-in bf16 autocast on a CPU with bf16 instructions (None without them), same run
         "train_samples_per_s_bf16": round(train["bf16"], 2) if "bf16" in train else None,
         "train_bf16_speedup": round(train["bf16"] / train["inline"], 2) if "bf16" in train else None,
+        # each training process's peak memory (today's keeps what it frees: about its peak from the start)
+        "train_peak_rss_mb": train.get("peak_rss_mb"),
         "params": model.param_counts(),
         "params_fuyu8b_more": fuyu8b_params(),
         "detail_ms": {"decode_cache": round(cache["cache"], 2), "decode_no_cache": round(cache["no_cache"], 2),

@@ -82,10 +82,29 @@ def named_letter_score(ink: torch.Tensor, templates: torch.Tensor, letter: torch
     window's spread (per pixel) so that flat windows (floor, sky) do not score on noise
     (``ModelConfig.glyph_flat_floor``).
     """
-    k = templates.shape[-1]
     pick = letter[:, None, None, None]
     exporting = torch.onnx.is_in_onnx_export()  # ops ONNX Runtime has, or runs fast, in the same numbers
     best = None
+    for logits, logsumexp, lettered in _letter_windows(ink, templates, flat_floor, exporting):
+        which = (logits.gather(1, pick.expand(-1, 1, *logits.shape[2:])) - logsumexp).exp()
+        best = _best_per_patch(best, which * lettered, templates.shape[-1], grid, exporting)
+    return best.flatten(1)
+
+
+def letter_scores(ink: torch.Tensor, templates: torch.Tensor, grid: int, flat_floor: float) -> torch.Tensor:
+    """``named_letter_score`` for every letter at once: (B, 26, grid * grid), row l the score of LETTERS[l]
+    (the same numbers, to float rounding). For training batches built ahead of the step, where the
+    letter is not yet known (the step may reword the instruction)."""
+    best = None
+    for logits, logsumexp, lettered in _letter_windows(ink, templates, flat_floor, False):
+        best = _best_per_patch(best, (logits - logsumexp).exp_().mul_(lettered), templates.shape[-1], grid, False)
+    return best.flatten(2)
+
+
+def _letter_windows(ink: torch.Tensor, templates: torch.Tensor, flat_floor: float, exporting: bool):
+    """Per size of MATCH_SIZES_PX: every window's letter logits (B, 26, h, w), their logsumexp over the
+    letters and whether the window shows a letter at all (B, 1, h, w)."""
+    k = templates.shape[-1]
     for size in MATCH_SIZES_PX:
         image = F.interpolate(ink, size=(size, size), mode="bilinear", align_corners=False,
                               antialias=size < ink.shape[-1])
@@ -93,19 +112,22 @@ def named_letter_score(ink: torch.Tensor, templates: torch.Tensor, letter: torch
         spread = (mean_sq - mean.square()).clamp_min(0.0).sqrt() * k  # the window's centred norm
         corr = F.conv2d(image, templates) / (spread + flat_floor * k)  # (B, 26, h, w)
         best_corr = corr.amax(1, keepdim=True)
-        logits = corr / LETTER_TEMPERATURE  # the named letter's softmax share, without the other 25 shares
+        logits = corr / LETTER_TEMPERATURE  # a letter's softmax share is exp(its logit - logsumexp)
         if exporting:  # torch's logsumexp written out (the same numbers): ONNX Runtime's own over the
             # channels took half of the exported features' time
             peak = best_corr / LETTER_TEMPERATURE  # logits.amax(1): a positive divisor keeps the max
             logsumexp = peak + (logits - peak).exp().sum(1, keepdim=True).log()
         else:
             logsumexp = logits.logsumexp(1, keepdim=True)
-        which = (logits.gather(1, pick.expand(-1, 1, *corr.shape[2:])) - logsumexp).exp()
-        lettered = torch.sigmoid((best_corr - LETTER_LEVEL) / LETTER_LEVEL_WIDTH)
-        score = F.pad(which * lettered, (k // 2, k - 1 - k // 2, k // 2, k - 1 - k // 2))
-        pooled = grid_max_pool(score, grid) if exporting else F.adaptive_max_pool2d(score, grid)
-        best = pooled if best is None else torch.maximum(best, pooled)
-    return best.flatten(1)
+        yield logits, logsumexp, torch.sigmoid((best_corr - LETTER_LEVEL) / LETTER_LEVEL_WIDTH)
+
+
+def _best_per_patch(best: torch.Tensor | None, score: torch.Tensor, k: int, grid: int, exporting: bool):
+    """The running max over sizes of each patch's best window: ``score`` (B, C, h, w), padded back to
+    the resized image's size (a window's score at its centre), max-pooled to (B, C, grid, grid)."""
+    score = F.pad(score, (k // 2, k - 1 - k // 2, k // 2, k - 1 - k // 2))
+    pooled = grid_max_pool(score, grid) if exporting else F.adaptive_max_pool2d(score, grid)
+    return pooled if best is None else torch.maximum(best, pooled)
 
 
 class PatchGlyphAffinity(nn.Module):
@@ -139,19 +161,33 @@ class PatchGlyphAffinity(nn.Module):
             nn.init.normal_(layer.weight, std=0.1)
             nn.init.zeros_(layer.bias)
 
-    def features(self, patches: torch.Tensor, letter: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Patches (B, P, p * p * 3) in [-1, 1], letter indices (B,) into LETTERS -> scores (B, P, 1), where (B, 2)."""
+    def ink(self, patches: torch.Tensor) -> torch.Tensor:
+        """Patches (B, P, p * p * 3) in [-1, 1] -> the image's darkness (B, 1, H, W)."""
+        image = unpatchify(patches.float(), self.patch_size)
+        return 1.0 - (image.add(1.0).mul(0.5) * image.new_tensor([0.299, 0.587, 0.114])).sum(-1)[:, None]
+
+    @torch.no_grad()
+    def letter_table(self, patches: torch.Tensor) -> torch.Tensor:
+        """Every letter's patch scores (B, 26, P): the scores ``features`` picks from, for a batch
+        built before its instruction's letter is known (Trainer's DataLoader workers)."""
+        return letter_scores(self.ink(patches), self.templates, self.grid, self.flat_floor)
+
+    def features(self, patches: torch.Tensor, letter: torch.Tensor,
+                 table: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Patches (B, P, p * p * 3) in [-1, 1], letter indices (B,) into LETTERS -> scores (B, P, 1), where (B, 2).
+        ``table``: the patches' ``letter_table``, read instead of matching the letter here."""
         with torch.no_grad():
-            image = unpatchify(patches.float(), self.patch_size)
-            luminance = (image.add(1.0).mul(0.5) * image.new_tensor([0.299, 0.587, 0.114])).sum(-1)
-            score = named_letter_score(1.0 - luminance[:, None], self.templates, letter, self.grid,
-                                       self.flat_floor)
+            if table is None:
+                score = named_letter_score(self.ink(patches), self.templates, letter, self.grid, self.flat_floor)
+            else:
+                score = table.to(patches.device).gather(1, letter[:, None, None].expand(-1, 1, table.shape[2]))[:, 0]
             return score[..., None], where_in_view(score, self.grid)
 
-    def forward(self, patches: torch.Tensor, letter: torch.Tensor, has_letter: torch.Tensor) -> torch.Tensor:
-        """(B, P, hidden); zero where ``has_letter`` (B,) is false."""
+    def forward(self, patches: torch.Tensor, letter: torch.Tensor, has_letter: torch.Tensor,
+                table: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, P, hidden); zero where ``has_letter`` (B,) is false. ``table``: as ``features``."""
         named = has_letter[:, None, None].to(self.out.weight.dtype)
-        score, where = self.features(patches, letter)
+        score, where = self.features(patches, letter, table)
         mapped = self.out(score.to(named.dtype) * self.GAIN)
         mapped = mapped + self.where_out(where.to(named.dtype) * self.GAIN)[:, None]
         return mapped * named

@@ -161,44 +161,73 @@ class _ReLUSquared(torch.autograd.Function):
         return grad * (r + r)
 
 
-class _DenseInRankReLU2(torch.autograd.Function):
-    """MixLoRAFFN's dense-in-rank training sum for Persimmon's relu^2, its backward written out.
+class _GroupedReLU2(torch.autograd.Function):
+    """MixLoRAFFN's training sum for Persimmon's relu^2, the (token, slot) pairs grouped by expert.
 
-    (base (T, 4d), z = A_up x (T, N r), gates (T, K), pick (T, K, N r) one on slot k's expert's
-    rank rows, s B_up (N r, 4d), A_down (N r, 4d)) -> (sum_k G_k f(h_k) (T, 4d), sum_k G_k A_k f(h_k)
-    (T, N r)), h_k = base + s B_k A_k x. Autograd's version made a (T, K, 4d) temporary per op each
-    way; this one works on those in place and reads f(h) = relu(h)^2 from relu(h): 75-90 against
-    53-59 ms forward and backward on (1616, 2, 1024), one CPU thread, the same values to float rounding.
+    (base (T, 4d), z = A_up x (T, N r), gates (T, K), expert ids (T, K), s B_up (N r, 4d), A_down
+    (N r, 4d), N) -> (sum_k G_k f(h_k) (T, 4d), [G_k A_k f(h_k)] on each token's experts' rank rows
+    (T, N r)), h_k = base + s B_k A_k x: what ``MixLoRAFFN._dense_in_rank`` computes. The T K pairs
+    are sorted by expert, so each expert's rank-r factors multiply only its own pairs' rows (the
+    dense-in-rank matmuls multiply every pair by all N experts' factors, N times the work, zeros
+    but for the pair's own), and the backward is written out, working in place and keeping
+    relu(h) alone. Measured on (1616, 2, 1024), one CPU thread, forward and backward: 40-43
+    against 64-70 ms for the dense-in-rank sum with its own written-out backward. Rows are
+    gathered with ``F.embedding``: 4x faster than ``index_select`` at these sizes.
     """
 
     @staticmethod
-    def forward(ctx, base, z, gates, pick, up_b_scaled, down_a):
-        zp = z.unsqueeze(1) * pick                                  # each slot's expert's A x: (T, K, N r)
-        relu = torch.matmul(zp, up_b_scaled).add_(base.unsqueeze(1)).relu_()   # relu(h_k): (T, K, 4d)
-        act = relu * relu                                           # f(h_k)
-        mixed = act[:, 0] * gates[:, :1]
-        for k in range(1, act.shape[1]):
-            mixed.addcmul_(act[:, k], gates[:, k:k + 1])
-        down = act @ down_a.T                                       # A f(h_k), every expert's rows: (T, K, N r)
-        za = (down * pick).mul_(gates.unsqueeze(-1)).sum(1)
-        ctx.save_for_backward(zp, relu, act, down, gates, pick, up_b_scaled, down_a)
-        return mixed, za
+    def forward(ctx, base, z, gates, experts, up_b_scaled, down_a, num_experts: int):
+        t, k = experts.shape
+        rank = up_b_scaled.shape[0] // num_experts
+        up_b_scaled, down_a = up_b_scaled.to(base.dtype), down_a.to(base.dtype)  # autocast's dtype, if on
+        flat = experts.reshape(-1)
+        order = torch.argsort(flat, stable=True)                    # pairs, expert by expert
+        counts = torch.bincount(flat, minlength=num_experts).tolist()
+        token = order.div(k, rounding_mode="floor")                 # each sorted pair's token
+        rows = token * num_experts + flat[order]                    # its rank rows in z viewed (T N, r)
+        g = gates.reshape(-1)[order].to(base.dtype).unsqueeze(-1)  # (P, 1)
+        zs = F.embedding(rows, z.reshape(t * num_experts, rank))   # its expert's A x: (P, r)
+        relu = F.embedding(token, base)                             # h_k, then relu(h_k): (P, 4d)
+        weighted = torch.empty_like(relu)                           # G_k f(h_k)
+        za = torch.empty_like(zs)                                   # G_k A_k f(h_k)
+        blocks = [(slice(i, i + c), slice(e * rank, (e + 1) * rank))
+                  for e, (i, c) in enumerate(zip(_starts(counts), counts))]
+        for pairs, ranks in blocks:  # an expert's rows at a time: they stay in cache from op to op
+            h = relu[pairs].addmm_(zs[pairs], up_b_scaled[ranks]).relu_()
+            torch.mul(h, h, out=weighted[pairs]).mul_(g[pairs])
+            torch.mm(weighted[pairs], down_a[ranks].T, out=za[pairs])
+        mixed = base.new_zeros(base.shape).index_add_(0, token, weighted)
+        za = base.new_zeros(t * num_experts, rank).index_copy_(0, rows, za)
+        ctx.save_for_backward(order, token, rows, g, zs, relu, up_b_scaled, down_a)
+        ctx.blocks = blocks
+        return mixed, za.view(t, num_experts * rank)
 
     @staticmethod
     def backward(ctx, g_mixed, g_za):
-        zp, relu, act, down, gates, pick, up_b_scaled, down_a = ctx.saved_tensors
-        rank_rows, inner = zp.shape[-1], act.shape[-1]
-        # under autocast the forward's matmuls ran in its dtype; the backward runs outside it
-        up_b_scaled, down_a = up_b_scaled.to(act.dtype), down_a.to(act.dtype)
-        g_down = g_za.unsqueeze(1) * pick                          # d za / d down, before the gate
-        g_gates = (g_down * down).sum(-1) + torch.bmm(act, g_mixed.unsqueeze(-1)).squeeze(-1)
-        g_down.mul_(gates.unsqueeze(-1))
-        g_down_a = g_down.reshape(-1, rank_rows).T @ act.reshape(-1, inner)
-        g_h = (g_down @ down_a).addcmul_(g_mixed.unsqueeze(1), gates.unsqueeze(-1))  # d / d f(h_k)
-        g_h.mul_(relu).mul_(2.0)                                    # f'(h) = 2 relu(h)
-        g_up_b = zp.reshape(-1, rank_rows).T @ g_h.reshape(-1, inner)
-        g_z = ((g_h @ up_b_scaled.T) * pick).sum(1)
-        return g_h.sum(1), g_z, g_gates, None, g_up_b, g_down_a
+        order, token, rows, g, zs, relu, up_b_scaled, down_a = ctx.saved_tensors
+        t, rank = g_mixed.shape[0], zs.shape[1]
+        g_za = F.embedding(rows, g_za.reshape(-1, rank).to(relu.dtype))                # (P, r)
+        g_h = F.embedding(token, g_mixed.to(relu.dtype))        # d / d G_k f(h_k), then d / d h_k
+        g_gate = g.new_empty(len(g))                            # d / d G_k
+        g_up_b, g_down_a, g_zs = torch.empty_like(up_b_scaled), torch.empty_like(down_a), torch.empty_like(zs)
+        for pairs, ranks in ctx.blocks:
+            r, grad, gate = relu[pairs], g_h[pairs], g[pairs]
+            grad.addmm_(g_za[pairs], down_a[ranks])
+            act = r * r
+            torch.mm((g_za[pairs] * gate).T, act, out=g_down_a[ranks])
+            torch.linalg.vecdot(act, grad, out=g_gate[pairs])
+            grad.mul_(r).mul_(2.0 * gate)                       # f'(h) = 2 relu(h), times G_k
+            torch.mm(zs[pairs].T, grad, out=g_up_b[ranks])
+            torch.mm(grad, up_b_scaled[ranks].T, out=g_zs[pairs])
+        g_base = g_mixed.new_zeros(g_mixed.shape, dtype=relu.dtype).index_add_(0, token, g_h)
+        g_z = g_zs.new_zeros(t * (up_b_scaled.shape[0] // rank), rank).index_copy_(0, rows, g_zs)
+        g_gates = torch.empty_like(g_gate).index_copy_(0, order, g_gate)
+        return g_base, g_z.view(t, -1), g_gates.view(t, -1), None, g_up_b, g_down_a, None
+
+
+def _starts(counts: list[int]) -> list[int]:
+    """Where each group of ``counts`` begins in their concatenation."""
+    return [sum(counts[:i]) for i in range(len(counts))]
 
 
 class MixLoRAFFN(nn.Module):
@@ -230,7 +259,7 @@ class MixLoRAFFN(nn.Module):
         self.up_base, self.down_base, self.act = mlp.dense_h_to_4h, mlp.dense_4h_to_h, mlp.act
         relu_squared = isinstance(mlp.act, ReLUSquaredActivation)
         self.train_act = _ReLUSquared.apply if relu_squared else mlp.act
-        # the dense-in-rank training sum through _DenseInRankReLU2 (relu^2 only); False: through
+        # the training sum through _GroupedReLU2 (relu^2 only); False: dense in rank through
         # autograd, as before 2026-12-25 (the training benchmark's baseline)
         self.written_backward = relu_squared
         self.router = TopKRouter(hidden_size, num_experts, top_k, router_init_std)
@@ -347,9 +376,10 @@ class MixLoRAFFN(nn.Module):
         return weighted.sum(0), za.transpose(0, 1).reshape(t, n * r)
 
     def _dense_in_rank(self, base, z, gates, experts):
-        pick = (experts.unsqueeze(-1) == self.row_expert).to(base.dtype)             # (T, K, N*r)
         if self.written_backward:
-            return _DenseInRankReLU2.apply(base, z, gates, pick, self.scale * self.up_b, self.down_a)
+            return _GroupedReLU2.apply(base, z, gates, experts, self.scale * self.up_b, self.down_a,
+                                       self.num_experts)
+        pick = (experts.unsqueeze(-1) == self.row_expert).to(base.dtype)             # (T, K, N*r)
         up = (z.unsqueeze(1) * pick) @ self.up_b                                     # B_k A_k x per slot
         a = self.train_act(torch.add(base.unsqueeze(1), up, alpha=self.scale))       # f(h_k): (T, K, 4d)
         mixed = (a * gates.unsqueeze(-1)).sum(1)  # sum_k G_k f(h_k); a (1 x K) @ (K x 4d) bmm per token was 2x slower

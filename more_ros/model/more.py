@@ -393,14 +393,17 @@ class MoreModel(nn.Module):
         return [m.last_router_probs for m in self.moe_layers()]
 
     def embed(self, patches: torch.Tensor | None, ids: torch.Tensor,
-              unseen: tuple[torch.Tensor, torch.Tensor] | None = None, glyphs: bool | None = None) -> torch.Tensor:
+              unseen: tuple[torch.Tensor, torch.Tensor] | None = None, glyphs: bool | None = None,
+              letter_table: torch.Tensor | None = None) -> torch.Tensor:
         """Image patches go where the placeholders are: the first num_patches positions.
 
         ``unseen`` (mask (B, P) bool, vectors (B, P, d)) over the first P positions (the prefix):
         the masked ones take the given vectors instead of their token's embedding
         (PromptLayout.unseen_word_noise). ``glyphs``: whether the glyph features are computed
         (None: where an instruction names a letter, ``names_letter``; a static graph is traced
-        one way or the other, and rows that name no letter get zeros either way).
+        one way or the other, and rows that name no letter get zeros either way). ``letter_table``:
+        the patches' every-letter scores (``PatchGlyphAffinity.letter_table``), read instead of
+        matching the named letter here.
         """
         if self.layout.newline_id is not None:  # Fuyu's own layout: as FuyuForCausalLM places the patches
             if unseen is not None:
@@ -431,7 +434,7 @@ class MoreModel(nn.Module):
             if glyphs is None:  # the feature is zero where no letter is named: skip the matching
                 glyphs = bool(named.any())
             if glyphs:
-                vision = vision + self.glyph_affinity(patches, letter, named).to(vision.dtype)
+                vision = vision + self.glyph_affinity(patches, letter, named, letter_table).to(vision.dtype)
         return torch.cat([vision, text], dim=1)
 
     def names_letter(self, ids: torch.Tensor) -> bool:
@@ -538,7 +541,8 @@ class MoreModel(nn.Module):
 
     # -- training forward -----------------------------------------------------------
     def forward(self, patches: torch.Tensor, prefix_ids: torch.Tensor, action_ids: torch.Tensor | None = None,
-                unseen: tuple[torch.Tensor, torch.Tensor] | None = None, every_position: bool = False) -> torch.Tensor:
+                unseen: tuple[torch.Tensor, torch.Tensor] | None = None, every_position: bool = False,
+                letter_table: torch.Tensor | None = None) -> torch.Tensor:
         """Teacher-forced logits over the vocabulary at the action positions.
 
         With ``action_ids`` (B, 12): (B, 12, V), row i predicting dimension i from
@@ -546,11 +550,12 @@ class MoreModel(nn.Module):
         ``unseen``: prefix positions with replaced embeddings (see ``embed``).
         ``every_position``: the last layer's FFN runs at every position, not only at the action
         positions (``decoder``'s tail): the same logits, more work; the benchmark's baseline.
+        ``letter_table``: the glyph features' every-letter scores of these patches (see ``embed``).
         """
         ids = prefix_ids if action_ids is None else torch.cat([prefix_ids, action_ids[:, :-1]], dim=1)
         n = 1 if action_ids is None else command.NUM_DIMS
-        h = self.decoder(self.embed(patches, ids, unseen), attended=self.layout.attended(ids),
-                         tail=None if every_position else n)
+        embeds = self.embed(patches, ids, unseen, letter_table=letter_table)
+        h = self.decoder(embeds, attended=self.layout.attended(ids), tail=None if every_position else n)
         return self.lm_head(h[:, -n:])
 
     # -- decoding -------------------------------------------------------------------

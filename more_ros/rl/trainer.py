@@ -31,7 +31,10 @@ held-out episodes (metrics diag_*).
 from __future__ import annotations
 
 import argparse
+import copy
 import csv
+import ctypes
+import functools
 import json
 import math
 import os
@@ -41,6 +44,7 @@ import sys
 import time
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import torch
@@ -139,6 +143,10 @@ class TrainConfig:
     # True: the last layer's FFN runs at every position, as before 2026-12-25; False: only at the
     # action positions, which the loss reads (MoreModel.decoder's tail): the same losses, less work.
     ffn_every_position: bool = False
+    # True (on Linux with glibc): freed memory stays with the process for the next step's tensors
+    # (keep_freed_memory), instead of going back to the system and faulting in again, page by page,
+    # at every allocation of a large temporary. Same numbers; the process keeps its peak memory.
+    keep_freed_memory: bool = True
     # Unseen-word noise (PromptLayout.unseen_word_noise): per text token, the chance that it is
     # replaced by, and that one is inserted before it, a word with a fresh random embedding.
     unseen_word_replace: float = 0.0
@@ -302,11 +310,15 @@ class StepBatches(TorchDataset):
     can build batches ahead and a resumed run draws what the uninterrupted one would have."""
 
     def __init__(self, dataset, indices: list[int], seed: int, batch_size: int, world: int, rank: int,
-                 image_size: int, weights: np.ndarray | None = None):
-        """``weights``: per index, its chance of being drawn (None: uniform)."""
+                 image_size: int, weights: np.ndarray | None = None,
+                 letter_table: Callable[[torch.Tensor], torch.Tensor] | None = None):
+        """``weights``: per index, its chance of being drawn (None: uniform). ``letter_table``: prepared
+        images (B, H, W, 3) -> their glyph features' every-letter scores, put in the batch as
+        ``letter_table`` (and ``next_letter_table`` where the dataset reads next frames)."""
         self.dataset, self.indices, self.seed = dataset, indices, seed
         self.batch_size, self.world, self.rank, self.image_size = batch_size, world, rank, image_size
         self.weights = None if weights is None else torch.as_tensor(weights, dtype=torch.float64)
+        self.letter_table = letter_table
 
     def __getitem__(self, step: int) -> dict:
         gen = torch.Generator().manual_seed(self.seed * 1_000_003 + step)
@@ -314,7 +326,42 @@ class StepBatches(TorchDataset):
         picks = (torch.randint(len(self.indices), (n,), generator=gen) if self.weights is None
                  else torch.multinomial(self.weights, n, replacement=True, generator=gen))
         mine = picks[self.rank * self.batch_size:(self.rank + 1) * self.batch_size]
-        return collate([self.dataset[self.indices[int(i)]] for i in mine], self.image_size)
+        batch = collate([self.dataset[self.indices[int(i)]] for i in mine], self.image_size)
+        if self.letter_table is not None:
+            batch["letter_table"] = self.letter_table(batch["image"])
+            if getattr(self.dataset, "next_image", True):
+                batch["next_letter_table"] = self.letter_table(batch["next_image"])
+        return batch
+
+
+def keep_freed_memory() -> bool:
+    """Have glibc's malloc keep freed memory for reuse (process-wide; False where it is not glibc).
+
+    By default a block of 128 KB or more (the threshold adapts up to 32 MB) is its own mapping,
+    returned to the system when freed, and the top of the heap is trimmed likewise: each large
+    temporary of a training step is then new pages, zeroed by the kernel on first touch: a
+    (3232, 1024) float product took 2.0-4.0 ms, against 1.1-1.3 ms in memory kept (one CPU
+    thread). With the mapping threshold at 1 GB (32 MB, glibc's cap, where it refuses that) and
+    trimming only past 2 GB free, the blocks are reused.
+    """
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):  # not glibc (macOS, musl): its allocator as it is
+        return False
+    m_trim_threshold, m_mmap_threshold = -1, -3  # glibc's <malloc.h>
+    mapped = mallopt(m_mmap_threshold, 1 << 30) or mallopt(m_mmap_threshold, 32 << 20)
+    return bool(mapped) and bool(mallopt(m_trim_threshold, (1 << 31) - 1))
+
+
+def _usable_cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def _letter_table(glyphs, patch_size: int, images: torch.Tensor) -> torch.Tensor:
+    return glyphs.letter_table(patchify(images, patch_size))
 
 
 def _one_thread_per_worker(_worker_id: int) -> None:
@@ -355,16 +402,27 @@ class Trainer:
             dist.init_process_group("nccl" if self.device.type == "cuda" else "gloo")
         if cfg.threads:
             torch.set_num_threads(cfg.threads)
+        if cfg.keep_freed_memory and self.device.type == "cpu":
+            keep_freed_memory()
         torch.manual_seed(cfg.seed)
         self.dataset = dataset
         self.indices = training_indices(dataset, cfg.data_filter, cfg.objective, cfg.holdout_every)
         if not self.indices:
             raise ValueError(f"no training frames (data_filter={cfg.data_filter!r}, {len(dataset)} frames)")
         self.model_cfg = model_cfg or cfg.model()
+        self.model = (model or MoreModel(self.model_cfg)).to(self.device)
+        # Where the DataLoader workers have cores of their own, the batches they build carry the
+        # glyph features' scores for every letter (the step picks the one its instruction names,
+        # after any rewording): a tenth of a step's time moved off its thread. Where they share the
+        # training threads' cores, matching the named letter alone in the step is cheaper
+        # (docs/experiments.md, "The training step: MixLoRA's sum grouped by expert").
+        glyphs = self.model.glyph_affinity
+        spare_cores = cfg.data_workers > 0 and _usable_cores() - torch.get_num_threads() >= cfg.data_workers
+        letter_table = None if glyphs is None or not spare_cores else \
+            functools.partial(_letter_table, copy.deepcopy(glyphs).cpu(), self.model_cfg.patch_size)
         self.step_batches = StepBatches(dataset, self.indices, cfg.seed, cfg.batch_size, self.world, self.rank,
                                         self.model_cfg.image_size,
-                                        gait_weights(dataset, self.indices, cfg.gait_balance))
-        self.model = (model or MoreModel(self.model_cfg)).to(self.device)
+                                        gait_weights(dataset, self.indices, cfg.gait_balance), letter_table)
         self.names = sorted(self.model.trainable_state())
         params = dict(self.model.named_parameters())
         self.params = [params[n] for n in self.names]
@@ -447,13 +505,17 @@ class Trainer:
         expert = batch["expert"].to(dev)
         wants_labels = self.cfg.objective == "critic_weighted" or (self.cfg.objective == "rl" and self.cfg.bc_weight)
         extra = (expert & (labels != bins).any(-1)) if wants_labels else None
-        rows = (patches, prefix, action_ids, unseen)
+        table = batch.get("letter_table")  # the glyph features' scores, where a worker built the batch
+        table = None if table is None else table.to(dev)
+        rows = (patches, prefix, action_ids, unseen, table)
         if extra is not None and extra.any():
             rows = (torch.cat([patches, patches[extra]]), torch.cat([prefix, prefix[extra]]),
                     torch.cat([action_ids, layout.action_ids(labels[extra])]),
-                    None if unseen is None else tuple(torch.cat([u, u[extra]]) for u in unseen))
+                    None if unseen is None else tuple(torch.cat([u, u[extra]]) for u in unseen),
+                    None if table is None else torch.cat([table, table[extra]]))
         with self.autocast:
-            logits_all = self.net(*rows[:3], unseen=rows[3], every_position=self.cfg.ffn_every_position)
+            logits_all = self.net(*rows[:3], unseen=rows[3], every_position=self.cfg.ffn_every_position,
+                                  letter_table=rows[4])
         logits, label_logits = logits_all[:len(bins)], logits_all[len(bins):]
         out = {"il": imitation_loss(logits, action_ids),
                "moe": switch_load_balancing_loss(self.model.router_probs()).to(dev),
@@ -489,9 +551,12 @@ class Trainer:
             return out
         with torch.no_grad(), self.autocast:
             options = {"unseen": unseen, "every_position": self.cfg.ffn_every_position}
-            target_logits = functional_call(self.model, self.target, (patches, prefix, action_ids), options)
+            target_logits = functional_call(self.model, self.target, (patches, prefix, action_ids),
+                                            {**options, "letter_table": table})
             next_patches = patchify(batch["next_image"], p).to(dev)
-            next_first = functional_call(self.model, self.target, (next_patches, prefix), options)[:, 0]
+            next_table = batch.get("next_letter_table")
+            next_first = functional_call(self.model, self.target, (next_patches, prefix), {
+                **options, "letter_table": None if next_table is None else next_table.to(dev)})[:, 0]
         w = self.weights
         truncated = batch["episode_truncated"].to(dev) if self.cfg.truncation_bootstrap else None
         sarsa = (bins, batch["next_executed_tokens"][:, 0].to(dev)) if self.cfg.backup == "sarsa" else None
