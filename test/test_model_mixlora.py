@@ -184,7 +184,7 @@ def test_the_grouped_sum_and_its_written_out_backward_match_autograd(top_k):
         ffn.written_backward = written
         ffn.zero_grad()
         leaves = [t.clone().requires_grad_() for t in inputs]
-        mixed, za = ffn._dense_in_rank(*leaves, experts)
+        mixed, za = ffn._many_tokens(*leaves, experts)
         ((mixed * weights[0]).sum() + (za * weights[1]).sum()).backward()
         sums[written] = [mixed, za] + [t.grad for t in leaves] + [ffn.up_b.grad, ffn.down_a.grad]
     for got, expected in zip(sums[True], sums[False]):

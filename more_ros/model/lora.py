@@ -147,7 +147,7 @@ class _ReLUSquared(torch.autograd.Function):
     """Persimmon's relu^2 for training: the same values and gradients as transformers'
     ReLUSquaredActivation, with one tensor saved and two passes each way. Its autograd (relu, pow
     and their backwards) and the per-token bmm of the gated sum took 25.5 ms per MixLoRA layer and
-    batch of 16 on one CPU thread; this and the broadcast sum of ``_dense_in_rank`` 12.9 ms."""
+    batch of 16 on one CPU thread; this and the broadcast sum of the dense-in-rank path 12.9 ms."""
 
     @staticmethod
     def forward(ctx, h: torch.Tensor) -> torch.Tensor:
@@ -166,7 +166,7 @@ class _GroupedReLU2(torch.autograd.Function):
 
     (base (T, 4d), z = A_up x (T, N r), gates (T, K), expert ids (T, K), s B_up (N r, 4d), A_down
     (N r, 4d), N) -> (sum_k G_k f(h_k) (T, 4d), [G_k A_k f(h_k)] on each token's experts' rank rows
-    (T, N r)), h_k = base + s B_k A_k x: what ``MixLoRAFFN._dense_in_rank`` computes. The T K pairs
+    (T, N r)), h_k = base + s B_k A_k x: what ``MixLoRAFFN._many_tokens`` computes. The T K pairs
     are sorted by expert, so each expert's rank-r factors multiply only its own pairs' rows (the
     dense-in-rank matmuls multiply every pair by all N experts' factors, N times the work, zeros
     but for the pair's own), and the backward is written out, working in place and keeping
@@ -241,9 +241,11 @@ class MixLoRAFFN(nn.Module):
 
     Training (autograd on) has two exact evaluations, picked by size. Few
     tokens: every expert runs, weighted by the sparse gate vector G(x) (zero
-    outside the top K), literally eq. 2. Many tokens: all experts' A and B are
-    one stacked matmul masked to each token's K experts ("dense in rank"), so f
-    runs K times per token, not N. Fused inference (``_fused_forward``) is the
+    outside the top K), literally eq. 2. Many tokens (``_many_tokens``): f runs K
+    times per token, not N; for relu^2 the (token, slot) pairs are grouped by
+    expert, each group multiplied by its own expert's factors (``_GroupedReLU2``),
+    otherwise all experts' A and B are one stacked matmul masked to each token's K
+    experts ("dense in rank"). Fused inference (``_fused_forward``) is the
     dense-in-rank sum laid out slot-major and computed in place, or for one
     token (a decode step) the K slots as rows of a few fused matmuls.
 
@@ -316,7 +318,7 @@ class MixLoRAFFN(nn.Module):
         if x.shape[0] <= self.few_tokens_max:
             mixed, za = self._every_expert(base, z, gates, experts)
         else:
-            mixed, za = self._dense_in_rank(base, z, gates, experts)
+            mixed, za = self._many_tokens(base, z, gates, experts)
         return torch.add(self.down_base(mixed), za @ self.down_b, alpha=self.scale).reshape(shape)
 
     def _fused_forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -375,7 +377,7 @@ class MixLoRAFFN(nn.Module):
         za = weighted @ self.down_a.view(n, r, -1).transpose(1, 2)                    # A_k G_k f(h_k): (N, T, r)
         return weighted.sum(0), za.transpose(0, 1).reshape(t, n * r)
 
-    def _dense_in_rank(self, base, z, gates, experts):
+    def _many_tokens(self, base, z, gates, experts):
         if self.written_backward:
             return _GroupedReLU2.apply(base, z, gates, experts, self.scale * self.up_b, self.down_a,
                                        self.num_experts)
