@@ -2,7 +2,7 @@
 
 :func:`report` is how every one prints: one JSON object with --json, else aligned lines;
 :func:`median_seconds` and :func:`interleaved_seconds` are how they time a call;
-:func:`machine` says what they ran on.
+:func:`machine` says what they ran on; ``SAMPLE_BAG`` is the recording they read.
 """
 from __future__ import annotations
 
@@ -11,7 +11,10 @@ import os
 import platform
 import statistics
 import time
+from pathlib import Path
 
+# the sample recording (a Distinguish episode), which the convert and vla benchmarks read
+SAMPLE_BAG = Path(__file__).resolve().parents[2] / "bags" / "sample"
 # the instruction sets that change these benchmarks' times (matmul width, bf16 support)
 CPU_FLAGS = ("avx2", "avx512f", "avx512_bf16", "amx_bf16")
 

@@ -18,11 +18,9 @@ from pathlib import Path
 
 from rosbags.highlevel import AnyReader
 
-from more_ros.bench import report
+from more_ros.bench import SAMPLE_BAG, report
 from more_ros.data.convert import convert, expand_bags
 from more_ros.data.synthetic_bags import write_synthetic_bag
-
-SAMPLE_BAG = Path(__file__).resolve().parents[2] / "bags" / "sample"
 
 
 def raw_read_seconds(bags: list[Path]) -> tuple[float, int]:

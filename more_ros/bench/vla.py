@@ -51,7 +51,7 @@ from PIL import Image
 from transformers import FuyuConfig, FuyuForCausalLM
 
 from more_ros import command
-from more_ros.bench import interleaved_seconds, machine, median_seconds, report, roofline
+from more_ros.bench import SAMPLE_BAG, interleaved_seconds, machine, median_seconds, report, roofline
 from more_ros.data.convert import convert
 from more_ros.data.dataset import MoreDataset
 from more_ros.data.lerobot import task_texts
@@ -62,7 +62,6 @@ from more_ros.rl.trainer import TrainConfig, Trainer
 
 # a suite instruction: its "a" names a letter, so the glyph features are computed (the costly case)
 INSTRUCTION = "go to the red cube and avoid the obstacle normally with a trotting gait"
-SAMPLE_BAG = Path(__file__).resolve().parents[2] / "bags" / "sample"
 PACED_RATE_HZ = 5.0  # vla_node's rate_hz (config/vla.yaml)
 
 
