@@ -25,7 +25,7 @@ from more_ros.model import checkpoint as ckpt
 from more_ros.model.tokens import patchify
 from more_ros.rl.diagnostics import average_ranks
 from more_ros.rl.losses import advantage_weights, critic_advantages
-from more_ros.rl.trainer import TrainConfig
+from more_ros.rl.trainer import TrainConfig, held_out
 
 STAND_SPEED = 0.05  # |vx|, |vy| (m/s) and |wz| (rad/s) under this: a standing command
 MAX_WEIGHT = TrainConfig.awr_max_weight  # the trainer's cap, as the row was trained
@@ -68,8 +68,8 @@ def main(argv=None) -> int:
     critic, _ = ckpt.load_model(f"{args.critic}/model.safetensors")
     critic.eval()
     data = MoreDataset(args.dataset, critic.cfg.image_size, next_image=False)
-    frames = np.array([i for i in range(0, len(data), args.every)
-                       if data.episode_index[i] % args.holdout_every != args.holdout_every - 1])
+    frames = np.arange(0, len(data), args.every)
+    frames = frames[~held_out(data, args.holdout_every)[frames]]  # the frames the run trained on
     advantage = outcome_advantages(critic, data, frames)
     policy_of = {e["episode_index"]: e.get("policy") or "unknown" for e in data.episodes}
     success = data.successes[frames]  # every frame carries its episode's outcome

@@ -16,6 +16,7 @@ copies: MoreModel's ``train(True)`` and weight loading call ``fuse(False)``.
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 from typing import Callable, NamedTuple
 
@@ -191,7 +192,7 @@ class _GroupedReLU2(torch.autograd.Function):
         weighted = torch.empty_like(relu)                           # G_k f(h_k)
         za = torch.empty_like(zs)                                   # G_k A_k f(h_k)
         blocks = [(slice(i, i + c), slice(e * rank, (e + 1) * rank))
-                  for e, (i, c) in enumerate(zip(_starts(counts), counts))]
+                  for e, (i, c) in enumerate(zip(itertools.accumulate(counts, initial=0), counts))]
         for pairs, ranks in blocks:  # an expert's rows at a time: they stay in cache from op to op
             h = relu[pairs].addmm_(zs[pairs], up_b_scaled[ranks]).relu_()
             torch.mul(h, h, out=weighted[pairs]).mul_(g[pairs])
@@ -223,11 +224,6 @@ class _GroupedReLU2(torch.autograd.Function):
         g_z = g_zs.new_zeros(t * (up_b_scaled.shape[0] // rank), rank).index_copy_(0, rows, g_zs)
         g_gates = torch.empty_like(g_gate).index_copy_(0, order, g_gate)
         return g_base, g_z.view(t, -1), g_gates.view(t, -1), None, g_up_b, g_down_a, None
-
-
-def _starts(counts: list[int]) -> list[int]:
-    """Where each group of ``counts`` begins in their concatenation."""
-    return [sum(counts[:i]) for i in range(len(counts))]
 
 
 class MixLoRAFFN(nn.Module):
