@@ -30,7 +30,7 @@ recipe:
              more_bc01: table2_more_bc01, more_critic: table2_more_critic, more_awr: table2_more_awr,
              il_all: table2_il_all, more_sarsa: table2_more_sarsa,
              more_critic_dims: table2_more_critic_dims, il_success: table2_il_success,
-             more_outcome: sel_more_success_t03, more_outcome_g1: sel_more_outcome_g1}
+             more_outcome: sel_more_success_t03, more_outcome_g1: sel_more_outcome_g1, more_iql: table2_more_iql}
       labels: {more: MoRE + BC, wo_rl: w/o RL, wo_moe: w/o MoE, wo_suboptimal: w/o sub-optimal,
                quart_like: QUART-like, more_pure: MoRE (pure RL), more_bc03: MoRE + BC (bc_weight 0.3),
                more_bc01: MoRE + BC (bc_weight 0.1), more_critic: MoRE critic-weighted (one-step RL),
@@ -39,7 +39,8 @@ recipe:
                more_critic_dims: MoRE critic-weighted per dimension on the SARSA critic (one-step RL),
                il_success: imitation of the successful episodes (filtered BC),
                more_outcome: MoRE critic-weighted by outcome (AWR; one-step RL),
-               more_outcome_g1: MoRE critic-weighted by outcome on an undiscounted critic (AWR; one-step RL)}
+               more_outcome_g1: MoRE critic-weighted by outcome on an undiscounted critic (AWR; one-step RL),
+               more_iql: MoRE critic-weighted by an IQL critic on the w/o RL row's frozen features (one-step RL)}
     stages:
       # the same collection as config/recipe.yaml's finetune_bags: one DATA dir serves both
       - {name: finetune_bags, collect: {suite: suite_train.yaml, episodes: 1440, suboptimal_fraction: 0.3}}
@@ -162,3 +163,16 @@ recipe:
                                                     raw_instructions: true}}
       - {name: table2_more_outcome_g1_heldout, eval: {checkpoint: sel_more_outcome_g1, suite: suite_heldout.yaml,
                                                       raw_instructions: true}}
+      # a critic that sees more passes than the 4,000 steps give the ones above: IQL (expectile V, twin Q,
+      # no max over bins) fitted on the w/o RL policy's frozen features of every frame (more-ros critic,
+      # rl/feature_critic.py; not the paper's method), its per-frame advantages weighing the imitation
+      # of every logged action. T = 0.05: the advantages' standard deviation over the training frames
+      # (critic.json), as the other rows' temperatures were set
+      - {name: table2_iql_critic, critic: {policy: table2_wo_rl, data: table2_ds}}
+      - {name: table2_more_iql, train: {config: train_critic_weighted.yaml, data: table2_ds, steps: 4000,
+                                        critic: table2_iql_critic,
+                                        set: {<<: *budget, awr_advantage: frame, awr_temperature: 0.05}}}
+      - {name: table2_more_iql_train, eval: {checkpoint: table2_more_iql, suite: suite_train.yaml,
+                                             raw_instructions: true}}
+      - {name: table2_more_iql_heldout, eval: {checkpoint: table2_more_iql, suite: suite_heldout.yaml,
+                                               raw_instructions: true}}

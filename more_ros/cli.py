@@ -16,6 +16,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "bag2dataset": ("more_ros.data.convert", "convert rosbag2 runs into a LeRobot-v3-layout dataset"),
     "dataset": ("more_ros.data.dataset", "inspect a converted dataset (more-ros dataset info DIR)"),
     "train": ("more_ros.rl.trainer", "train MoRE (offline RL / IL / ablations) from a dataset"),
+    "critic": ("more_ros.rl.feature_critic",
+               "fit a critic on a trained policy's frozen features (IQL); write every frame's advantage"),
     "eval": ("more_ros.eval.runner", "evaluate a checkpoint on a task suite, through the node graph"),
     "compare": ("more_ros.eval.compare", "two evaluations of the same episodes, episode by episode"),
     "probe": ("more_ros.eval.probe", "does the policy turn towards the object its instruction names?"),

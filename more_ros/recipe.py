@@ -13,15 +13,18 @@ A recipe is a list of stages, each making one output from the outputs of earlier
   ``critic: STAGE``: that run's Q-function weighs the imitation (objective critic_weighted);
   ``set: {KEY: VALUE}``: ``--set`` overrides of the config; ``tiny_set``: more of them, for
   ``--tiny`` only);
+- ``critic``: ``more-ros critic`` into RUNS/NAME: a critic fitted on the frozen features of a train
+  stage's policy (``policy: STAGE``) over a dataset (``data: STAGE``; ``set:`` its settings), whose
+  ``advantages.npz`` a train stage's ``critic: NAME`` then reads (awr_advantage frame);
 - ``eval``: ``more-ros eval --direct`` of a train stage's model on a suite into EVAL/NAME
   (``seed_base: N``; ``raw_instructions: true``: the instructions as typed, not normalised).
 
 A stage is done when its output's marker exists and is newer than every input's marker (as make
 decides): a collection's ``NAME.done`` stamp, a dataset's ``meta/info.json``, a run's
-``model.safetensors``, an evaluation's ``eval.json``. Each is written only once the output is
-complete, so a killed recipe goes on where it stopped: a collection keeps its complete bags and
-redoes the unfinished one, a conversion replaces its dataset in one rename, and training resumes
-from its last checkpoint.
+``model.safetensors``, a critic's ``advantages.npz``, an evaluation's ``eval.json``. Each is written
+only once the output is complete, so a killed recipe goes on where it stopped: a collection keeps
+its complete bags and redoes the unfinished one, a conversion replaces its dataset in one rename,
+and training resumes from its last checkpoint (a critic from its cached features).
 
 ``--from STAGE`` runs that stage and the ones after it only: the earlier stages are taken as given,
 so the outputs that the later ones read must already be in place (for example the shipped
@@ -41,7 +44,7 @@ from more_ros import cli
 from more_ros.config import ConfigError, find, load_params
 
 SECTION = "recipe"
-KINDS = ("collect", "convert", "train", "eval")
+KINDS = ("collect", "convert", "train", "critic", "eval")
 SHIPPED = Path(__file__).resolve().parent / "assets" / "more_default.safetensors"
 
 
@@ -104,6 +107,13 @@ def _inputs(kind: str, spec, where: str) -> list[str]:
             if key not in spec:
                 raise ConfigError(f"{where}: eval: {key} is required")
         return [spec["checkpoint"]]
+    if kind == "critic":
+        for key in ("policy", "data"):
+            if key not in spec:
+                raise ConfigError(f"{where}: critic: {key} is required")
+        if not isinstance(spec.get("set", {}), dict):
+            raise ConfigError(f"{where}: critic: set: expected a mapping of critic settings")
+        return [spec["data"], spec["policy"]]
     for key in ("config", "data"):
         if key not in spec:
             raise ConfigError(f"{where}: train: {key} is required")
@@ -134,12 +144,13 @@ class Runner:
                 if not self.marker(self.by_name[n]).exists()]
 
     def output(self, stage: Stage) -> Path:
-        return {"train": self.runs, "eval": self.evals}.get(stage.kind, self.data) / stage.name
+        return {"train": self.runs, "critic": self.runs, "eval": self.evals}.get(stage.kind, self.data) / stage.name
 
     def marker(self, stage: Stage) -> Path:
         out = self.output(stage)
         return {"collect": out.with_name(out.name + ".done"), "convert": out / "meta" / "info.json",
-                "train": out / "model.safetensors", "eval": out / "eval.json"}[stage.kind]
+                "train": out / "model.safetensors", "critic": out / "advantages.npz",
+                "eval": out / "eval.json"}[stage.kind]
 
     def done(self, stage: Stage) -> bool:
         if stage.name in self.given:  # taken as it is (run() refuses a missing one that is read)
@@ -177,6 +188,15 @@ class Runner:
             if self.tiny and self.recipe.tiny.get("eval_tasks"):
                 argv += ["--tasks", *map(str, self.recipe.tiny["eval_tasks"])]
             return argv
+        if stage.kind == "critic":
+            policy = self.marker(self.by_name[spec["policy"]])
+            argv = ["critic", "--threads", str(self.threads), "--policy", str(policy),
+                    "--data", str(self.output(self.by_name[spec["data"]])), "--out", out]
+            argv += self.settings(spec)
+            if self.tiny:  # a train stage's toy budget: a couple of small steps
+                argv += ["--set", f"steps={int(self.recipe.tiny.get('steps', 2))}",
+                         "--set", f"batch_size={int(self.recipe.tiny.get('batch_size', 4))}", "--no-progress"]
+            return argv
         argv = ["train", "--threads", str(self.threads), "--config", str(spec["config"]), "--data",
                 str(self.output(self.by_name[spec["data"]])), "--out", out]
         for key in ("init_from", "critic"):
@@ -185,14 +205,18 @@ class Runner:
         steps = self.recipe.tiny.get("steps", 2) if self.tiny else spec.get("steps")
         if steps is not None:
             argv += ["--steps", str(int(steps))]
-        settings = dict(spec.get("set") or {})
-        if self.tiny:  # what a toy-scale run cannot have (no toy episode reaches its goal, say)
-            settings.update(spec.get("tiny_set") or {})
-        for key, value in settings.items():
-            argv += ["--set", f"{key}={json.dumps(value)}"]  # JSON is YAML: the trainer reads it back exactly
+        argv += self.settings(spec)
         if self.tiny:
             argv += ["--batch-size", str(int(self.recipe.tiny.get("batch_size", 4))), "--no-progress"]
         return argv
+
+    def settings(self, spec: dict) -> list[str]:
+        """A stage's ``set`` (and under --tiny its ``tiny_set``) as ``--set KEY=VALUE`` arguments."""
+        settings = dict(spec.get("set") or {})
+        if self.tiny:  # what a toy-scale run cannot have (no toy episode reaches its goal, say)
+            settings.update(spec.get("tiny_set") or {})
+        # JSON is YAML: the command reads each value back exactly
+        return [arg for key, value in settings.items() for arg in ("--set", f"{key}={json.dumps(value)}")]
 
     def pending(self) -> list[Stage]:
         return [s for s in self.recipe.stages if not self.done(s)]

@@ -23,21 +23,12 @@ from more_ros import command
 from more_ros.data.dataset import MoreDataset
 from more_ros.model import checkpoint as ckpt
 from more_ros.model.tokens import patchify
-from more_ros.rl.diagnostics import average_ranks
+from more_ros.rl.diagnostics import roc_auc
 from more_ros.rl.losses import advantage_weights, critic_advantages
 from more_ros.rl.trainer import TrainConfig, held_out
 
 STAND_SPEED = 0.05  # |vx|, |vy| (m/s) and |wz| (rad/s) under this: a standing command
 MAX_WEIGHT = TrainConfig.awr_max_weight  # the trainer's cap, as the row was trained
-
-
-def roc_auc(scores: np.ndarray, positive: np.ndarray) -> float:
-    """P(score of a positive > score of a negative), ties counting half; nan without both kinds."""
-    n_pos, n_neg = int(positive.sum()), int((~positive).sum())
-    if not (n_pos and n_neg):
-        return float("nan")
-    ranks = average_ranks(np.asarray(scores, float)) + 1
-    return float((ranks[positive].sum() - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg))
 
 
 def outcome_advantages(critic, dataset: MoreDataset, frames: np.ndarray, batch: int = 64) -> np.ndarray:

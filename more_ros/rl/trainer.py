@@ -25,6 +25,8 @@ Objective "il": L = cross-entropy(a_t) + beta * L_MoE, a_t the recorded label.
 Objective "critic_weighted" (not the paper's; one-step offline RL): a Q-function trained before by
 the objective "rl" (``critic``, frozen) weighs each logged action's cross-entropy by
 exp(A / awr_temperature), A = Q(s, a) - max_a' Q(s, a'); the policy acts from its own logits.
+With awr_advantage "frame" the advantages are read from a file instead (``more-ros critic``: a
+critic fitted on another policy's frozen features, rl/feature_critic.py).
 With holdout_every and diagnostic_every, rl/diagnostics.py measures the Q-function on
 held-out episodes (metrics diag_*).
 """
@@ -65,6 +67,7 @@ from more_ros.model.more import ADDABLE_PARTS, ModelConfig, MoreModel
 from more_ros.model.rephrase import insert_fillers, rephrase
 from more_ros.model.tokens import patchify, prepare_images
 from more_ros.rl.diagnostics import EXPERT_LABELLED, QDiagnostics
+from more_ros.rl.feature_critic import load_advantages
 from more_ros.rl.losses import (LossWeights, advantage_weighted_imitation_loss, bellman_targets,
                                 conservative_q_loss, critic_advantages, imitation_loss, logged_return,
                                 switch_load_balancing_loss)
@@ -72,7 +75,7 @@ from more_ros.rl.synthetic_dataset import SyntheticDataset
 
 SECTION = "more_train"
 OBJECTIVES = ("rl", "il", "critic_weighted")
-AWR_ADVANTAGES = ("q", "return", "success", "per_dimension")
+AWR_ADVANTAGES = ("q", "return", "success", "per_dimension", "frame")
 DATA_FILTERS = ("all", "expert", "success")
 BACKUPS = ("max", "sarsa")  # rl.losses.bellman_targets
 CHECKPOINT_RE = re.compile(r"step_(\d+)\.safetensors$")
@@ -122,7 +125,9 @@ class TrainConfig:
     # executed); "success": the episode's outcome undiscounted (1 reached the goal, 0 not) in its place,
     # so that a frame far from a successful end is not weighed as a failure (gamma^steps_to_end is
     # 0.13 at 100 frames); "per_dimension": each token weighted by what its bin adds to the Q of the bins
-    # before it (losses.critic_advantages; with a SARSA critic, the advantage over the data's bin)
+    # before it (losses.critic_advantages; with a SARSA critic, the advantage over the data's bin);
+    # "frame": each frame's advantage as ``more-ros critic`` wrote it (critic: its advantages.npz; a
+    # critic fitted on a policy's frozen features, rl/feature_critic.py), no critic network in the step
     awr_advantage: str = "q"
     # Q diagnostics (more_ros.rl.diagnostics) every diagnostic_every steps (0: never) on up to
     # diagnostic_frames frames of the held-out episodes: those whose index % holdout_every is
@@ -178,7 +183,8 @@ class TrainConfig:
             raise ValueError(f"objective {self.objective!r} must be one of {', '.join(OBJECTIVES)}")
         if self.objective == "critic_weighted":
             if not self.critic:
-                raise ValueError("objective 'critic_weighted' needs critic: the policy file of an 'rl' run")
+                raise ValueError("objective 'critic_weighted' needs critic: the policy file of an 'rl' run "
+                                 "(awr_advantage frame: an advantages.npz of more-ros critic)")
             if self.awr_advantage not in AWR_ADVANTAGES:
                 raise ValueError(f"awr_advantage {self.awr_advantage!r} must be one of {', '.join(AWR_ADVANTAGES)}")
             if self.awr_temperature <= 0 or self.awr_max_weight < 1:
@@ -326,7 +332,9 @@ class StepBatches(TorchDataset):
         picks = (torch.randint(len(self.indices), (n,), generator=gen) if self.weights is None
                  else torch.multinomial(self.weights, n, replacement=True, generator=gen))
         mine = picks[self.rank * self.batch_size:(self.rank + 1) * self.batch_size]
-        batch = collate([self.dataset[self.indices[int(i)]] for i in mine], self.image_size)
+        frames = [self.indices[int(i)] for i in mine]
+        batch = collate([self.dataset[i] for i in frames], self.image_size)
+        batch["index"] = torch.tensor(frames, dtype=torch.int64)  # the dataset's frame numbers
         if self.letter_table is not None:
             batch["letter_table"] = self.letter_table(batch["image"])
             if getattr(self.dataset, "next_image", True):
@@ -435,7 +443,11 @@ class Trainer:
         use_bf16 = cfg.mixed_precision == "bf16" or (cfg.mixed_precision == "auto" and self.device.type == "cuda")
         self.autocast = torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=use_bf16)
         self.weights = cfg.loss_weights()
-        self.critic = self._load_critic(cfg.critic) if cfg.objective == "critic_weighted" else None
+        self.critic, self.frame_advantage = None, None
+        if cfg.objective == "critic_weighted" and cfg.awr_advantage == "frame":
+            self.frame_advantage = torch.from_numpy(load_advantages(cfg.critic, dataset))
+        elif cfg.objective == "critic_weighted":
+            self.critic = self._load_critic(cfg.critic)
         self.diagnostics = None
         if cfg.diagnostic_every and self.rank == 0:
             out = held_out(dataset, cfg.holdout_every)
@@ -526,18 +538,22 @@ class Trainer:
         if self.cfg.objective == "critic_weighted":
             def with_labels(x):  # a frame's row, then the rows of the labels that differ (as in ``rows``)
                 return torch.cat([x, x[extra]])
-            row_bins = torch.cat([bins, labels[extra]])
-            # the critic reads the recorded instruction, not this step's rewording or noise
-            clean = self.critic.layout.prefix_ids(batch["instruction"]).to(dev)
-            with torch.no_grad(), self.autocast:
-                critic_logits = self.critic(rows[0], with_labels(clean), rows[2],
-                                            every_position=self.cfg.ffn_every_position)
-            returns = None
-            if self.cfg.awr_advantage in ("return", "success"):
-                gamma = self.weights.gamma if self.cfg.awr_advantage == "return" else 1.0
-                returns = with_labels(logged_return(batch["success"].to(dev), batch["steps_to_end"].to(dev), gamma))
-            advantages = critic_advantages(critic_logits, row_bins, layout, returns,
-                                           per_dimension=self.cfg.awr_advantage == "per_dimension")
+            if self.frame_advantage is not None:  # a label that differs gets its frame's advantage
+                advantages = with_labels(self.frame_advantage[batch["index"]].to(dev))
+            else:
+                row_bins = torch.cat([bins, labels[extra]])
+                # the critic reads the recorded instruction, not this step's rewording or noise
+                clean = self.critic.layout.prefix_ids(batch["instruction"]).to(dev)
+                with torch.no_grad(), self.autocast:
+                    critic_logits = self.critic(rows[0], with_labels(clean), rows[2],
+                                                every_position=self.cfg.ffn_every_position)
+                returns = None
+                if self.cfg.awr_advantage in ("return", "success"):
+                    gamma = self.weights.gamma if self.cfg.awr_advantage == "return" else 1.0
+                    returns = with_labels(logged_return(batch["success"].to(dev), batch["steps_to_end"].to(dev),
+                                                        gamma))
+                advantages = critic_advantages(critic_logits, row_bins, layout, returns,
+                                               per_dimension=self.cfg.awr_advantage == "per_dimension")
             out["awr"], weights = advantage_weighted_imitation_loss(
                 logits_all, rows[2], advantages, self.cfg.awr_temperature, self.cfg.awr_max_weight)
             out["loss"] = out["awr"] + self.weights.beta * out["moe"]
@@ -786,7 +802,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="start a fresh run from this policy checkpoint's weights (e.g. the shipped default)")
     parser.add_argument("--critic", metavar="CKPT",
                         help="objective critic_weighted: the policy file of an 'rl' run whose Q-values weigh "
-                             "the imitation")
+                             "the imitation (awr_advantage frame: the advantages.npz of more-ros critic)")
     parser.add_argument("--threads", type=int, help="torch CPU threads per process")
     parser.add_argument("--data-workers", type=int, metavar="N",
                         help="override data_workers: DataLoader processes that build batches ahead (0: none)")
