@@ -65,6 +65,29 @@ def test_iql_on_frozen_states_ranks_the_action_that_leads_to_reward():
     assert log[-1]["q_loss"] < log[0]["q_loss"]
 
 
+def test_cross_fitting_scores_each_episode_by_a_critic_that_never_fitted_it(monkeypatch):
+    states, bins, trans = _two_track_episodes(episodes=12)
+    episodes = np.repeat(np.arange(12), 8)
+    held = episodes == 11
+    calls = []
+    real_fit = fc.fit
+
+    def recording_fit(states, bins, trans, train, cfg, progress=True):
+        calls.append((set(episodes[train]), cfg.seed))
+        return real_fit(states, bins, trans, train, cfg, progress)
+    monkeypatch.setattr(fc, "fit", recording_fit)
+    cfg = fc.CriticConfig(steps=5, batch_size=16, hidden=8, folds=3)
+    critics, out, logs = fc.cross_fit(states, bins, trans, episodes, held, cfg, progress=False)
+    assert len(critics) == len(logs) == 3 and [seed for _, seed in calls] == [0, 1, 2]
+    for k, (fitted, _) in enumerate(calls):
+        assert fitted == {e for e in range(11) if e % 3 != k}  # the held-out episode never fitted
+    for k, critic in enumerate(critics):  # each frame's numbers are its fold's critic's
+        scored = episodes % 3 == k
+        assert np.allclose(out["advantage"][scored], fc.evaluate(critic, states[scored], bins[scored])["advantage"])
+    with pytest.raises(ValueError, match="no episode left"):
+        fc.cross_fit(states, bins, trans, np.zeros(len(states), np.int64), held, replace(cfg, folds=2), False)
+
+
 def test_expectile_loss_weighs_under_and_over_estimates_asymmetrically():
     diff = torch.tensor([1.0, -1.0])
     assert float(fc.expectile_loss(diff[:1], 0.7)) == pytest.approx(0.7)
@@ -73,7 +96,7 @@ def test_expectile_loss_weighs_under_and_over_estimates_asymmetrically():
         fc.CriticConfig(expectile=1.0)
 
 
-def _policy_and_dataset(tmp_path, episodes=3, frames=6):
+def _policy_and_dataset(tmp_path, episodes=4, frames=6):
     bag = write_synthetic_bag(tmp_path / "bag", num_episodes=episodes, frames_per_episode=frames)
     convert([bag], tmp_path / "ds", workers=1, progress=False)
     model = MoreModel(ModelConfig(**TINY))
@@ -85,7 +108,7 @@ def _args(policy, data, out, *sets):
     parser = argparse.ArgumentParser()
     fc.add_arguments(parser)
     return parser.parse_args(["--policy", str(policy), "--data", str(data), "--out", str(out), "--no-progress",
-                              "--set", "steps=20", "--set", "batch_size=8", "--set", "holdout_every=2", *sets])
+                              "--set", "steps=20", "--set", "batch_size=8", "--set", "holdout_every=4", *sets])
 
 
 def test_critic_command_writes_per_frame_advantages_and_reuses_its_feature_cache(tmp_path, capsys):
@@ -106,7 +129,7 @@ def test_critic_command_writes_per_frame_advantages_and_reuses_its_feature_cache
     np.save(out / "features.npy", np.zeros_like(features))
     assert fc.run(_args(policy, data, out, "--set", "state=false")) == 0
     with np.load(out / fc.ADVANTAGES) as f:
-        assert np.allclose(f["value"], f["value"][0])  # constant input, constant value
+        assert len(np.unique(f["value"])) == 2  # constant input: one value per fold's critic
     assert not list(out.glob("*.tmp*"))
     capsys.readouterr()
     assert fc.run(_args(policy, data, out, "--set", "gamma=0")) == 2

@@ -15,7 +15,8 @@ fitted for many passes with implicit Q-learning (IQL, Kostrikov et al. 2022):
     Q(s, a) <- r + gamma (1 - done) V(s')                              (two Q nets, the min used)
 
 with a the executed 12-D command (its bins scaled to [-1, 1]) and the robot's joint state and
-odometry beside the features. The advantage A(s, a) = Q(s, a) - V(s) of every frame goes to
+odometry beside the features. The advantage A(s, a) = Q(s, a) - V(s) of every frame, cross-fitted
+(each frame scored by a critic fitted on the other folds' episodes: ``folds``), goes to
 ``advantages.npz``, which ``more-ros train`` (objective critic_weighted, awr_advantage "frame")
 reads to weigh each frame's cross-entropy by exp(A / T), as AWR does.
 
@@ -29,7 +30,7 @@ import argparse
 import copy
 import json
 import sys
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -51,7 +52,7 @@ ADVANTAGES = "advantages.npz"
 class CriticConfig:
     gamma: float = 0.98
     expectile: float = 0.7        # IQL's tau: 0.5 is SARSA's mean, towards 1 the best action the data took
-    steps: int = 20000
+    steps: int = 10000            # per fold
     batch_size: int = 512
     lr: float = 3e-4
     weight_decay: float = 1e-4
@@ -59,6 +60,11 @@ class CriticConfig:
     target_tau: float = 0.005     # Polyak rate of the Q nets' target copies
     state: bool = True            # the joint state and odometry beside the policy's features
     holdout_every: int = 40       # the trainer's held-out episodes: never fitted, the diagnostics' frames
+    # cross-fitting: K critics, each fitted on the episodes of K - 1 folds (episode index % K) and
+    # scoring the frames of the other, so that no frame's advantage comes from a critic that fitted
+    # its episode (fitted there, V(s) has learnt Q(s, a) of the one action taken in s, and A = Q - V
+    # shrinks towards 0); 1: one critic, scoring the frames it fitted
+    folds: int = 2
     seed: int = 0
     feature_batch: int = 64
 
@@ -67,8 +73,8 @@ class CriticConfig:
             raise ValueError(f"expectile={self.expectile} must be in [0.5, 1)")
         if not 0.0 < self.gamma <= 1.0:
             raise ValueError(f"gamma={self.gamma} must be in (0, 1]")
-        if self.steps < 1 or self.batch_size < 1 or self.hidden < 1:
-            raise ValueError("steps, batch_size and hidden must be positive")
+        if self.steps < 1 or self.batch_size < 1 or self.hidden < 1 or self.folds < 1:
+            raise ValueError("steps, batch_size, hidden and folds must be positive")
 
 
 @torch.no_grad()
@@ -201,6 +207,28 @@ def diagnostics(out: dict[str, np.ndarray], dataset: MoreDataset, frames: np.nda
     return result
 
 
+def cross_fit(states: np.ndarray, bins: np.ndarray, trans: dict[str, np.ndarray], episodes: np.ndarray,
+              held: np.ndarray, cfg: CriticConfig, progress: bool = True) -> tuple[list[FeatureCritic],
+                                                                                   dict[str, np.ndarray], list]:
+    """``cfg.folds`` critics (``fit``) and every frame's V, Q and A from the one whose fold holds its
+    episode (``held`` frames are never fitted); with one fold, a single critic scores every frame."""
+    folds = cfg.folds
+    fold = episodes % folds
+    out = {key: np.zeros(len(states), np.float32) for key in ("value", "q", "advantage")}
+    critics, logs = [], []
+    for k in range(folds):
+        fitted = ~held & (fold != k) if folds > 1 else ~held
+        if not fitted.any():
+            raise ValueError(f"fold {k} of {folds}: no episode left to fit")
+        critic, log = fit(states, bins, trans, fitted, replace(cfg, seed=cfg.seed + k), progress)
+        scored = fold == k
+        for key, values in evaluate(critic, states[scored], bins[scored]).items():
+            out[key][scored] = values
+        critics.append(critic)
+        logs.append(log)
+    return critics, out, logs
+
+
 def dataset_identity(dataset: MoreDataset) -> dict:
     return {"frames": len(dataset), "episodes": len(dataset.episodes), "root": str(dataset.root)}
 
@@ -275,13 +303,18 @@ def run(args) -> int:
     if held.all():
         print(f"error: {args.data}: every episode is held out (holdout_every {cfg.holdout_every})", file=sys.stderr)
         return 2
-    critic, log = fit(states, bins, transitions(dataset), ~held, cfg, progress)
-    values_out = evaluate(critic, states, bins)
+    try:
+        critics, values_out, logs = cross_fit(states, bins, transitions(dataset), dataset.episode_index, held, cfg,
+                                              progress)
+    except ValueError as exc:
+        print(f"error: {args.data}: {exc}", file=sys.stderr)
+        return 2
+    # "train": the fitted episodes' frames, each scored out of fold (in sample with folds 1)
     report = {"config": asdict(cfg), "policy": str(args.policy), "dataset": dataset_identity(dataset),
-              "log": log,
+              "log": logs,
               "held_out": diagnostics(values_out, dataset, np.flatnonzero(held), cfg.gamma) if held.any() else None,
               "train": diagnostics(values_out, dataset, np.flatnonzero(~held), cfg.gamma)}
-    torch.save(critic.state_dict(), out / "critic.pt")
+    torch.save([critic.state_dict() for critic in critics], out / "critic.pt")
     (out / "critic.json").write_text(json.dumps(report, indent=1) + "\n")
     tmp = out / "advantages.tmp.npz"
     np.savez(tmp, frames=len(dataset), **values_out)
