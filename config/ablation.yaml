@@ -166,12 +166,13 @@ recipe:
       # a critic that sees more passes than the 4,000 steps give the ones above: IQL (expectile V, twin Q,
       # no max over bins) fitted on the w/o RL policy's frozen features of every frame (more-ros critic,
       # rl/feature_critic.py; not the paper's method), its per-frame advantages weighing the imitation
-      # of every logged action. T = 0.05: the advantages' standard deviation over the training frames
-      # (critic.json), as the other rows' temperatures were set
+      # of every logged action. Each frame's advantage is cross-fitted (2 folds of episodes: scored by
+      # the critic that did not fit its episode). T = 0.09: the advantages' standard deviation over the
+      # training frames (critic.json: 0.0907), as the other rows' temperatures were set
       - {name: table2_iql_critic, critic: {policy: table2_wo_rl, data: table2_ds}}
       - {name: table2_more_iql, train: {config: train_critic_weighted.yaml, data: table2_ds, steps: 4000,
                                         critic: table2_iql_critic,
-                                        set: {<<: *budget, awr_advantage: frame, awr_temperature: 0.05}}}
+                                        set: {<<: *budget, awr_advantage: frame, awr_temperature: 0.09}}}
       - {name: table2_more_iql_train, eval: {checkpoint: table2_more_iql, suite: suite_train.yaml,
                                              raw_instructions: true}}
       - {name: table2_more_iql_heldout, eval: {checkpoint: table2_more_iql, suite: suite_heldout.yaml,
