@@ -30,7 +30,7 @@ recipe:
              more_bc01: table2_more_bc01, more_critic: table2_more_critic, more_awr: table2_more_awr,
              il_all: table2_il_all, more_sarsa: table2_more_sarsa,
              more_critic_dims: table2_more_critic_dims, il_success: table2_il_success,
-             more_outcome: sel_more_success_t03, more_outcome_g1: sel_more_outcome_g1, more_iql: table2_more_iql}
+             more_outcome: sel_more_success_t03, more_outcome_g1: sel_more_outcome_g1, more_iql: sel_more_iql_t009}
       labels: {more: MoRE + BC, wo_rl: w/o RL, wo_moe: w/o MoE, wo_suboptimal: w/o sub-optimal,
                quart_like: QUART-like, more_pure: MoRE (pure RL), more_bc03: MoRE + BC (bc_weight 0.3),
                more_bc01: MoRE + BC (bc_weight 0.1), more_critic: MoRE critic-weighted (one-step RL),
@@ -167,13 +167,21 @@ recipe:
       # no max over bins) fitted on the w/o RL policy's frozen features of every frame (more-ros critic,
       # rl/feature_critic.py; not the paper's method), its per-frame advantages weighing the imitation
       # of every logged action. Each frame's advantage is cross-fitted (2 folds of episodes: scored by
-      # the critic that did not fit its episode). T = 0.09: the advantages' standard deviation over the
-      # training frames (critic.json: 0.0907), as the other rows' temperatures were set
+      # the critic that did not fit its episode). Two temperatures: 0.09, the advantages' standard
+      # deviation over the training frames (critic.json: 0.0907), as the other rows' were set, and a
+      # third of it; the one kept chosen on the selection seeds before the evaluation seeds are run
       - {name: table2_iql_critic, critic: {policy: table2_wo_rl, data: table2_ds}}
-      - {name: table2_more_iql, train: {config: train_critic_weighted.yaml, data: table2_ds, steps: 4000,
-                                        critic: table2_iql_critic,
-                                        set: {<<: *budget, awr_advantage: frame, awr_temperature: 0.09}}}
-      - {name: table2_more_iql_train, eval: {checkpoint: table2_more_iql, suite: suite_train.yaml,
-                                             raw_instructions: true}}
-      - {name: table2_more_iql_heldout, eval: {checkpoint: table2_more_iql, suite: suite_heldout.yaml,
-                                               raw_instructions: true}}
+      - {name: sel_more_iql_t009, train: {config: train_critic_weighted.yaml, data: table2_ds, steps: 4000,
+                                          critic: table2_iql_critic,
+                                          set: {<<: *budget, awr_advantage: frame, awr_temperature: 0.09}}}
+      - {name: sel_more_iql_t009_train, eval: {checkpoint: sel_more_iql_t009, suite: suite_train.yaml,
+                                               raw_instructions: true, seed_base: 200000}}
+      - {name: sel_more_iql_t009_heldout, eval: {checkpoint: sel_more_iql_t009, suite: suite_heldout.yaml,
+                                                 raw_instructions: true, seed_base: 200000}}
+      - {name: sel_more_iql_t003, train: {config: train_critic_weighted.yaml, data: table2_ds, steps: 4000,
+                                          critic: table2_iql_critic,
+                                          set: {<<: *budget, awr_advantage: frame, awr_temperature: 0.03}}}
+      - {name: sel_more_iql_t003_train, eval: {checkpoint: sel_more_iql_t003, suite: suite_train.yaml,
+                                               raw_instructions: true, seed_base: 200000}}
+      - {name: sel_more_iql_t003_heldout, eval: {checkpoint: sel_more_iql_t003, suite: suite_heldout.yaml,
+                                                 raw_instructions: true, seed_base: 200000}}

@@ -23,7 +23,7 @@ def test_the_rows_differ_only_where_the_papers_rows_differ():
     recipe = Recipe.load("ablation.yaml")
     runner = Runner(recipe, Path("d"), Path("r"))
     trains = {s.name: s for s in recipe.stages if s.kind == "train"}
-    assert len(trains) == 19
+    assert len(trains) == 20
     # the same data, steps, schedule and held-out episodes for every row (the bc_weight sweep's
     # rows set their cross-entropy weight on top, the control of critic weighting its data filter)
     assert {s.spec["data"] for s in trains.values()} == {"table2_ds"}
@@ -53,7 +53,8 @@ def test_the_rows_differ_only_where_the_papers_rows_differ():
                 "sel_more_success_t03": ("more", "critic_weighted", "all"),
                 "table2_more_sarsa_g1": ("more", "rl", "all"),
                 "sel_more_outcome_g1": ("more", "critic_weighted", "all"),
-                "table2_more_iql": ("more", "critic_weighted", "all")}
+                "sel_more_iql_t009": ("more", "critic_weighted", "all"),
+                "sel_more_iql_t003": ("more", "critic_weighted", "all")}
     # the toy run keeps every frame of the filtered row (no toy episode reaches its goal), the real run does not
     tiny = Runner(recipe, Path("d"), Path("r"), tiny=True)
     assert train_config(parser.parse_args(tiny.argv(trains["table2_il_success"])[1:])).data_filter == "all"
@@ -92,9 +93,10 @@ def test_the_rows_differ_only_where_the_papers_rows_differ():
                                                                          "table2_ds")
     argv = runner.argv(critic)
     assert argv[:1] == ["critic"] and argv[argv.index("--policy") + 1] == str(runner.marker(trains["table2_wo_rl"]))
-    argv = runner.argv(trains["table2_more_iql"])
-    assert argv[argv.index("--critic") + 1] == str(runner.marker(critic)) == "r/table2_iql_critic/advantages.npz"
-    assert configs["table2_more_iql"].awr_advantage == "frame"
+    for name in ("sel_more_iql_t009", "sel_more_iql_t003"):
+        argv = runner.argv(trains[name])
+        assert argv[argv.index("--critic") + 1] == str(runner.marker(critic)) == "r/table2_iql_critic/advantages.npz"
+        assert configs[name].awr_advantage == "frame"
     # every row is evaluated on both suites, 25 episodes per task, as the model reads the instructions typed,
     # on the evaluation seeds; a candidate (not a row) on the selection seeds only
     rows = set(load_params(find("ablation.yaml"), SECTION)["table"]["rows"].values())
