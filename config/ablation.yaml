@@ -30,7 +30,7 @@ recipe:
              more_bc01: table2_more_bc01, more_critic: table2_more_critic, more_awr: table2_more_awr,
              il_all: table2_il_all, more_sarsa: table2_more_sarsa,
              more_critic_dims: table2_more_critic_dims, il_success: table2_il_success,
-             more_outcome: sel_more_success_t03, more_outcome_g1: sel_more_outcome_g1, more_iql: sel_more_iql_t009}
+             more_outcome: sel_more_success_t03, more_outcome_g1: sel_more_outcome_g1, more_iql: sel_more_iql_t003}
       labels: {more: MoRE + BC, wo_rl: w/o RL, wo_moe: w/o MoE, wo_suboptimal: w/o sub-optimal,
                quart_like: QUART-like, more_pure: MoRE (pure RL), more_bc03: MoRE + BC (bc_weight 0.3),
                more_bc01: MoRE + BC (bc_weight 0.1), more_critic: MoRE critic-weighted (one-step RL),
@@ -185,3 +185,8 @@ recipe:
                                                raw_instructions: true, seed_base: 200000}}
       - {name: sel_more_iql_t003_heldout, eval: {checkpoint: sel_more_iql_t003, suite: suite_heldout.yaml,
                                                  raw_instructions: true, seed_base: 200000}}
+      # the candidate chosen (T 0.03: 0.593 / 0.300 on the selection seeds, T 0.09 0.427 / 0.293), a row
+      - {name: table2_more_iql_train, eval: {checkpoint: sel_more_iql_t003, suite: suite_train.yaml,
+                                             raw_instructions: true}}
+      - {name: table2_more_iql_heldout, eval: {checkpoint: sel_more_iql_t003, suite: suite_heldout.yaml,
+                                               raw_instructions: true}}
