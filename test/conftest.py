@@ -32,6 +32,17 @@ def onnx_graph_of_the_shipped_policy():
 
 
 @pytest.fixture
+def one_torch_thread():
+    """torch on one thread for the test, restored after it: a toy model's steps run faster so."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture
 def ros_context():
     """A fresh rclpy context, shut down after the test."""
     import rclpy

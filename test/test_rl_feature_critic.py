@@ -19,12 +19,7 @@ from more_ros.rl.trainer import TrainConfig, Trainer
 TINY = dict(hidden_size=64, num_layers=2, num_heads=2, intermediate_size=256, max_text_tokens=32)
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _two_track_episodes(episodes: int = 60, length: int = 8, seed: int = 0):

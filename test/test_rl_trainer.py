@@ -30,12 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 TINY = dict(hidden_size=64, num_layers=2, num_heads=2, intermediate_size=256, max_text_tokens=32)
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def converted(tmp_path, episodes: int, frames: int):
@@ -106,11 +101,12 @@ def test_gait_balance_draws_every_gait_equally_often(monkeypatch):
     half = gait_weights(Frames(), indices, 0.5)  # n ** -0.5: 6 trot frames weigh sqrt(6), 2 pace sqrt(2)
     assert np.isclose(half[[3, 7]].sum() / half.sum(), np.sqrt(2) / (np.sqrt(2) + np.sqrt(6)))
 
-    monkeypatch.setattr(trainer_module, "collate", lambda items, image_size: np.asarray(items))
+    monkeypatch.setattr(trainer_module, "collate", lambda items, image_size: {"item": np.asarray(items)})
     batches = [StepBatches(range(8), indices, seed=3, batch_size=4000, world=1, rank=0, image_size=120, weights=w)
                for _ in range(2)]
-    drawn = batches[0][7]
-    assert (drawn == batches[1][7]).all()  # a function of the step
+    drawn = batches[0][7]["item"]
+    assert (drawn == batches[1][7]["item"]).all()  # a function of the step
+    assert (batches[0][7]["index"].numpy() == drawn).all()  # each item's frame number (item i is i here)
     assert abs(np.isin(drawn, [3, 7]).mean() - 0.5) < 0.05  # the two pacing frames: half of the draws
     with pytest.raises(ValueError, match="gait_balance"):
         TrainConfig(gait_balance=1.5)
