@@ -72,7 +72,7 @@ def test_cross_fitting_scores_each_episode_by_a_critic_that_never_fitted_it(monk
         return real_fit(states, bins, trans, train, cfg, progress)
     monkeypatch.setattr(fc, "fit", recording_fit)
     cfg = fc.CriticConfig(steps=5, batch_size=16, hidden=8, folds=3)
-    critics, out, logs = fc.cross_fit(states, bins, trans, episodes, held, cfg, progress=False)
+    critics, out, logs = fc.cross_fit(states, bins, trans, episodes, ~held, cfg, progress=False)
     assert len(critics) == len(logs) == 3 and [seed for _, seed in calls] == [0, 1, 2]
     for k, (fitted, _) in enumerate(calls):
         assert fitted == {e for e in range(11) if e % 3 != k}  # the held-out episode never fitted
@@ -80,7 +80,7 @@ def test_cross_fitting_scores_each_episode_by_a_critic_that_never_fitted_it(monk
         scored = episodes % 3 == k
         assert np.allclose(out["advantage"][scored], fc.evaluate(critic, states[scored], bins[scored])["advantage"])
     with pytest.raises(ValueError, match="no episode left"):
-        fc.cross_fit(states, bins, trans, np.zeros(len(states), np.int64), held, replace(cfg, folds=2), False)
+        fc.cross_fit(states, bins, trans, np.zeros(len(states), np.int64), ~held, replace(cfg, folds=2), False)
 
 
 def test_expectile_loss_weighs_under_and_over_estimates_asymmetrically():
@@ -126,6 +126,15 @@ def test_critic_command_writes_per_frame_advantages_and_reuses_its_feature_cache
     with np.load(out / fc.ADVANTAGES) as f:
         assert len(np.unique(f["value"])) == 2  # constant input: one value per fold's critic
     assert not list(out.glob("*.tmp*"))
+    # another policy's weights: the features are read again
+    other = MoreModel(ModelConfig(**TINY))
+    with torch.no_grad():
+        for p in other.parameters():
+            if p.requires_grad:
+                p.add_(0.1)
+    ckpt.save_model(other, tmp_path / "other.safetensors")
+    assert fc.run(_args(tmp_path / "other.safetensors", data, out)) == 0
+    assert np.abs(np.load(out / "features.npy")).sum() > 0
     capsys.readouterr()
     assert fc.run(_args(policy, data, out, "--set", "gamma=0")) == 2
     assert "gamma" in capsys.readouterr().err

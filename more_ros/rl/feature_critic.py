@@ -20,7 +20,8 @@ odometry beside the features. The advantage A(s, a) = Q(s, a) - V(s) of every fr
 ``advantages.npz``, which ``more-ros train`` (objective critic_weighted, awr_advantage "frame")
 reads to weigh each frame's cross-entropy by exp(A / T), as AWR does.
 
-Writes under --out: ``features.npy`` (a cache: a killed run does not read the policy again),
+Writes under --out: ``features.npy`` (a cache, keyed in ``features.json`` by the policy's sha256 and
+the dataset: a killed run does not read the policy again),
 ``critic.pt``, ``critic.json`` (settings and diagnostics on the held-out episodes) and, last,
 ``advantages.npz``, the stage's output.
 """
@@ -208,16 +209,16 @@ def diagnostics(out: dict[str, np.ndarray], dataset: MoreDataset, frames: np.nda
 
 
 def cross_fit(states: np.ndarray, bins: np.ndarray, trans: dict[str, np.ndarray], episodes: np.ndarray,
-              held: np.ndarray, cfg: CriticConfig, progress: bool = True) -> tuple[list[FeatureCritic],
-                                                                                   dict[str, np.ndarray], list]:
+              fittable: np.ndarray, cfg: CriticConfig, progress: bool = True) -> tuple[list[FeatureCritic],
+                                                                                       dict[str, np.ndarray], list]:
     """``cfg.folds`` critics (``fit``) and every frame's V, Q and A from the one whose fold holds its
-    episode (``held`` frames are never fitted); with one fold, a single critic scores every frame."""
+    episode (only ``fittable`` frames are fitted); with one fold, a single critic scores every frame."""
     folds = cfg.folds
     fold = episodes % folds
     out = {key: np.zeros(len(states), np.float32) for key in ("value", "q", "advantage")}
     critics, logs = [], []
     for k in range(folds):
-        fitted = ~held & (fold != k) if folds > 1 else ~held
+        fitted = fittable & (fold != k) if folds > 1 else fittable
         if not fitted.any():
             raise ValueError(f"fold {k} of {folds}: no episode left to fit")
         critic, log = fit(states, bins, trans, fitted, replace(cfg, seed=cfg.seed + k), progress)
@@ -244,6 +245,23 @@ def load_advantages(path: str | Path, dataset) -> np.ndarray:
         raise ValueError(f"{path}: advantages of {frames} frames, but the dataset has {len(dataset)}: "
                          f"it was made from another dataset")
     return advantage.astype(np.float32)
+
+
+def cached_features(out: Path, model, meta: dict, dataset: MoreDataset, batch: int, progress: bool) -> np.ndarray:
+    """``policy_features``, cached in out/features.npy and read back only for the same policy weights
+    (a sha256 of its trained tensors, its backbone) and dataset; written whole or not at all."""
+    cache, key_file = out / "features.npy", out / "features.json"
+    key = {"policy_sha256": ckpt.tensors_digest(model.trainable_state()), "backbone": meta.get("backbone"),
+           **dataset_identity(dataset)}
+    if cache.is_file() and key_file.is_file() and json.loads(key_file.read_text()) == key:
+        return np.load(cache)
+    features = policy_features(model, dataset, batch, progress)
+    with open(cache.with_suffix(".tmp"), "wb") as f:  # np.save on a handle: it keeps the name
+        np.save(f, features)
+    key_file.unlink(missing_ok=True)  # no key beside a cache being replaced
+    cache.with_suffix(".tmp").replace(cache)
+    key_file.write_text(json.dumps(key) + "\n")
+    return features
 
 
 def _held_out(dataset, every: int) -> np.ndarray:
@@ -285,27 +303,24 @@ def run(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     progress = not args.no_progress
     try:
-        model, _ = ckpt.load_model(args.policy)
+        model, meta = ckpt.load_model(args.policy)
     except (ckpt.CheckpointError, FileNotFoundError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     dataset = MoreDataset(args.data, model.cfg.image_size, next_image=False)
-    cache = out / "features.npy"
-    features = np.load(cache) if cache.is_file() else None
-    if features is None or features.shape != (len(dataset), model.cfg.hidden_size):
-        features = policy_features(model, dataset, cfg.feature_batch, progress)
-        with open(cache.with_suffix(".tmp"), "wb") as f:  # np.save on a handle: it keeps the name
-            np.save(f, features)
-        cache.with_suffix(".tmp").replace(cache)
+    features = cached_features(out, model, meta, dataset, cfg.feature_batch, progress)
     states = np.concatenate([features, dataset.states], axis=1) if cfg.state else features
     bins = np.asarray(dataset.executed_tokens, dtype=np.int64)
     held = _held_out(dataset, cfg.holdout_every)
-    if held.all():
-        print(f"error: {args.data}: every episode is held out (holdout_every {cfg.holdout_every})", file=sys.stderr)
+    # a DAgger frame whose executed command was not recorded has no transition to fit (it is scored)
+    fittable = ~held & dataset.executed_known
+    if not fittable.any():
+        print(f"error: {args.data}: no episode to fit (holdout_every {cfg.holdout_every} holds out every one, "
+              f"or no executed command is recorded)", file=sys.stderr)
         return 2
     try:
-        critics, values_out, logs = cross_fit(states, bins, transitions(dataset), dataset.episode_index, held, cfg,
-                                              progress)
+        critics, values_out, logs = cross_fit(states, bins, transitions(dataset), dataset.episode_index, fittable,
+                                              cfg, progress)
     except ValueError as exc:
         print(f"error: {args.data}: {exc}", file=sys.stderr)
         return 2
