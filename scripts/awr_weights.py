@@ -23,9 +23,9 @@ from more_ros import command
 from more_ros.data.dataset import MoreDataset
 from more_ros.model import checkpoint as ckpt
 from more_ros.model.tokens import patchify
-from more_ros.rl.diagnostics import roc_auc
+from more_ros.rl.diagnostics import held_out, roc_auc
 from more_ros.rl.losses import advantage_weights, critic_advantages
-from more_ros.rl.trainer import TrainConfig, held_out
+from more_ros.rl.trainer import TrainConfig
 
 STAND_SPEED = 0.05  # |vx|, |vy| (m/s) and |wz| (rad/s) under this: a standing command
 MAX_WEIGHT = TrainConfig.awr_max_weight  # the trainer's cap, as the row was trained

@@ -48,6 +48,16 @@ def spearman(x: np.ndarray, y: np.ndarray) -> float:
     return float(np.corrcoef(average_ranks(np.asarray(x, float)), average_ranks(np.asarray(y, float)))[0, 1])
 
 
+def held_out(dataset, holdout_every: int) -> np.ndarray:
+    """(frames,) bool: the frames of episodes whose index % holdout_every == holdout_every - 1."""
+    if holdout_every <= 0:
+        return np.zeros(len(dataset), dtype=bool)
+    episodes = getattr(dataset, "episode_index", None)
+    if episodes is None:
+        episodes = [int(dataset[i]["episode_index"]) for i in range(len(dataset))]
+    return np.asarray(episodes, dtype=np.int64) % holdout_every == holdout_every - 1
+
+
 def roc_auc(scores: np.ndarray, positive: np.ndarray) -> float:
     """P(score of a positive > score of a negative), ties counting half; nan without both kinds."""
     positive = np.asarray(positive, bool)

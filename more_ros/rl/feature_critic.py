@@ -44,7 +44,7 @@ from more_ros import command as cmd
 from more_ros.data.dataset import MoreDataset
 from more_ros.model import checkpoint as ckpt
 from more_ros.model.tokens import patchify, prepare_images
-from more_ros.rl.diagnostics import roc_auc, spearman
+from more_ros.rl.diagnostics import held_out, roc_auc, spearman
 
 ADVANTAGES = "advantages.npz"
 
@@ -264,11 +264,6 @@ def cached_features(out: Path, model, meta: dict, dataset: MoreDataset, batch: i
     return features
 
 
-def _held_out(dataset, every: int) -> np.ndarray:
-    from more_ros.rl.trainer import held_out  # here, not at the top: trainer imports this module
-    return held_out(dataset, every)
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--policy", required=True, metavar="CKPT",
                         help="a trained policy file (model.safetensors) whose frozen features the critic reads")
@@ -311,7 +306,7 @@ def run(args) -> int:
     features = cached_features(out, model, meta, dataset, cfg.feature_batch, progress)
     states = np.concatenate([features, dataset.states], axis=1) if cfg.state else features
     bins = np.asarray(dataset.executed_tokens, dtype=np.int64)
-    held = _held_out(dataset, cfg.holdout_every)
+    held = held_out(dataset, cfg.holdout_every)
     # a DAgger frame whose executed command was not recorded has no transition to fit (it is scored)
     fittable = ~held & dataset.executed_known
     if not fittable.any():

@@ -66,7 +66,7 @@ from more_ros.model.colours import COLOUR_SRGB
 from more_ros.model.more import ADDABLE_PARTS, ModelConfig, MoreModel
 from more_ros.model.rephrase import insert_fillers, rephrase
 from more_ros.model.tokens import patchify, prepare_images
-from more_ros.rl.diagnostics import EXPERT_LABELLED, QDiagnostics
+from more_ros.rl.diagnostics import EXPERT_LABELLED, QDiagnostics, held_out
 from more_ros.rl.feature_critic import load_advantages
 from more_ros.rl.losses import (LossWeights, advantage_weighted_imitation_loss, bellman_targets,
                                 conservative_q_loss, critic_advantages, imitation_loss, logged_return,
@@ -298,16 +298,6 @@ def gait_weights(dataset, indices: list[int], balance: float) -> np.ndarray | No
     _, group, counts = np.unique(theta, axis=0, return_inverse=True, return_counts=True)
     weights = counts[group.reshape(-1)].astype(np.float64) ** -balance
     return weights / weights.sum()
-
-
-def held_out(dataset, holdout_every: int) -> np.ndarray:
-    """(frames,) bool: the frames of episodes whose index % holdout_every == holdout_every - 1."""
-    if holdout_every <= 0:
-        return np.zeros(len(dataset), dtype=bool)
-    episodes = getattr(dataset, "episode_index", None)
-    if episodes is None:
-        episodes = [int(dataset[i]["episode_index"]) for i in range(len(dataset))]
-    return np.asarray(episodes, dtype=np.int64) % holdout_every == holdout_every - 1
 
 
 class StepBatches(TorchDataset):
