@@ -17,6 +17,7 @@ Mappings merge key by key (the file's own values win), anything else is replaced
 """
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +28,22 @@ CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
 
 class ConfigError(ValueError):
     """A config file that is missing, malformed, or lacks a section."""
+
+
+def parse_sets(items: list[str], prog: str = "more-ros") -> dict:
+    """``--set`` values: ``["alpha=255", "min_lr=1e-5", "lr_schedule=cosine"]`` -> {"alpha": 255,
+    "min_lr": 1e-05, ...}: each value as JSON if it is JSON (YAML would read 1e-5 as a string), else
+    as YAML. ``prog`` names the command in the error a malformed item ends it with."""
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise SystemExit(f"{prog}: --set {item!r}: expected KEY=VALUE")
+        try:
+            out[key.strip()] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key.strip()] = yaml.safe_load(value)
+    return out
 
 
 def config_path(name: str) -> Path:

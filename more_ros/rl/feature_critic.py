@@ -41,10 +41,12 @@ from torch import nn
 from tqdm import tqdm
 
 from more_ros import command as cmd
+from more_ros.config import parse_sets
 from more_ros.data.dataset import MoreDataset
 from more_ros.model import checkpoint as ckpt
 from more_ros.model.tokens import patchify, prepare_images
 from more_ros.rl.diagnostics import held_out, roc_auc, spearman
+from more_ros.rl.losses import logged_return
 
 ADVANTAGES = "advantages.npz"
 
@@ -193,7 +195,7 @@ def diagnostics(out: dict[str, np.ndarray], dataset: MoreDataset, frames: np.nda
     of V with the logged return, and the mean advantage by source and outcome."""
     success = dataset.successes[frames]
     quality = np.array([dataset.qualities[i] for i in frames])
-    logged = success * gamma ** dataset.steps_to_end[frames].astype(np.float64)
+    logged = logged_return(torch.from_numpy(success), torch.from_numpy(dataset.steps_to_end[frames]), gamma).numpy()
     result = {"frames": int(len(frames)),
               "V_auc_success_vs_failure": round(roc_auc(out["value"][frames], success), 3),
               "A_auc_success_vs_failure": round(roc_auc(out["advantage"][frames], success), 3),
@@ -276,17 +278,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
-    import yaml  # here, not at the top: only the command line parses --set values
-
-    values = {}
+    values = parse_sets(args.set, "more-ros critic")
     known = {f.name for f in fields(CriticConfig)}
-    for item in args.set:
-        key, sep, value = item.partition("=")
-        if not sep or key not in known:
-            print(f"error: --set {item!r}: expected KEY=VALUE with KEY one of {', '.join(sorted(known))}",
-                  file=sys.stderr)
-            return 2
-        values[key] = yaml.safe_load(value)
+    if set(values) - known:
+        print(f"error: --set {', '.join(sorted(set(values) - known))}: not a critic setting "
+              f"({', '.join(sorted(known))})", file=sys.stderr)
+        return 2
     try:
         cfg = CriticConfig(**values)
     except (TypeError, ValueError) as exc:

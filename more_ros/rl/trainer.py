@@ -51,14 +51,13 @@ from typing import Callable
 import numpy as np
 import torch
 import torch.distributed as dist
-import yaml
 from torch.func import functional_call
 from torch.utils.data import DataLoader
 from torch.utils.data import Dataset as TorchDataset
 from tqdm import tqdm
 
 from more_ros import command as cmd
-from more_ros.config import config_path, find, load_params
+from more_ros.config import config_path, find, load_params, parse_sets
 from more_ros.data.dataset import MoreDataset
 from more_ros.data.episodes import QUALITIES
 from more_ros.model import checkpoint as ckpt
@@ -806,28 +805,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def parse_sets(items: list[str]) -> dict:
-    """``["alpha=255", "min_lr=1e-5", "lr_schedule=cosine"]`` -> {"alpha": 255, "min_lr": 1e-05, ...}:
-    each value as JSON if it is JSON (YAML would read 1e-5 as a string), else as YAML."""
-    out = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            raise SystemExit(f"more-ros train: --set {item!r}: expected KEY=VALUE")
-        try:
-            out[key.strip()] = json.loads(value)
-        except json.JSONDecodeError:
-            out[key.strip()] = yaml.safe_load(value)
-    return out
-
-
 def train_config(args) -> TrainConfig:
     """The run's settings: the config file, then ``--set``, then the flags that were given."""
     flags = {"steps": args.steps, "batch_size": args.batch_size, "seed": args.seed, "threads": args.threads,
              "init_from": args.init_from, "critic": args.critic, "lr": args.lr, "data_workers": args.data_workers,
              "unseen_word_replace": args.unseen_word_replace, "unseen_word_insert": args.unseen_word_insert}
     given = {name: value for name, value in flags.items() if value is not None}  # an absent flag leaves --set be
-    return TrainConfig.from_yaml(args.config, **{**parse_sets(args.set), **given})
+    return TrainConfig.from_yaml(args.config, **{**parse_sets(args.set, "more-ros train"), **given})
 
 
 def run(args) -> int:
